@@ -1,0 +1,1 @@
+"""Object detectors: a common interface, a registry by architecture name, ONNX decoders."""

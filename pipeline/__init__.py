@@ -1,0 +1,1 @@
+"""The pipeline core: configuration, the delayed-real-time buffer, threads and regimes."""
