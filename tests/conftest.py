@@ -1,0 +1,38 @@
+"""Shared test helpers: where the real assets live, and skipping cleanly without them."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+SHARED = REPO_ROOT.parent / "shared"
+ASSETS = Path(os.environ.get("OBJECTTRACKER_ASSETS_DIR", REPO_ROOT / "assets"))
+
+
+def shared_path(*parts: str) -> Path:
+    """Return ``../shared/<parts>``, skipping the test with a clear reason when it is absent."""
+    path = SHARED.joinpath(*parts)
+    if not path.exists():
+        pytest.skip(f"shared asset missing: {path} (CI provides ../shared)")
+    return path
+
+
+def demo_video() -> Path:
+    """The PETS09-S2L1 video fetched by scripts/setup.sh into assets/, or skip."""
+    path = ASSETS / "PETS09-S2L1.avi"
+    if not path.exists():
+        pytest.skip(f"demo video missing: {path} (run scripts/setup.sh)")
+    return path
+
+
+@pytest.fixture
+def yolox_model() -> Path:
+    return shared_path("models", "yolox_nano.onnx")
+
+
+@pytest.fixture
+def tud_campus() -> Path:
+    return shared_path("data", "mot15", "TUD-Campus")
