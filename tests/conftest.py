@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED = REPO_ROOT.parent / "shared"
-ASSETS = Path(os.environ.get("OBJECTTRACKER_ASSETS_DIR", REPO_ROOT / "assets"))
+ASSETS = REPO_ROOT / "assets"
 
 
 def shared_path(*parts: str) -> Path:
