@@ -1,0 +1,46 @@
+# objecttracker configuration. Every key is documented in docs/configuration.md.
+# Relative paths resolve against this file's folder. Override any key on the
+# command line with --set Section.Key=value (for example --set Tracker.Type=KCF).
+
+Source:
+  # Video file, image folder, printf pattern (img1/%06d.jpg), MOTChallenge sequence
+  # folder (seqinfo.ini + img1/), camera device index (0) or stream URL (rtsp://...).
+  Path: assets/PETS09-S2L1.avi
+  Fps: null            # frame rate override; null = what the source says
+  MaxFrames: null      # stop after N frames; null = the whole source
+  BufferSize: 32       # most frames held between camera and output (memory, delay)
+
+Network:
+  Architecture: yolox  # decoder by name (see docs/configuration.md)
+  Model: assets/yolox_nano.onnx
+  Backend: onnxruntime
+  Threads: 0           # inference threads; 0 = backend default
+  Dataset: COCO        # label set of the model
+  Classes: [person]    # classes to keep; [] = all
+  Confidence: 0.3      # minimum detection score
+  Nms: 0.45            # NMS IoU threshold
+  InputSize: null      # for models with dynamic input only; null = model's size
+
+Tracker:
+  Lib: opencv          # opencv | dlib
+  Type: MEDIANFLOW     # KCF CSRT MOSSE MEDIANFLOW MIL TLD BOOSTING | CORRELATION (dlib)
+  PsrThreshold: 7.0    # dlib: peak-to-side-lobe ratio under which a track fails
+  Scheduler: interval  # buffer (thesis: detect when the network is free) | interval | every_frame
+  Interval: 4          # detect on every N-th frame with the interval scheduler
+  IouThreshold: 0.3    # a detection overlapping a track this much keeps its ID
+  MaxAge: 30           # frames a track survives without a matching detection
+  Regime:
+    Enabled: auto      # auto: on for live sources and --realtime; true | false
+    FpsBuffer: 3       # FPS samples averaged (thesis: 3)
+    SlowFps: 10        # average below this -> slow regime: drop frames
+    FastFps: 25        # average above this -> fast regime: pace the output
+    SlowCount: 3       # consecutive slow samples before slowing down
+    SamplePeriod: 0.5  # seconds per FPS sample
+
+Logger:
+  Status: true         # write output files
+  Path: out            # output folder
+  FrameFiles: true     # one YAML file per frame in Path/frames/
+
+GUI:
+  Enabled: true        # show the GUI when a display is available (--no-gui: never)

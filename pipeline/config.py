@@ -1,0 +1,261 @@
+"""The configuration: one schema, loaded from ``objecttracker.yml``, validated, overridable.
+
+Every setting has a dotted key (``Tracker.Regime.SlowFps``), a type, a default and a
+check.  The schema below is the single source of truth: the shipped
+``objecttracker.yml`` holds exactly these keys (a test checks it), ``--set K=V`` may
+override any of them, and ``docs/configuration.md`` documents each one.
+
+Paths inside a config file resolve relative to that file, so a config can be moved
+together with its models; paths given on the command line resolve relative to the
+current directory, as a user typing them expects.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping
+
+import yaml
+
+from pipeline.errors import ConfigError
+
+TRACKER_LIBS = ("opencv", "dlib")
+SCHEDULERS = ("buffer", "interval", "every_frame")
+BACKENDS = ("onnxruntime",)
+
+
+@dataclass(frozen=True)
+class Key:
+    """One setting: its dotted name, accepted types, default, and a validity check."""
+
+    name: str
+    types: tuple[type, ...]
+    default: Any
+    help: str
+    check: Callable[[Any], bool] | None = None
+    expect: str = ""  # what the check wants, for the error message
+    nullable: bool = False
+    path: bool = False  # resolve relative to the config file
+
+
+def _positive(value: float) -> bool:
+    return value > 0 and math.isfinite(value)
+
+
+def _fraction(value: float) -> bool:
+    return 0.0 < value <= 1.0
+
+
+SCHEMA: tuple[Key, ...] = (
+    Key("Source.Path", (str, int), "assets/PETS09-S2L1.avi",
+        "video file, image folder, printf pattern (img/%06d.jpg), MOTChallenge sequence "
+        "folder, camera device index, or stream URL", path=True),
+    Key("Source.Fps", (int, float), None,
+        "frame rate of the source, overriding what the file says (null: from the source)",
+        _positive, "a positive number", nullable=True),
+    Key("Source.MaxFrames", (int,), None,
+        "stop after this many frames (null: the whole source)", lambda v: v >= 1,
+        "an integer >= 1", nullable=True),
+    Key("Source.BufferSize", (int,), 32,
+        "most frames held between the camera and the output (bounds memory and delay)",
+        lambda v: v >= 2, "an integer >= 2"),
+    Key("Network.Architecture", (str,), "yolox", "detector decoder, by registry name"),
+    Key("Network.Model", (str,), "assets/yolox_nano.onnx", "ONNX model file", path=True),
+    Key("Network.Backend", (str,), "onnxruntime", "inference backend",
+        lambda v: v in BACKENDS, f"one of {', '.join(BACKENDS)}"),
+    Key("Network.Threads", (int,), 0,
+        "inference threads (0: the backend's default)", lambda v: v >= 0, "an integer >= 0"),
+    Key("Network.Dataset", (str,), "COCO", "label set the model was trained on"),
+    Key("Network.Classes", (list,), ["person"],
+        "class names to keep (empty list: every class)",
+        lambda v: all(isinstance(x, str) for x in v), "a list of class names"),
+    Key("Network.Confidence", (int, float), 0.3, "minimum detection score",
+        _fraction, "a number in (0, 1]"),
+    Key("Network.Nms", (int, float), 0.45, "IoU threshold of non-maximum suppression",
+        _fraction, "a number in (0, 1]"),
+    Key("Network.InputSize", (int,), None,
+        "network input side in pixels for models with dynamic input (null: the model's)",
+        lambda v: v >= 32 and v % 32 == 0, "a multiple of 32, >= 32", nullable=True),
+    Key("Tracker.Lib", (str,), "opencv", "visual tracker library",
+        lambda v: v.lower() in TRACKER_LIBS, f"one of {', '.join(TRACKER_LIBS)}"),
+    Key("Tracker.Type", (str,), "MEDIANFLOW",
+        "visual tracker: KCF, CSRT, MOSSE, MEDIANFLOW, MIL, TLD, BOOSTING (opencv); "
+        "CORRELATION (dlib)"),
+    Key("Tracker.PsrThreshold", (int, float), 7.0,
+        "dlib peak-to-side-lobe ratio below which a track has failed", _positive,
+        "a positive number"),
+    Key("Tracker.Scheduler", (str,), "interval",
+        "which frames the network detects on: buffer (whenever it is free, as in the "
+        "thesis), interval (every N-th frame, deterministic), every_frame",
+        lambda v: v in SCHEDULERS, f"one of {', '.join(SCHEDULERS)}"),
+    Key("Tracker.Interval", (int,), 4, "N for the interval scheduler",
+        lambda v: v >= 1, "an integer >= 1"),
+    Key("Tracker.IouThreshold", (int, float), 0.3,
+        "minimum IoU for a detection to continue an existing track's ID", _fraction,
+        "a number in (0, 1]"),
+    Key("Tracker.MaxAge", (int,), 30,
+        "frames a track may go without a matching detection before it is removed",
+        lambda v: v >= 0, "an integer >= 0"),
+    Key("Tracker.Regime.Enabled", (bool, str), "auto",
+        "slow/normal/fast regime control: auto (on for live sources and --realtime, off "
+        "for batch runs over files), true or false",
+        lambda v: v in (True, False, "auto"), "true, false or auto"),
+    Key("Tracker.Regime.FpsBuffer", (int,), 3, "FPS samples averaged by the regime controller",
+        lambda v: v >= 1, "an integer >= 1"),
+    Key("Tracker.Regime.SlowFps", (int, float), 10, "below this average FPS: slow regime",
+        _positive, "a positive number"),
+    Key("Tracker.Regime.FastFps", (int, float), 25, "above this average FPS: fast regime",
+        _positive, "a positive number"),
+    Key("Tracker.Regime.SlowCount", (int,), 3,
+        "consecutive slow samples before the slow regime starts", lambda v: v >= 1,
+        "an integer >= 1"),
+    Key("Tracker.Regime.SamplePeriod", (int, float), 0.5,
+        "seconds between FPS samples", _positive, "a positive number"),
+    Key("Logger.Status", (bool,), True, "write the output files"),
+    Key("Logger.Path", (str,), "out", "output folder", path=True),
+    Key("Logger.FrameFiles", (bool,), True, "write one YAML file per frame (frames/000001.yml)"),
+    Key("GUI.Enabled", (bool,), True, "show the GUI when a display is available"),
+)
+
+KEYS: dict[str, Key] = {key.name: key for key in SCHEMA}
+
+
+def defaults() -> dict[str, Any]:
+    """The default value of every key, by dotted name."""
+    return {key.name: key.default for key in SCHEMA}
+
+
+def _flatten(tree: Mapping[str, Any], prefix: str = "") -> Iterable[tuple[str, Any]]:
+    for name, value in tree.items():
+        dotted = f"{prefix}{name}"
+        # A mapping is a section unless the schema has a key of that exact name.
+        if isinstance(value, Mapping) and dotted not in KEYS:
+            yield from _flatten(value, dotted + ".")
+        else:
+            yield dotted, value
+
+
+def _nest(flat: Mapping[str, Any]) -> dict[str, Any]:
+    tree: dict[str, Any] = {}
+    for dotted, value in flat.items():
+        node = tree
+        *parents, leaf = dotted.split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return tree
+
+
+def validate_value(name: str, value: Any, origin: str) -> Any:
+    """Check ``value`` for key ``name``; return it (ints accepted where floats are)."""
+    key = KEYS.get(name)
+    if key is None:
+        close = [k for k in KEYS if k.lower() == name.lower()]
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        raise ConfigError(f"{origin}: unknown key '{name}'{hint}")
+    if value is None:
+        if key.nullable:
+            return None
+        raise ConfigError(f"{origin}: '{name}' must not be empty")
+    # bool is an int subclass in Python: never accept it for a numeric key.
+    wrong_type = not isinstance(value, key.types) or (
+        isinstance(value, bool) and bool not in key.types)
+    if wrong_type:
+        wanted = " or ".join(t.__name__ for t in key.types)
+        raise ConfigError(
+            f"{origin}: '{name}' must be {wanted}, got {type(value).__name__} {value!r}")
+    if key.check is not None and not key.check(value):
+        raise ConfigError(f"{origin}: '{name}' must be {key.expect}, got {value!r}")
+    return value
+
+
+class Config:
+    """A validated configuration: dotted keys to values, plus where it came from."""
+
+    def __init__(self, values: Mapping[str, Any], source: str = "<defaults>") -> None:
+        self._values = dict(values)
+        self.source = source
+
+    def __getitem__(self, name: str) -> Any:
+        return self._values[name]
+
+    def with_overrides(self, overrides: Mapping[str, Any], origin: str = "--set") -> Config:
+        """A copy with ``overrides`` applied (validated; relative paths kept as given)."""
+        values = dict(self._values)
+        for name, value in overrides.items():
+            values[name] = validate_value(name, value, origin)
+        return Config(values, self.source)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The nested form, as written in ``objecttracker.yml`` (used in summaries)."""
+        return _nest(self._values)
+
+    def flat(self) -> dict[str, Any]:
+        return dict(self._values)
+
+
+def _resolve_path(value: Any, base: Path) -> Any:
+    """Resolve a relative file path against ``base``; leave device indices and URLs alone."""
+    if not isinstance(value, str) or value.isdigit() or "://" in value:
+        return value
+    path = Path(value).expanduser()
+    return os.path.normpath(path if path.is_absolute() else (base / path))
+
+
+def load_config(path: str | Path | None) -> Config:
+    """Load and validate a config file; ``None`` gives the defaults (paths from the cwd).
+
+    Keys missing from the file take their defaults, so a user's file can hold only
+    what it changes.  Raises :class:`ConfigError` naming the key and the file.
+    """
+    values = defaults()
+    if path is None:
+        return Config(values)
+    path = Path(path)
+    origin = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"config file not found: {path}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{origin}: not a UTF-8 text file") from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read config file {path}: {exc.strerror}") from None
+    try:
+        tree = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" line {mark.line + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or "invalid YAML"
+        raise ConfigError(f"{origin}:{where}: YAML syntax error: {problem}") from None
+    if tree is None:
+        tree = {}
+    if not isinstance(tree, Mapping):
+        raise ConfigError(f"{origin}: expected a mapping of sections, got {type(tree).__name__}")
+    base = path.resolve().parent
+    for name, value in _flatten(tree):
+        value = validate_value(name, value, origin)
+        if KEYS[name].path:
+            value = _resolve_path(value, base)
+        values[name] = value
+    return Config(values, origin)
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse ``Section.Key=value`` from the command line; the value is read as YAML."""
+    name, sep, raw = text.partition("=")
+    name = name.strip()
+    if not sep or not name:
+        raise ConfigError(f"--set: expected Section.Key=value, got {text!r}")
+    if name in KEYS and KEYS[name].path:  # a path is taken literally, never as YAML
+        raw = raw.strip()  # ('%06d.jpg', '*.jpg', '#1.avi' are not valid YAML scalars)
+        return name, (None if not raw else int(raw) if raw.isdigit()
+                      else _resolve_path(raw, Path.cwd()))
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else None
+    except yaml.YAMLError:
+        raise ConfigError(f"--set {name}: cannot parse value {raw!r}") from None
+    return name, value

@@ -1,0 +1,283 @@
+"""The pipeline: builds the stages from a config and runs the Camera, Network and Tracker
+threads around one :class:`~pipeline.buffer.DelayedRealTimeBuffer`.
+
+The calling thread is the consumer: it receives every frame's result, in order, and
+hands it to the sinks (writers, progress bar, later the GUI).  Each worker thread
+keeps its own counters and exposes them only after it has been joined, so no mutable
+state is shared outside the buffer.  An exception in any thread aborts the buffer,
+which wakes every other stage; the run then ends with that error, after the results
+already made were delivered.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import traceback
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from camera.sources import FrameSource, SourceReadError, open_source
+from network.base import Detector
+from network.registry import create_detector
+from pipeline.buffer import DelayedRealTimeBuffer, FrameSlot
+from pipeline.config import Config
+from pipeline.errors import ConfigError, UserError
+from pipeline.regime import Regime, RegimeController
+from logger.writers import FrameResult
+from tracker.multi import MultiObjectTracker
+from tracker.single import validate_tracker
+
+ResultSink = Callable[[FrameResult], None]
+
+
+def build_detector(config: Config) -> Detector:
+    """The detector the config asks for (errors are :class:`UserError`)."""
+    return create_detector(
+        config["Network.Architecture"], config["Network.Model"],
+        confidence=config["Network.Confidence"], nms=config["Network.Nms"],
+        input_size=config["Network.InputSize"], classes=config["Network.Classes"],
+        dataset=config["Network.Dataset"], backend=config["Network.Backend"],
+        threads=config["Network.Threads"])
+
+
+class _Stage(threading.Thread):
+    """A pipeline thread that turns any exception into an abort of the whole run."""
+
+    def __init__(self, name: str, buffer: DelayedRealTimeBuffer,
+                 body: Callable[[], None], finish: Callable[[], None] | None = None) -> None:
+        super().__init__(name=name, daemon=True)
+        self._buffer, self._body, self._finish = buffer, body, finish
+        self.error: BaseException | None = None
+        self.error_traceback = ""
+
+    def run(self) -> None:
+        try:
+            self._body()
+        except BaseException as exc:  # noqa: BLE001 - reported by the consumer
+            self.error = exc
+            self.error_traceback = traceback.format_exc()
+            self._buffer.abort(f"error in {self.name} thread: {exc}")
+        finally:
+            if self._finish is not None:
+                self._finish()
+
+
+@dataclass
+class _Counters:
+    frames: int = 0
+    busy_seconds: float = 0.0
+
+
+class Pipeline:
+    """One run of the tracking pipeline over one source.
+
+    ``realtime`` replays a file at its frame rate as a live camera would deliver it.
+    ``detector`` replaces the configured one (tests wrap the real detector this way).
+    """
+
+    def __init__(self, config: Config, *, realtime: bool = False,
+                 detector: Detector | None = None) -> None:
+        self.config = config
+        self.tracker_lib, self.tracker_type = validate_tracker(
+            config["Tracker.Lib"], config["Tracker.Type"])
+        self.source: FrameSource = open_source(config["Source.Path"], fps=config["Source.Fps"])
+        try:
+            self.detector = detector if detector is not None else build_detector(config)
+        except BaseException:
+            self.source.close()
+            raise
+        info = self.source.info
+        self.live = info.is_live or realtime
+        self.pace_source = realtime and not info.is_live
+        if config["Tracker.Regime.SlowFps"] >= config["Tracker.Regime.FastFps"]:
+            self.close()
+            raise ConfigError(f"{config.source}: 'Tracker.Regime.SlowFps' must be below "
+                              f"'Tracker.Regime.FastFps'")
+        enabled = config["Tracker.Regime.Enabled"]
+        self.regime_enabled = self.live if enabled == "auto" else bool(enabled)
+        scheduler = config["Tracker.Scheduler"]
+        interval = {"buffer": None, "every_frame": 1}.get(scheduler, config["Tracker.Interval"])
+        self.buffer = DelayedRealTimeBuffer(config["Source.BufferSize"], interval, self.live)
+        self.max_frames: int | None = config["Source.MaxFrames"]
+        self._camera = _Counters()
+        self._network = _Counters()
+        self._tracker = _Counters()
+        self._dropped = 0
+        self._detection_errors = 0
+        self._frames_out = 0
+        self._wall = 0.0
+
+    @property
+    def total_frames(self) -> int | None:
+        """Frames the run will see, when the source knows (for progress bars)."""
+        count = self.source.info.frame_count
+        if self.max_frames is not None:
+            return min(count, self.max_frames) if count else self.max_frames
+        return count
+
+    # -- the three stages ------------------------------------------------------------
+    def _camera_body(self) -> None:
+        fps = self.source.info.fps
+        start = time.monotonic()
+        index = 0
+        reason = "end_of_stream"
+        while self.max_frames is None or index < self.max_frames:
+            try:
+                frame = self.source.read()
+            except SourceReadError as exc:
+                reason = f"source_error: {exc}"
+                break
+            if frame is None:
+                break
+            index += 1
+            if self.pace_source and fps:
+                delay = start + (index - 1) / fps - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+            timestamp = (index - 1) / fps if fps and not self.source.info.is_live \
+                else time.monotonic() - start
+            if not self.buffer.put(index, timestamp, frame):
+                break  # aborted
+        self._camera.frames = index
+        self.buffer.finish(reason)
+
+    def _network_body(self) -> None:
+        while (slot := self.buffer.next_detection_job()) is not None:
+            started = time.perf_counter()
+            try:
+                detections, error = self.detector.detect(slot.image), None
+            except Exception as exc:  # noqa: BLE001 - one frame's failure, logged with it
+                detections, error = None, f"{type(exc).__name__}: {exc}"
+            seconds = time.perf_counter() - started
+            self._network.frames += 1
+            self._network.busy_seconds += seconds
+            self.buffer.post_detections(slot, detections, error, seconds)
+
+    def _tracker_body(self) -> None:
+        config = self.config
+        mot = MultiObjectTracker(
+            self.tracker_lib, self.tracker_type,
+            iou_threshold=config["Tracker.IouThreshold"], max_age=config["Tracker.MaxAge"],
+            psr_threshold=config["Tracker.PsrThreshold"])
+        controller = RegimeController(
+            config["Tracker.Regime.FpsBuffer"], config["Tracker.Regime.SlowFps"],
+            config["Tracker.Regime.FastFps"], config["Tracker.Regime.SlowCount"],
+            config["Tracker.Regime.SamplePeriod"]) if self.regime_enabled else None
+        fps = self.source.info.fps
+        last_emit: float | None = None
+        while True:
+            asked = time.monotonic()
+            slot, waited, backlog = self.buffer.next_frame()
+            if slot is None:
+                return
+            began = asked + waited
+            regime = controller.regime if controller else Regime.NORMAL
+            result = self._process(mot, slot, regime, backlog)
+            self.buffer.release(slot)
+            now = time.monotonic()
+            if result.source != "dropped":  # only real work measures the capacity
+                self._tracker.frames += 1
+                self._tracker.busy_seconds += now - began
+                if controller is not None:
+                    regime = controller.record(now, now - began)
+            if controller is not None:
+                if regime is Regime.FAST and fps and last_emit is not None:
+                    # Fast: hold the output back so it does not run ahead of the input.
+                    delay = last_emit + 1.0 / fps - now
+                    if delay > 0:
+                        time.sleep(delay)
+            last_emit = time.monotonic()
+            result.latency_ms = (last_emit - slot.captured_at) * 1000.0
+            if not self.buffer.emit(result):
+                return
+
+    def _process(self, mot: MultiObjectTracker, slot: FrameSlot, regime: Regime,
+                 backlog: int) -> FrameResult:
+        """Turn one frame into its result: detections folded in, tracked, or dropped."""
+        result = FrameResult(slot.index, slot.timestamp, "tracker", regime.value,
+                             backlog, 0.0)
+        if slot.image is None:
+            result.source, result.drop_reason = "dropped", slot.drop_reason
+        elif slot.key and slot.detections is not None:
+            result.source = "network"
+            result.objects = mot.update(slot.image, slot.detections)
+        elif not slot.key and regime is Regime.SLOW and backlog > 0:
+            # Slow: skip frames while newer ones wait, so the output catches up.
+            result.source, result.drop_reason = "dropped", "slow_regime"
+        else:
+            result.error = slot.detection_error  # a failed detection: track without refresh
+            result.objects = mot.track(slot.image)
+        if result.source == "dropped":
+            self._dropped += 1
+        if slot.detection_error:
+            self._detection_errors += 1
+        result.image = slot.image
+        return result
+
+    # -- running -------------------------------------------------------------------
+    def run(self, sinks: list[ResultSink] | None = None) -> dict[str, Any]:
+        """Run to the end of the source (or an interrupt); return the summary.
+
+        ``KeyboardInterrupt`` in the calling thread stops every stage, delivers the
+        results already made, and is re-raised after the threads have ended.
+        """
+        sinks = sinks or []
+        stages = [
+            _Stage("camera", self.buffer, self._camera_body),
+            _Stage("network", self.buffer, self._network_body),
+            _Stage("tracker", self.buffer, self._tracker_body, self.buffer.close_output),
+        ]
+        started = time.monotonic()
+        for stage in stages:
+            stage.start()
+        interrupted: BaseException | None = None
+        try:
+            while (result := self.buffer.next_result()) is not None:
+                for sink in sinks:
+                    sink(result)
+                self._frames_out += 1  # counted once every sink has it
+        except BaseException as exc:
+            interrupted = exc
+            self.buffer.abort("interrupted" if isinstance(exc, KeyboardInterrupt)
+                              else f"error: {exc}")
+        finally:
+            for stage in stages:
+                stage.join()
+            self._wall = time.monotonic() - started
+            self.close()
+        if interrupted is not None:
+            raise interrupted
+        for stage in stages:
+            if stage.error is not None:
+                if isinstance(stage.error, UserError):
+                    raise stage.error
+                raise RuntimeError(
+                    f"{stage.name} thread failed: {stage.error}\n{stage.error_traceback}")
+        return self.summary()
+
+    def close(self) -> None:
+        """Release the source and the detector (also for a pipeline that never ran)."""
+        self.source.close()
+        self.detector.close()
+
+    def summary(self) -> dict[str, Any]:
+        """Counters and rates of the run so far, plus the effective configuration."""
+        def rate(counter: _Counters) -> float:
+            return round(counter.frames / counter.busy_seconds, 2) if counter.busy_seconds else 0.0
+        return {
+            "frames_in": self._camera.frames,
+            "frames_out": self._frames_out,
+            "frames_dropped": self._dropped,
+            "detections_run": self._network.frames,
+            "detection_errors": self._detection_errors,
+            "fps_network": rate(self._network),
+            "fps_tracker": rate(self._tracker),
+            "fps_pipeline": round(self._frames_out / self._wall, 2) if self._wall else 0.0,
+            "wall_seconds": round(self._wall, 3),
+            "end_reason": self.buffer.end_reason,
+            "live": self.live,
+            "regime_enabled": self.regime_enabled,
+            "source": self.source.info.description,
+            "config": self.config.as_dict(),
+        }
