@@ -1,0 +1,346 @@
+"""The configuration schema, the shipped objecttracker.yml, loading and --set overrides."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+
+from pipeline.config import KEYS, SCHEMA, Config, ConfigError, defaults, load_config, \
+    parse_override
+from pipeline.errors import UserError
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = REPO_ROOT / "objecttracker.yml"
+CONFIG_DOC = REPO_ROOT / "docs" / "configuration.md"
+
+
+def flatten(tree: dict, prefix: str = "") -> dict:
+    flat = {}
+    for name, value in tree.items():
+        if isinstance(value, dict):
+            flat.update(flatten(value, f"{prefix}{name}."))
+        else:
+            flat[f"{prefix}{name}"] = value
+    return flat
+
+
+def write(tmp_path: Path, text: str, name: str = "my.yml") -> Path:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def load_error(tmp_path: Path, text: str) -> str:
+    path = write(tmp_path, text)
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    message = str(info.value)
+    assert "\n" not in message, message
+    assert str(path) in message, f"message does not name the file: {message}"
+    return message
+
+
+# -- the shipped file and the schema --------------------------------------------------
+
+def test_schema_names_are_unique_and_dotted() -> None:
+    names = [key.name for key in SCHEMA]
+    assert len(names) == len(set(names))
+    assert all(re.fullmatch(r"[A-Z][A-Za-z]*(\.[A-Z][A-Za-z]*)+", n) for n in names), names
+    assert set(KEYS) == set(names)
+
+
+def test_schema_defaults_pass_their_own_checks() -> None:
+    from pipeline.config import validate_value
+
+    for key in SCHEMA:
+        assert validate_value(key.name, key.default, "<schema>") == key.default
+
+
+def test_shipped_yml_has_exactly_the_schema_keys_and_defaults() -> None:
+    tree = yaml.safe_load(SHIPPED.read_text(encoding="utf-8"))
+    flat = flatten(tree)
+    assert set(flat) == set(KEYS), (
+        f"only in yml: {sorted(set(flat) - set(KEYS))}; "
+        f"only in schema: {sorted(set(KEYS) - set(flat))}")
+    for name, value in flat.items():
+        default = KEYS[name].default
+        assert value == default and type(value) is type(default), \
+            f"{name}: yml has {value!r}, schema default is {default!r}"
+
+
+def test_shipped_yml_loads_and_resolves_paths_beside_itself() -> None:
+    config = load_config(SHIPPED)
+    assert config.source == str(SHIPPED)
+    for key in SCHEMA:
+        if key.path:
+            assert Path(config[key.name]) == REPO_ROOT / key.default
+        else:
+            assert config[key.name] == key.default
+
+
+def test_every_key_is_documented() -> None:
+    if not CONFIG_DOC.exists():
+        pytest.skip(f"{CONFIG_DOC.relative_to(REPO_ROOT)} not written yet")
+    text = CONFIG_DOC.read_text(encoding="utf-8")
+    missing = [name for name in KEYS if name not in text]
+    assert not missing, f"keys not mentioned in docs/configuration.md: {missing}"
+
+
+# -- loading: errors -------------------------------------------------------------------
+
+def test_config_error_is_a_user_error() -> None:
+    assert issubclass(ConfigError, UserError)
+
+
+def test_unknown_key_names_key_and_file(tmp_path: Path) -> None:
+    message = load_error(tmp_path, "Tracker:\n  Typo: 1\n")
+    assert "Tracker.Typo" in message
+
+
+def test_unknown_nested_section_key(tmp_path: Path) -> None:
+    message = load_error(tmp_path, "Tracker:\n  Regime:\n    Nope: 2\n")
+    assert "Tracker.Regime.Nope" in message
+
+
+def test_unknown_section(tmp_path: Path) -> None:
+    message = load_error(tmp_path, "Camera:\n  Path: x.avi\n")
+    assert "Camera.Path" in message
+
+
+def test_wrong_case_key_suggests_the_right_one(tmp_path: Path) -> None:
+    message = load_error(tmp_path, "tracker:\n  interval: 3\n")
+    assert "tracker.interval" in message and "Tracker.Interval" in message
+
+
+@pytest.mark.parametrize("text, key", [
+    ("Tracker:\n  Interval: four\n", "Tracker.Interval"),   # string for an int
+    ("Tracker:\n  Interval: 2.5\n", "Tracker.Interval"),    # float for an int
+    ("Network:\n  Confidence: true\n", "Network.Confidence"),  # bool for a number
+    ("Source:\n  BufferSize: yes\n", "Source.BufferSize"),  # YAML 1.1 bool for an int
+    ("Network:\n  Classes: person\n", "Network.Classes"),   # str for a list
+    ("Logger:\n  Status: 1\n", "Logger.Status"),            # int for a bool
+    ("Network:\n  Model: 5\n", "Network.Model"),            # int for a path string
+])
+def test_wrong_type(tmp_path: Path, text: str, key: str) -> None:
+    message = load_error(tmp_path, text)
+    assert key in message
+
+
+@pytest.mark.parametrize("text, key", [
+    ("Network:\n  Confidence: 1.5\n", "Network.Confidence"),
+    ("Network:\n  Confidence: 0\n", "Network.Confidence"),
+    ("Network:\n  Nms: .nan\n", "Network.Nms"),
+    ("Source:\n  BufferSize: 1\n", "Source.BufferSize"),
+    ("Source:\n  Fps: .inf\n", "Source.Fps"),
+    ("Source:\n  Fps: -5\n", "Source.Fps"),
+    ("Source:\n  MaxFrames: 0\n", "Source.MaxFrames"),
+    ("Tracker:\n  Scheduler: sometimes\n", "Tracker.Scheduler"),
+    ("Tracker:\n  Interval: 0\n", "Tracker.Interval"),
+    ("Tracker:\n  MaxAge: -1\n", "Tracker.MaxAge"),
+    ("Tracker:\n  Lib: torch\n", "Tracker.Lib"),
+    ("Tracker:\n  Regime:\n    Enabled: maybe\n", "Tracker.Regime.Enabled"),
+    ("Network:\n  InputSize: 100\n", "Network.InputSize"),
+    ("Network:\n  Backend: tensorrt\n", "Network.Backend"),
+    ("Tracker:\n  Interval: null\n", "Tracker.Interval"),  # not nullable
+])
+def test_impossible_value(tmp_path: Path, text: str, key: str) -> None:
+    message = load_error(tmp_path, text)
+    assert key in message
+
+
+def test_yaml_syntax_error_is_one_line_naming_the_file(tmp_path: Path) -> None:
+    message = load_error(tmp_path, "Tracker:\n  Type: [KCF\n  Interval: 4\n")
+    assert "YAML" in message and "line" in message
+
+
+def test_bad_indentation_is_a_syntax_error(tmp_path: Path) -> None:
+    message = load_error(tmp_path, "Tracker:\n  Type: KCF\n Interval: 4\n")
+    assert "YAML" in message
+
+
+def test_top_level_not_a_mapping(tmp_path: Path) -> None:
+    message = load_error(tmp_path, "- Tracker\n- Network\n")
+    assert "mapping" in message
+
+
+def test_missing_config_file(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="not found"):
+        load_config(tmp_path / "nope.yml")
+
+
+def test_config_path_is_a_directory(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=re.escape(str(tmp_path))):
+        load_config(tmp_path)
+
+
+def test_binary_config_file(tmp_path: Path) -> None:
+    path = tmp_path / "binary.yml"
+    path.write_bytes(b"\xff\xfe\x00garbage\x80")
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    assert str(path) in str(info.value)
+
+
+# -- loading: defaults and partial files -------------------------------------------------
+
+def test_no_path_gives_defaults() -> None:
+    assert load_config(None).flat() == defaults()
+
+
+@pytest.mark.parametrize("text", ["", "\n", "# only a comment\n", "---\n"])
+def test_empty_file_gives_defaults(tmp_path: Path, text: str) -> None:
+    config = load_config(write(tmp_path, text))
+    for key in SCHEMA:
+        if not key.path:
+            assert config[key.name] == key.default, key.name
+
+
+def test_one_section_keeps_other_defaults(tmp_path: Path) -> None:
+    config = load_config(write(tmp_path, "Tracker:\n  Type: KCF\n  Interval: 8\n"))
+    assert config["Tracker.Type"] == "KCF"
+    assert config["Tracker.Interval"] == 8
+    for key in SCHEMA:
+        if key.name not in ("Tracker.Type", "Tracker.Interval") and not key.path:
+            assert config[key.name] == key.default, key.name
+
+
+def test_int_accepted_for_float_key(tmp_path: Path) -> None:
+    config = load_config(write(tmp_path, "Network:\n  Confidence: 1\nSource:\n  Fps: 25\n"))
+    assert config["Network.Confidence"] == 1
+    assert config["Source.Fps"] == 25
+
+
+def test_nullable_keys_accept_null(tmp_path: Path) -> None:
+    config = load_config(write(tmp_path, "Source:\n  Fps: null\n  MaxFrames: ~\n"))
+    assert config["Source.Fps"] is None and config["Source.MaxFrames"] is None
+
+
+def test_as_dict_round_trips_to_the_nested_form() -> None:
+    config = load_config(SHIPPED)
+    assert flatten(config.as_dict()) == config.flat()
+
+
+# -- paths --------------------------------------------------------------------------------
+
+def test_relative_paths_resolve_against_the_config_folder(tmp_path: Path) -> None:
+    folder = tmp_path / "conf"
+    folder.mkdir()
+    path = write(folder, "Source:\n  Path: videos/a.avi\nNetwork:\n  Model: ../m/x.onnx\n"
+                         "Logger:\n  Path: out\n")
+    config = load_config(path)
+    assert Path(config["Source.Path"]) == folder / "videos" / "a.avi"
+    assert Path(config["Network.Model"]).resolve() == (tmp_path / "m" / "x.onnx").resolve()
+    assert Path(config["Logger.Path"]) == folder / "out"
+
+
+def test_relative_config_path_resolves_against_its_folder_not_the_cwd(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    (tmp_path / "conf").mkdir()
+    write(tmp_path / "conf", "Logger:\n  Path: results\n")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    config = load_config(Path("..") / "conf" / "my.yml")
+    assert Path(config["Logger.Path"]).resolve() == tmp_path / "conf" / "results"
+
+
+def test_absolute_paths_kept(tmp_path: Path) -> None:
+    config = load_config(write(tmp_path, "Network:\n  Model: /models/x.onnx\n"))
+    assert config["Network.Model"] == "/models/x.onnx"
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("Source:\n  Path: 0\n", 0),
+    ("Source:\n  Path: 2\n", 2),
+    ("Source:\n  Path: '1'\n", "1"),
+    ("Source:\n  Path: rtsp://cam.local:554/stream\n", "rtsp://cam.local:554/stream"),
+    ("Source:\n  Path: http://host/video.mjpg\n", "http://host/video.mjpg"),
+])
+def test_devices_and_urls_left_alone(tmp_path: Path, text: str, expected) -> None:
+    value = load_config(write(tmp_path, text))["Source.Path"]
+    assert value == expected and type(value) is type(expected)
+
+
+def test_pattern_path_resolves(tmp_path: Path) -> None:
+    config = load_config(write(tmp_path, "Source:\n  Path: img1/%06d.jpg\n"))
+    assert config["Source.Path"] == str(tmp_path / "img1" / "%06d.jpg")
+
+
+# -- --set overrides ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("text, name, value", [
+    ("Tracker.Interval=8", "Tracker.Interval", 8),
+    ("Network.Classes=[person, car]", "Network.Classes", ["person", "car"]),
+    ("Network.Classes=[]", "Network.Classes", []),
+    ("Tracker.Regime.Enabled=true", "Tracker.Regime.Enabled", True),
+    ("Tracker.Regime.Enabled=auto", "Tracker.Regime.Enabled", "auto"),
+    ("Network.Confidence=0.5", "Network.Confidence", 0.5),
+    ("Source.Fps=null", "Source.Fps", None),
+    ("Source.MaxFrames=", "Source.MaxFrames", None),
+    ("Tracker.Type=KCF", "Tracker.Type", "KCF"),
+    (" Tracker.Type = CSRT ", "Tracker.Type", "CSRT"),
+])
+def test_parse_override_reads_yaml(text: str, name: str, value) -> None:
+    parsed = parse_override(text)
+    assert parsed == (name, value) and type(parsed[1]) is type(value)
+
+
+def test_path_override_resolves_against_cwd(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert parse_override("Network.Model=models/x.onnx") == (
+        "Network.Model", str(tmp_path / "models" / "x.onnx"))
+    assert parse_override("Logger.Path=out") == ("Logger.Path", str(tmp_path / "out"))
+    assert parse_override("Source.Path=/abs/v.avi") == ("Source.Path", "/abs/v.avi")
+
+
+def test_path_override_keeps_devices_and_urls() -> None:
+    assert parse_override("Source.Path=0") == ("Source.Path", 0)
+    assert parse_override("Source.Path=rtsp://h/s") == ("Source.Path", "rtsp://h/s")
+
+
+@pytest.mark.parametrize("raw", ["%06d.jpg", "*.jpg", "#1.avi", "@cam.avi", "a: b.avi",
+                                 "[1].avi", "clip 1.avi"])
+def test_path_override_is_literal_not_yaml(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, raw: str) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert parse_override(f"Source.Path={raw}") == ("Source.Path", str(tmp_path / raw))
+
+
+def test_with_overrides_validates_and_copies() -> None:
+    base = load_config(None)
+    config = base.with_overrides(dict([parse_override("Tracker.Interval=8")]))
+    assert config["Tracker.Interval"] == 8
+    assert base["Tracker.Interval"] == KEYS["Tracker.Interval"].default
+    assert isinstance(config, Config)
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ("Nope.Key=1", "Nope.Key"),
+    ("Tracker.Typo=1", "Tracker.Typo"),
+    ("Tracker.Interval=abc", "Tracker.Interval"),
+    ("Tracker.Interval=true", "Tracker.Interval"),
+    ("Tracker.Interval=0", "Tracker.Interval"),
+    ("Network.Confidence=1.5", "Network.Confidence"),
+    ("Tracker.Scheduler=sometimes", "Tracker.Scheduler"),
+    ("Source.BufferSize=1", "Source.BufferSize"),
+])
+def test_bad_override_is_config_error(text: str, fragment: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        load_config(None).with_overrides(dict([parse_override(text)]))
+    message = str(info.value)
+    assert fragment in message and "--set" in message and "\n" not in message
+
+
+@pytest.mark.parametrize("text", ["nonsense", "=5", "", "Tracker.Interval"])
+def test_malformed_override(text: str) -> None:
+    with pytest.raises(ConfigError, match="Section.Key=value"):
+        parse_override(text)
+
+
+def test_unparseable_override_value() -> None:
+    with pytest.raises(ConfigError, match="Network.Classes"):
+        parse_override("Network.Classes=[person")

@@ -1,0 +1,182 @@
+"""The threaded pipeline on real frames: frame accounting, schedulers, regimes, threads."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from logger.writers import FrameResult
+from network.base import Detection, Detector
+from pipeline.config import Config, load_config
+from pipeline.runner import Pipeline, build_detector
+
+STAGE_NAMES = {"camera", "network", "tracker"}
+TUD_FRAMES = 71
+
+
+def make_config(source: Path, model: Path, **overrides) -> Config:
+    values = {"Source.Path": str(source), "Network.Model": str(model),
+              "Logger.Status": False}
+    values.update(overrides)
+    return load_config(None).with_overrides(values)
+
+
+class SlowedDetector(Detector):
+    """The real detector, made slower on purpose to push the pipeline into the slow regime."""
+
+    def __init__(self, inner: Detector, delay: float) -> None:
+        self.inner, self.delay = inner, delay
+        self.calls = 0
+
+    def detect(self, frame: np.ndarray) -> list[Detection]:
+        self.calls += 1
+        time.sleep(self.delay)
+        return self.inner.detect(frame)
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def run_collect(pipeline: Pipeline) -> tuple[list[FrameResult], dict]:
+    results: list[FrameResult] = []
+    summary = pipeline.run([results.append])
+    return results, summary
+
+
+def assert_every_frame_once(results: list[FrameResult], summary: dict, total: int) -> None:
+    """The accounting invariant: each input frame exactly once, in order, drops marked."""
+    assert [r.index for r in results] == list(range(1, total + 1))
+    assert summary["frames_in"] == summary["frames_out"] == total
+    dropped = [r for r in results if r.source == "dropped"]
+    assert summary["frames_dropped"] == len(dropped)
+    assert all(not r.objects and r.drop_reason for r in dropped)
+    assert all(r.source in ("network", "tracker", "dropped") for r in results)
+    assert summary["detections_run"] == sum(r.source == "network" for r in results) \
+        + summary["detection_errors"]
+    assert not [t for t in threading.enumerate() if t.name in STAGE_NAMES and t.is_alive()]
+
+
+@pytest.mark.parametrize("scheduler,interval", [
+    ("interval", 4), ("interval", 1), ("every_frame", 1), ("buffer", 1)])
+def test_batch_run_accounts_for_every_frame(tud_campus, yolox_model, scheduler, interval):
+    config = make_config(tud_campus, yolox_model, **{
+        "Tracker.Scheduler": scheduler, "Tracker.Interval": interval})
+    results, summary = run_collect(Pipeline(config))
+    assert_every_frame_once(results, summary, TUD_FRAMES)
+    assert summary["frames_dropped"] == 0  # batch over a file: every frame processed
+    if scheduler == "interval":
+        keys = [r.index for r in results if r.source == "network"]
+        assert keys == list(range(1, TUD_FRAMES + 1, interval))
+    if scheduler == "every_frame":
+        assert summary["detections_run"] == TUD_FRAMES
+    if scheduler == "buffer":
+        assert results[0].source == "network"  # the thesis: frame 1 goes to the network
+    assert any(r.objects for r in results)
+
+
+def test_interval_run_is_deterministic(tud_campus, yolox_model):
+    config = make_config(tud_campus, yolox_model, **{"Tracker.Interval": 3})
+    first, _ = run_collect(Pipeline(config))
+    second, _ = run_collect(Pipeline(config))
+    assert [(r.source, [(o.id, o.box) for o in r.objects]) for r in first] == \
+        [(r.source, [(o.id, o.box) for o in r.objects]) for r in second]
+
+
+@pytest.mark.parametrize("scheduler", ["interval", "buffer", "every_frame"])
+def test_slowed_detector_forces_slow_regime_without_losing_frames(
+        tud_campus, yolox_model, scheduler):
+    config = make_config(tud_campus, yolox_model, **{
+        "Tracker.Scheduler": scheduler, "Tracker.Interval": 2,
+        "Tracker.Regime.SamplePeriod": 0.1, "Source.BufferSize": 8})
+    detector = SlowedDetector(build_detector(config), delay=0.3)
+    pipeline = Pipeline(config, realtime=True, detector=detector)
+    assert pipeline.regime_enabled and pipeline.live
+    results, summary = run_collect(pipeline)
+    assert_every_frame_once(results, summary, TUD_FRAMES)
+    assert summary["frames_dropped"] > 0
+    reasons = {r.drop_reason for r in results if r.source == "dropped"}
+    assert reasons <= {"slow_regime", "buffer_full"}
+    if scheduler == "buffer":
+        # The thesis scheduler adapts by itself: the network takes the newest frame,
+        # so key frames spread out and the tracker keeps up; the camera's overflow
+        # while the network works is what gets dropped.
+        assert "buffer_full" in reasons
+    else:
+        assert any(r.regime == "slow" for r in results)
+    if scheduler == "interval":  # every_frame has no non-key frames to skip
+        assert "slow_regime" in reasons
+
+
+def test_fast_pipeline_reaches_fast_regime_and_paces_output(tud_campus, yolox_model):
+    config = make_config(tud_campus, yolox_model, **{
+        "Tracker.Type": "MOSSE", "Tracker.Interval": 8,
+        "Tracker.Regime.SamplePeriod": 0.1, "Tracker.Regime.FastFps": 20})
+    pipeline = Pipeline(config, realtime=True)
+    results, summary = run_collect(pipeline)
+    assert_every_frame_once(results, summary, TUD_FRAMES)
+    assert any(r.regime == "fast" for r in results)
+    assert summary["frames_dropped"] == 0
+
+
+def test_regime_can_be_enabled_for_batch_runs(tud_campus, yolox_model):
+    config = make_config(tud_campus, yolox_model, **{"Tracker.Regime.Enabled": True})
+    assert Pipeline(config).regime_enabled
+    config = make_config(tud_campus, yolox_model)
+    assert not Pipeline(config).regime_enabled
+
+
+def test_max_frames_stops_early(tud_campus, yolox_model):
+    config = make_config(tud_campus, yolox_model, **{"Source.MaxFrames": 10})
+    results, summary = run_collect(Pipeline(config))
+    assert_every_frame_once(results, summary, 10)
+
+
+def test_detector_error_on_a_frame_is_logged_and_tracking_continues(tud_campus, yolox_model):
+    config = make_config(tud_campus, yolox_model, **{"Tracker.Interval": 4})
+
+    class FailsOnSecondCall(SlowedDetector):
+        def detect(self, frame):
+            if self.calls == 1:
+                self.calls += 1
+                raise RuntimeError("injected failure")
+            return super().detect(frame)
+
+    pipeline = Pipeline(config, detector=FailsOnSecondCall(build_detector(config), 0.0))
+    results, summary = run_collect(pipeline)
+    assert_every_frame_once(results, summary, TUD_FRAMES)
+    failed = results[4]  # frame 5, the second key frame
+    assert failed.source == "tracker" and "injected failure" in failed.error
+    assert summary["detection_errors"] == 1
+    assert failed.objects  # tracked on from frame 1's detections
+
+
+def test_consumer_interrupt_stops_every_thread(tud_campus, yolox_model):
+    config = make_config(tud_campus, yolox_model, **{"Tracker.Scheduler": "every_frame"})
+    pipeline = Pipeline(config)
+    seen: list[int] = []
+
+    def interrupt_at_five(result: FrameResult) -> None:
+        seen.append(result.index)
+        if result.index == 5:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        pipeline.run([interrupt_at_five])
+    assert seen == [1, 2, 3, 4, 5]
+    assert pipeline.summary()["end_reason"] == "interrupted"
+    assert not [t for t in threading.enumerate() if t.name in STAGE_NAMES and t.is_alive()]
+
+
+def test_track_ids_persist_across_detections(tud_campus, yolox_model):
+    """IDs continue through tracked frames and across the next detection."""
+    config = make_config(tud_campus, yolox_model, **{"Tracker.Interval": 4})
+    results, _ = run_collect(Pipeline(config))
+    ids_on = {r.index: {o.id for o in r.objects} for r in results}
+    # Most identities seen at the first detection are still there after the second.
+    assert len(ids_on[1] & ids_on[5]) >= len(ids_on[1]) // 2
+    # Tracked frames carry the identities of the key frame before them.
+    assert ids_on[2] <= ids_on[1] and ids_on[4] <= ids_on[1]
