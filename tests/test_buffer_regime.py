@@ -1,0 +1,169 @@
+"""The buffer's scheduling and synchronisation, and the regime state machine, in isolation."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+from pipeline.buffer import DelayedRealTimeBuffer
+from pipeline.regime import Regime, RegimeController
+
+FRAME = np.zeros((4, 4, 3), np.uint8)
+
+
+def fill(buffer: DelayedRealTimeBuffer, first: int, last: int) -> None:
+    for index in range(first, last + 1):
+        assert buffer.put(index, index / 10, FRAME)
+
+
+def test_interval_marks_key_frames_on_arrival():
+    buffer = DelayedRealTimeBuffer(capacity=20, interval=3, live=False)
+    fill(buffer, 1, 10)
+    buffer.finish()
+    jobs = []
+    while (job := buffer.next_detection_job()) is not None:
+        jobs.append(job.index)
+        buffer.post_detections(job, [])
+    assert jobs == [1, 4, 7, 10]
+
+
+def test_tracker_waits_at_a_key_frame_until_its_detections_arrive():
+    buffer = DelayedRealTimeBuffer(capacity=20, interval=2, live=False)
+    fill(buffer, 1, 3)
+    job = buffer.next_detection_job()
+    assert job.index == 1
+    taken: list[int] = []
+
+    def tracker() -> None:
+        slot, _, _ = buffer.next_frame()
+        taken.append(slot.index)
+
+    worker = threading.Thread(target=tracker)
+    worker.start()
+    worker.join(0.2)
+    assert worker.is_alive() and taken == []  # blocked on frame 1's detections
+    buffer.post_detections(job, [])
+    worker.join(5)
+    assert taken == [1]
+    slot, _, backlog = buffer.next_frame()
+    assert slot.index == 2 and not slot.key and backlog == 1
+
+
+def test_batch_put_blocks_at_capacity_until_the_tracker_releases():
+    buffer = DelayedRealTimeBuffer(capacity=2, interval=5, live=False)
+    fill(buffer, 1, 2)
+    blocked = threading.Thread(target=buffer.put, args=(3, 0.3, FRAME))
+    blocked.start()
+    blocked.join(0.2)
+    assert blocked.is_alive()
+    buffer.post_detections(buffer.next_detection_job(), [])
+    slot, _, _ = buffer.next_frame()
+    buffer.release(slot)
+    blocked.join(5)
+    assert not blocked.is_alive() and len(buffer) == 2
+
+
+def test_live_put_never_blocks_and_marks_overflow_dropped():
+    buffer = DelayedRealTimeBuffer(capacity=2, interval=5, live=True)
+    fill(buffer, 1, 4)
+    buffer.finish()
+    buffer.post_detections(buffer.next_detection_job(), [])
+    slots = []
+    while (slot := buffer.next_frame()[0]) is not None:
+        slots.append(slot)
+        buffer.release(slot)
+    assert [s.index for s in slots] == [1, 2, 3, 4]
+    assert [s.drop_reason for s in slots] == [None, None, "buffer_full", "buffer_full"]
+    assert slots[2].image is None
+
+
+def test_buffer_scheduler_gives_the_network_the_newest_frame_when_it_is_free():
+    buffer = DelayedRealTimeBuffer(capacity=20, interval=None, live=False)
+    fill(buffer, 1, 1)
+    first = buffer.next_detection_job()
+    assert first.index == 1  # the free network takes the first frame
+    fill(buffer, 2, 6)  # the camera fills the buffer meanwhile
+    buffer.post_detections(first, [])
+    second = buffer.next_detection_job()
+    assert second.index == 6  # the last buffered frame goes to the network again
+    indices = []
+    for _ in range(5):
+        slot, _, _ = buffer.next_frame()
+        indices.append((slot.index, slot.key))
+        buffer.release(slot)
+    assert indices == [(1, True), (2, False), (3, False), (4, False), (5, False)]
+
+
+def test_abort_wakes_every_waiting_stage():
+    buffer = DelayedRealTimeBuffer(capacity=2, interval=1, live=False)
+    outcomes: dict[str, object] = {}
+    waiters = [
+        threading.Thread(target=lambda: outcomes.update(job=buffer.next_detection_job())),
+        threading.Thread(target=lambda: outcomes.update(frame=buffer.next_frame()[0])),
+        threading.Thread(target=lambda: outcomes.update(result=buffer.next_result())),
+    ]
+    for waiter in waiters:
+        waiter.start()
+    buffer.abort("interrupted")
+    buffer.close_output()  # the tracker stage does this when it returns
+    for waiter in waiters:
+        waiter.join(5)
+        assert not waiter.is_alive()
+    assert outcomes == {"job": None, "frame": None, "result": None}
+    assert buffer.put(1, 0.0, FRAME) is False
+    assert buffer.end_reason == "interrupted"
+
+
+def test_results_come_out_in_order_and_survive_an_abort():
+    buffer = DelayedRealTimeBuffer(capacity=4, interval=1, live=False)
+    assert buffer.emit("a") and buffer.emit("b")
+    buffer.abort("interrupted")
+    assert buffer.emit("c") is False
+    buffer.close_output()
+    assert [buffer.next_result(), buffer.next_result(), buffer.next_result()] == ["a", "b", None]
+
+
+def feed(controller: RegimeController, fps: float, seconds: float, start: float = 0.0) -> float:
+    """Report frames processed at ``fps`` (busy the whole time) for ``seconds``."""
+    now = start
+    for _ in range(int(fps * seconds)):
+        now += 1.0 / fps
+        controller.record(now, 1.0 / fps)
+    return now
+
+
+def test_regime_waits_for_a_full_fps_buffer_and_slow_count_before_slowing():
+    controller = RegimeController(fps_buffer=3, slow_fps=10, fast_fps=25, slow_count=3,
+                                  sample_period=1.0)
+    now = feed(controller, fps=5, seconds=2.9)  # 2 samples: buffer not yet full
+    assert controller.regime is Regime.NORMAL
+    now = feed(controller, fps=5, seconds=2.0, start=now)  # full buffer, streak 2
+    assert controller.regime is Regime.NORMAL
+    now = feed(controller, fps=5, seconds=1.0, start=now)  # third consecutive slow sample
+    assert controller.regime is Regime.SLOW
+    feed(controller, fps=15, seconds=4.0, start=now)
+    assert controller.regime is Regime.NORMAL
+
+
+def test_regime_goes_fast_above_the_fast_threshold():
+    controller = RegimeController(sample_period=0.5)
+    feed(controller, fps=60, seconds=2.0)
+    assert controller.regime is Regime.FAST
+    assert controller.average_fps == pytest.approx(60, rel=0.05)
+
+
+def test_capacity_not_output_rate_decides():
+    """A fast pipeline fed by a slow camera (idle most of the time) is not 'slow'."""
+    controller = RegimeController(sample_period=1.0)
+    now = 0.0
+    for _ in range(40):  # 7 frames per second arrive, each takes 10 ms of work
+        now += 1 / 7
+        controller.record(now, 0.010)
+    assert controller.regime is Regime.FAST
+
+
+def test_thresholds_must_be_ordered():
+    with pytest.raises(ValueError):
+        RegimeController(slow_fps=30, fast_fps=25)
