@@ -23,12 +23,17 @@ Network:
 
 Tracker:
   Lib: opencv          # opencv | dlib
-  Type: MEDIANFLOW     # KCF CSRT MOSSE MEDIANFLOW MIL TLD BOOSTING | CORRELATION (dlib)
+  Type: MEDIANFLOW     # KCF CSRT MOSSE MEDIANFLOW MIL TLD BOOSTING | CORRELATION (dlib) | NONE
   PsrThreshold: 7.0    # dlib: peak-to-side-lobe ratio under which a track fails
   Scheduler: interval  # buffer (thesis: detect when the network is free) | interval | every_frame
   Interval: 4          # detect on every N-th frame with the interval scheduler
-  IouThreshold: 0.3    # a detection overlapping a track this much keeps its ID
-  MaxAge: 30           # frames a track survives without a matching detection
+  IouThreshold: 0.2    # a detection overlapping a track this much keeps its ID
+  LowIouThreshold: 0.5 # the same for low-score detections (second matching pass)
+  HighScore: 0.65      # detections >= this match first and start tracks
+  MinHits: 2           # detections before a new track is shown
+  MaxAge: 30           # frames a lost track is kept (predicted, recoverable) before removal
+  ScoreDecay: 0.95     # per-frame decay of a bridged track's score
+  Workers: 1           # threads updating visual trackers in parallel
   Regime:
     Enabled: auto      # auto: on for live sources and --realtime; true | false
     FpsBuffer: 3       # FPS samples averaged (thesis: 3)

@@ -25,7 +25,7 @@ from pipeline.config import Config
 from pipeline.errors import ConfigError, UserError
 from pipeline.regime import Regime, RegimeController
 from logger.writers import FrameResult
-from tracker.multi import MultiObjectTracker
+from tracker.multi import MOTION_ONLY, MultiObjectTracker
 from tracker.single import validate_tracker
 
 ResultSink = Callable[[FrameResult], None]
@@ -39,6 +39,16 @@ def build_detector(config: Config) -> Detector:
         input_size=config["Network.InputSize"], classes=config["Network.Classes"],
         dataset=config["Network.Dataset"], backend=config["Network.Backend"],
         threads=config["Network.Threads"])
+
+
+def build_tracker(config: Config, lib: str, kind: str) -> MultiObjectTracker:
+    """The multi-object tracker the config asks for (lib/kind already validated)."""
+    return MultiObjectTracker(
+        lib, kind, iou_threshold=config["Tracker.IouThreshold"],
+        low_iou_threshold=config["Tracker.LowIouThreshold"],
+        high_score=config["Tracker.HighScore"], min_hits=config["Tracker.MinHits"],
+        max_age=config["Tracker.MaxAge"], psr_threshold=config["Tracker.PsrThreshold"],
+        score_decay=config["Tracker.ScoreDecay"], workers=config["Tracker.Workers"])
 
 
 class _Stage(threading.Thread):
@@ -79,8 +89,11 @@ class Pipeline:
     def __init__(self, config: Config, *, realtime: bool = False,
                  detector: Detector | None = None) -> None:
         self.config = config
-        self.tracker_lib, self.tracker_type = validate_tracker(
-            config["Tracker.Lib"], config["Tracker.Type"])
+        if config["Tracker.Type"].upper() == MOTION_ONLY:
+            self.tracker_lib, self.tracker_type = config["Tracker.Lib"].lower(), MOTION_ONLY
+        else:
+            self.tracker_lib, self.tracker_type = validate_tracker(
+                config["Tracker.Lib"], config["Tracker.Type"])
         self.source: FrameSource = open_source(config["Source.Path"], fps=config["Source.Fps"])
         try:
             self.detector = detector if detector is not None else build_detector(config)
@@ -156,10 +169,14 @@ class Pipeline:
 
     def _tracker_body(self) -> None:
         config = self.config
-        mot = MultiObjectTracker(
-            self.tracker_lib, self.tracker_type,
-            iou_threshold=config["Tracker.IouThreshold"], max_age=config["Tracker.MaxAge"],
-            psr_threshold=config["Tracker.PsrThreshold"])
+        mot = build_tracker(config, self.tracker_lib, self.tracker_type)
+        try:
+            self._track_frames(mot)
+        finally:
+            mot.close()
+
+    def _track_frames(self, mot: MultiObjectTracker) -> None:
+        config = self.config
         controller = RegimeController(
             config["Tracker.Regime.FpsBuffer"], config["Tracker.Regime.SlowFps"],
             config["Tracker.Regime.FastFps"], config["Tracker.Regime.SlowCount"],

@@ -1,29 +1,52 @@
-"""Multi-object tracking by detection: visual trackers bridge frames, detections refresh them.
+"""Multi-object tracking by detection: strong identities, visual trackers between detections.
 
-On a frame with detections, each detection is matched to an existing track by optimal
-assignment on IoU (``scipy.optimize.linear_sum_assignment``); a match keeps the
-track's ID and re-initialises its visual tracker on the detection box, an unmatched
-detection starts a new track with the next ID.  On every other frame each track's
-visual tracker carries its box forward; a track whose visual tracker fails is dropped,
-and so is one that no detection has confirmed for ``max_age`` frames.
+Every track has a constant-velocity Kalman filter (:mod:`tracker.kalman`) and, while it
+is confirmed, a visual single-object tracker (``Tracker.Type``) that carries its box
+through the frames the detector does not see.
 
-IDs start at 1 for each :class:`MultiObjectTracker` and are never reused: the counter
-is per instance, never global.
+On a frame with detections (ByteTrack's two passes):
+
+1. detections scoring at least ``high_score`` are assigned to all tracks by optimal
+   assignment (``scipy.optimize.linear_sum_assignment``) on IoU with each track's
+   current box, gated at ``iou_threshold``;
+2. the lower-scoring detections are assigned to the confirmed tracks left over,
+   gated at ``low_iou_threshold``;
+3. a matched track takes the detection's box, score and class, corrects its Kalman
+   filter and re-initialises its visual tracker there;
+4. an unmatched high-score detection starts a *tentative* track; a tentative track
+   missed once is removed;
+5. an unmatched confirmed track becomes *lost*: it keeps predicting (not shown) and
+   is recovered, with its ID, by a later detection; after ``max_age`` frames without
+   a detection it is removed.
+
+A tentative track is confirmed after ``min_hits`` detections (at once on the first
+detection frame of a run).  On frames without detections each shown track follows its
+visual tracker; when that fails (confidence below threshold) the track falls back to
+its Kalman prediction until the next detection.  ``kind="NONE"`` uses the motion model
+alone.  Visual trackers of different tracks are updated on a thread pool of
+``workers`` threads (OpenCV and dlib release the GIL).
+
+IDs start at 1 for each :class:`MultiObjectTracker` and are never reused.
 """
 
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from enum import Enum
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from network.base import Detection
 from tracker.geometry import iou_matrix
+from tracker.kalman import BoxKalman
 from tracker.single import VisualTracker, create_visual_tracker
 
 Box = tuple[float, float, float, float]
+MOTION_ONLY = "NONE"
+_VISUAL_NOISE = 2.0  # a visual tracker's box counts as a measurement 2x noisier than a detection
 
 
 @dataclass(frozen=True)
@@ -32,9 +55,15 @@ class TrackedObject:
 
     id: int
     box: Box  # x, y, w, h in original frame pixels
-    score: float  # the score of the detection that last confirmed the track
+    score: float  # last detection score, decayed while bridged
     class_id: int
     label: str
+
+
+class TrackState(str, Enum):
+    TENTATIVE = "tentative"
+    CONFIRMED = "confirmed"
+    LOST = "lost"
 
 
 @dataclass
@@ -44,78 +73,152 @@ class _Track:
     score: float
     class_id: int
     label: str
-    visual: VisualTracker | None
+    kalman: BoxKalman
+    state: TrackState = TrackState.TENTATIVE
+    hits: int = 1
     frames_since_detection: int = 0
+    visual: VisualTracker | None = field(default=None, repr=False)
 
-    def as_object(self) -> TrackedObject:
-        return TrackedObject(self.id, self.box, self.score, self.class_id, self.label)
+    def as_object(self, score_decay: float) -> TrackedObject:
+        score = self.score * score_decay ** self.frames_since_detection
+        return TrackedObject(self.id, self.box, score, self.class_id, self.label)
+
+
+def match(tracks: list[Box], detections: list[Box],
+          min_iou: float) -> tuple[list[tuple[int, int]], list[int], list[int]]:
+    """Optimal one-to-one assignment on IoU, pairs below ``min_iou`` refused.
+
+    Returns ``(pairs of (track, detection) indices, unmatched tracks, unmatched
+    detections)``.  Either side may be empty.
+    """
+    if not tracks or not detections:
+        return [], list(range(len(tracks))), list(range(len(detections)))
+    overlap = iou_matrix(np.array(tracks), np.array(detections))
+    rows, cols = linear_sum_assignment(overlap, maximize=True)
+    pairs = [(int(r), int(c)) for r, c in zip(rows, cols) if overlap[r, c] >= min_iou]
+    matched_t = {r for r, _ in pairs}
+    matched_d = {c for _, c in pairs}
+    return (pairs, [i for i in range(len(tracks)) if i not in matched_t],
+            [j for j in range(len(detections)) if j not in matched_d])
 
 
 class MultiObjectTracker:
     """Keeps identities across frames; owned by the tracker thread alone."""
 
     def __init__(self, lib: str = "opencv", kind: str = "MEDIANFLOW", *,
-                 iou_threshold: float = 0.3, max_age: int = 30,
-                 psr_threshold: float = 7.0) -> None:
+                 iou_threshold: float = 0.3, low_iou_threshold: float = 0.5,
+                 high_score: float = 0.6, min_hits: int = 2, max_age: int = 30,
+                 psr_threshold: float = 7.0, score_decay: float = 0.95,
+                 workers: int = 1) -> None:
         self.lib, self.kind = lib, kind
         self.iou_threshold = iou_threshold
+        self.low_iou_threshold = low_iou_threshold
+        self.high_score = high_score
+        self.min_hits = min_hits
         self.max_age = max_age
         self.psr_threshold = psr_threshold
+        self.score_decay = score_decay
         self._tracks: list[_Track] = []
         self._ids = itertools.count(1)
+        self._first_detections = True
+        self._pool = ThreadPoolExecutor(workers, thread_name_prefix="visual") \
+            if workers > 1 else None
+
+    def close(self) -> None:
+        """Stop the visual-tracker pool."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
 
     @property
     def tracks(self) -> list[TrackedObject]:
-        return [t.as_object() for t in self._tracks]
+        """The objects to show: confirmed tracks that are not lost."""
+        return [t.as_object(self.score_decay) for t in self._tracks
+                if t.state is TrackState.CONFIRMED]
 
-    def _new_visual(self, frame: np.ndarray, box: Box) -> VisualTracker | None:
-        visual = create_visual_tracker(self.lib, self.kind, psr_threshold=self.psr_threshold)
-        try:
-            visual.init(frame, box)
-        except ValueError:  # box of no area inside the frame: nothing to follow visually
-            return None
-        return visual
-
+    # -- detection frames ------------------------------------------------------------
     def update(self, frame: np.ndarray, detections: list[Detection]) -> list[TrackedObject]:
         """Fold a frame's detections into the tracks; return the frame's objects."""
-        unmatched_tracks = set(range(len(self._tracks)))
-        unmatched_dets = set(range(len(detections)))
-        if self._tracks and detections:
-            overlap = iou_matrix(np.array([t.box for t in self._tracks]),
-                                 np.array([d.box for d in detections]))
-            rows, cols = linear_sum_assignment(overlap, maximize=True)
-            for r, c in zip(rows, cols):
-                if overlap[r, c] >= self.iou_threshold:
-                    self._refresh(self._tracks[r], frame, detections[c])
-                    unmatched_tracks.discard(r)
-                    unmatched_dets.discard(c)
-        survivors = [t for i, t in enumerate(self._tracks)
-                     if i not in unmatched_tracks or self._follow(t, frame)]
-        for c in sorted(unmatched_dets):
-            det = detections[c]
-            survivors.append(_Track(next(self._ids), det.box, det.score, det.class_id,
-                                    det.label, self._new_visual(frame, det.box)))
-        self._tracks = survivors
+        for track in self._tracks:
+            track.box = track.kalman.predict()
+            track.frames_since_detection += 1
+        high = [d for d in detections if d.score >= self.high_score]
+        low = [d for d in detections if d.score < self.high_score]
+
+        pairs, left, new = match([t.box for t in self._tracks], [d.box for d in high],
+                                 self.iou_threshold)
+        matched = [(self._tracks[t], high[d]) for t, d in pairs]
+        remaining = [self._tracks[i] for i in left]
+        candidates = [t for t in remaining if t.state is TrackState.CONFIRMED]
+        pairs_low, _, _ = match([t.box for t in candidates], [d.box for d in low],
+                                self.low_iou_threshold)
+        matched += [(candidates[t], low[d]) for t, d in pairs_low]
+
+        refreshed = {id(t) for t, _ in matched}
+        for track, det in matched:
+            self._refresh(track, frame, det)
+        kept: list[_Track] = []
+        for track in self._tracks:
+            if id(track) not in refreshed:
+                if track.state is TrackState.TENTATIVE \
+                        or track.frames_since_detection > self.max_age:
+                    continue
+                track.state, track.visual = TrackState.LOST, None
+            kept.append(track)
+        for j in new:
+            kept.append(self._start(frame, high[j]))
+        self._tracks = kept
+        self._first_detections = False
         return self.tracks
 
-    def track(self, frame: np.ndarray) -> list[TrackedObject]:
-        """Carry every track through a frame without detections."""
-        self._tracks = [t for t in self._tracks if self._follow(t, frame)]
-        return self.tracks
+    def _start(self, frame: np.ndarray, det: Detection) -> _Track:
+        track = _Track(next(self._ids), det.box, det.score, det.class_id, det.label,
+                       BoxKalman(det.box))
+        if self._first_detections or self.min_hits <= 1:
+            track.state = TrackState.CONFIRMED
+        track.visual = self._new_visual(frame, det.box)
+        return track
 
     def _refresh(self, track: _Track, frame: np.ndarray, det: Detection) -> None:
+        track.kalman.correct(det.box)
         track.box, track.score = det.box, det.score
         track.class_id, track.label = det.class_id, det.label
         track.frames_since_detection = 0
+        track.hits += 1
+        if track.state is TrackState.LOST or track.hits >= self.min_hits:
+            track.state = TrackState.CONFIRMED
         track.visual = self._new_visual(frame, det.box)
 
-    def _follow(self, track: _Track, frame: np.ndarray) -> bool:
-        """Advance one track by its visual tracker; ``False`` when it should be dropped."""
-        track.frames_since_detection += 1
-        if track.visual is None or track.frames_since_detection > self.max_age:
-            return False
-        result = track.visual.update(frame)
-        if not result.ok:
-            return False
-        track.box = result.box
-        return True
+    def _new_visual(self, frame: np.ndarray, box: Box) -> VisualTracker | None:
+        if self.kind == MOTION_ONLY:
+            return None
+        visual = create_visual_tracker(self.lib, self.kind, psr_threshold=self.psr_threshold)
+        try:
+            visual.init(frame, box)
+        except ValueError:  # no area inside the frame: the motion model carries it
+            return None
+        return visual
+
+    # -- frames between detections ---------------------------------------------------
+    def track(self, frame: np.ndarray) -> list[TrackedObject]:
+        """Carry every track through a frame without detections."""
+        alive: list[_Track] = []
+        for track in self._tracks:
+            track.frames_since_detection += 1
+            if track.frames_since_detection > self.max_age:
+                continue
+            track.box = track.kalman.predict()
+            alive.append(track)
+        self._tracks = alive
+        followed = [t for t in alive if t.visual is not None]
+        if self._pool is not None and len(followed) > 1:
+            updates = list(self._pool.map(lambda t: t.visual.update(frame), followed))
+        else:
+            updates = [t.visual.update(frame) for t in followed]
+        for track, result in zip(followed, updates):
+            if result.ok:
+                track.kalman.correct(result.box, _VISUAL_NOISE)
+                track.box = result.box
+            else:  # the visual tracker lost it: the motion model bridges to the next detection
+                track.visual = None
+        return self.tracks
