@@ -1,0 +1,1 @@
+"""Evaluation of tracking output against MOTChallenge ground truth."""
