@@ -141,8 +141,9 @@ KEYS: dict[str, Key] = {key.name: key for key in SCHEMA}
 
 
 def defaults() -> dict[str, Any]:
-    """The default value of every key, by dotted name."""
-    return {key.name: key.default for key in SCHEMA}
+    """The default value of every key, by dotted name, default paths relative to the repo."""
+    return {key.name: _resolve_path(key.default, DEFAULTS_BASE) if key.path else key.default
+            for key in SCHEMA}
 
 
 def _flatten(tree: Mapping[str, Any], prefix: str = "") -> Iterable[tuple[str, Any]]:
@@ -214,6 +215,10 @@ class Config:
         return dict(self._values)
 
 
+#: The folder the default paths (``assets/...``, ``out``) are relative to: the repository.
+DEFAULTS_BASE = Path(__file__).resolve().parents[1]
+
+
 def _resolve_path(value: Any, base: Path) -> Any:
     """Resolve a relative file path against ``base``; leave device indices and URLs alone."""
     if not isinstance(value, str) or value.isdigit() or "://" in value:
@@ -223,7 +228,7 @@ def _resolve_path(value: Any, base: Path) -> Any:
 
 
 def load_config(path: str | Path | None) -> Config:
-    """Load and validate a config file; ``None`` gives the defaults (paths from the cwd).
+    """Load and validate a config file; ``None`` gives the defaults.
 
     Keys missing from the file take their defaults, so a user's file can hold only
     what it changes.  Raises :class:`ConfigError` naming the key and the file.
@@ -269,8 +274,9 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise ConfigError(f"--set: expected Section.Key=value, got {text!r}")
     if name in KEYS and KEYS[name].path:  # a path is taken literally, never as YAML
         raw = raw.strip()  # ('%06d.jpg', '*.jpg', '#1.avi' are not valid YAML scalars)
-        return name, (None if not raw else int(raw) if raw.isdigit()
-                      else _resolve_path(raw, Path.cwd()))
+        if raw.isdigit() and name == "Source.Path":  # a camera device index
+            return name, int(raw)
+        return name, (_resolve_path(raw, Path.cwd()) if raw else None)
     try:
         value = yaml.safe_load(raw) if raw.strip() else None
     except yaml.YAMLError:

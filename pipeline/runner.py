@@ -107,6 +107,13 @@ class Pipeline:
             self.close()
             raise ConfigError(f"{config.source}: 'Tracker.Regime.SlowFps' must be below "
                               f"'Tracker.Regime.FastFps'")
+        if config["Tracker.Scheduler"] == "interval" \
+                and config["Tracker.MaxAge"] < config["Tracker.Interval"]:
+            self.close()
+            raise ConfigError(f"{config.source}: 'Tracker.MaxAge' "
+                              f"({config['Tracker.MaxAge']}) must be at least "
+                              f"'Tracker.Interval' ({config['Tracker.Interval']}), or every "
+                              "track is removed before the next detection")
         enabled = config["Tracker.Regime.Enabled"]
         self.regime_enabled = self.live if enabled == "auto" else bool(enabled)
         scheduler = config["Tracker.Scheduler"]
@@ -236,8 +243,9 @@ class Pipeline:
     def run(self, sinks: list[ResultSink] | None = None) -> dict[str, Any]:
         """Run to the end of the source (or an interrupt); return the summary.
 
-        ``KeyboardInterrupt`` in the calling thread stops every stage, delivers the
-        results already made, and is re-raised after the threads have ended.
+        ``KeyboardInterrupt`` in the calling thread stops every stage; the results
+        the sinks already received stay written, results still queued are discarded,
+        and the interrupt is re-raised after the threads have ended.
         """
         sinks = sinks or []
         stages = [

@@ -30,7 +30,7 @@ APT_PACKAGES=(
     libgl1 libglib2.0-0 libfontconfig1 libdbus-1-3 libx11-xcb1
     libxcb-icccm4 libxcb-image0 libxcb-keysyms1 libxcb-randr0 libxcb-render-util0
     libxcb-shape0 libxcb-xfixes0 libxcb-xinerama0 libxcb-xkb1 libxkbcommon-x11-0
-    xvfb xauth
+    xvfb xauth python3-venv
 )
 if command -v apt-get >/dev/null 2>&1 && command -v dpkg-query >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
     missing=()

@@ -78,6 +78,9 @@ class _Track:
     hits: int = 1
     frames_since_detection: int = 0
     visual: VisualTracker | None = field(default=None, repr=False)
+    # (frame, box) the visual tracker starts from, once a frame without detections
+    # needs it: with a detection on every frame no visual tracker is ever built.
+    seed: tuple[np.ndarray, Box] | None = field(default=None, repr=False)
 
     def as_object(self, score_decay: float) -> TrackedObject:
         score = self.score * score_decay ** self.frames_since_detection
@@ -163,7 +166,7 @@ class MultiObjectTracker:
                 if track.state is TrackState.TENTATIVE \
                         or track.frames_since_detection > self.max_age:
                     continue
-                track.state, track.visual = TrackState.LOST, None
+                track.state, track.visual, track.seed = TrackState.LOST, None, None
             kept.append(track)
         for j in new:
             kept.append(self._start(frame, high[j]))
@@ -176,7 +179,7 @@ class MultiObjectTracker:
                        BoxKalman(det.box))
         if self._first_detections or self.min_hits <= 1:
             track.state = TrackState.CONFIRMED
-        track.visual = self._new_visual(frame, det.box)
+        track.seed = (frame, det.box)
         return track
 
     def _refresh(self, track: _Track, frame: np.ndarray, det: Detection) -> None:
@@ -187,7 +190,7 @@ class MultiObjectTracker:
         track.hits += 1
         if track.state is TrackState.LOST or track.hits >= self.min_hits:
             track.state = TrackState.CONFIRMED
-        track.visual = self._new_visual(frame, det.box)
+        track.visual, track.seed = None, (frame, det.box)
 
     def _new_visual(self, frame: np.ndarray, box: Box) -> VisualTracker | None:
         if self.kind == MOTION_ONLY:
@@ -210,6 +213,10 @@ class MultiObjectTracker:
             track.box = track.kalman.predict()
             alive.append(track)
         self._tracks = alive
+        for track in alive:
+            if track.seed is not None:
+                track.visual = self._new_visual(*track.seed)
+                track.seed = None
         followed = [t for t in alive if t.visual is not None]
         if self._pool is not None and len(followed) > 1:
             updates = list(self._pool.map(lambda t: t.visual.update(frame), followed))
