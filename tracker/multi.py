@@ -1,8 +1,10 @@
 """Multi-object tracking by detection: strong identities, visual trackers between detections.
 
-Every track has a constant-velocity Kalman filter (:mod:`tracker.kalman`) and, while it
-is confirmed, a visual single-object tracker (``Tracker.Type``) that carries its box
-through the frames the detector does not see.
+Every track has a constant-velocity Kalman filter (:mod:`tracker.kalman`) and a visual
+single-object tracker (``Tracker.Type``) that carries its box through the frames the
+detector does not see.  The visual tracker starts lazily, from the detection frame, when
+the first frame without detections needs it: frames passed in are kept by reference
+and must not be modified afterwards (draw overlays on copies).
 
 On a frame with detections (ByteTrack's two passes):
 

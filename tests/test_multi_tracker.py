@@ -1,0 +1,414 @@
+"""Tests for tracker.multi: track lifecycle, association and visual bridging.
+
+Everything runs on synthetic but realistic scenes: textured random-noise patches
+(one per object, 48x96 px, like a pedestrian) moving at constant velocity over a
+static grey-noise 480x640 background.  Detections are the true boxes with +-1 px
+jitter, so association is exercised as on a real detector's output.
+
+``kind="NONE"`` (motion only) is used where only the lifecycle logic matters;
+MEDIANFLOW / KCF / MOSSE where the visual tracker carries the box between detections.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import pytest
+
+from network.base import Detection
+from tracker.geometry import iou
+from tracker.multi import MultiObjectTracker, TrackedObject, match
+
+Box = tuple[float, float, float, float]
+
+HEIGHT, WIDTH = 480, 640
+PATCH_W, PATCH_H = 48, 96
+
+
+# --------------------------------------------------------------------------- scene
+
+
+@dataclass
+class Obj:
+    """One synthetic object: starts at (x, y) on frame ``start``, moves (vx, vy) px/frame."""
+
+    x: float
+    y: float
+    vx: float
+    vy: float
+    start: int = 0
+    end: int = 10**9  # last frame it is in the scene (inclusive)
+    seed: int = 0
+
+    def box(self, frame: int) -> Box:
+        k = frame - self.start
+        return (float(round(self.x + self.vx * k)), float(round(self.y + self.vy * k)),
+                float(PATCH_W), float(PATCH_H))
+
+    def present(self, frame: int) -> bool:
+        return self.start <= frame <= self.end
+
+
+class Scene:
+    """Renders frames and jittered detections for a list of objects."""
+
+    def __init__(self, objects: list[Obj], seed: int = 0) -> None:
+        self.objects = objects
+        rng = np.random.default_rng(seed)
+        self.background = rng.integers(100, 156, (HEIGHT, WIDTH, 3), dtype=np.uint8)
+        self.patches = []
+        for obj in objects:
+            prng = np.random.default_rng(1000 + obj.seed + len(self.patches))
+            patch = prng.integers(0, 256, (PATCH_H, PATCH_W, 3), dtype=np.uint8)
+            self.patches.append(cv2.GaussianBlur(patch, (5, 5), 0))
+        self._jitter = np.random.default_rng(seed + 1)
+
+    def frame(self, f: int, flat: set[int] = frozenset()) -> np.ndarray:
+        """Frame ``f``; objects whose index is in ``flat`` are drawn as flat grey."""
+        img = self.background.copy()
+        for i, obj in enumerate(self.objects):
+            if not obj.present(f):
+                continue
+            x, y, w, h = (int(v) for v in obj.box(f))
+            x0, y0, x1, y1 = max(x, 0), max(y, 0), min(x + w, WIDTH), min(y + h, HEIGHT)
+            if x1 <= x0 or y1 <= y0:
+                continue
+            img[y0:y1, x0:x1] = 128 if i in flat else self.patches[i][y0 - y:y1 - y, x0 - x:x1 - x]
+        return img
+
+    def detections(self, f: int, hidden: set[int] = frozenset(), score: float = 0.9,
+                   scores: dict[int, float] | None = None) -> list[Detection]:
+        """Detections of the objects present on frame ``f`` except ``hidden`` ones."""
+        dets = []
+        for i, obj in enumerate(self.objects):
+            if not obj.present(f) or i in hidden:
+                continue
+            x, y, w, h = obj.box(f)
+            jx, jy, jw, jh = self._jitter.uniform(-1.0, 1.0, 4)
+            s = scores.get(i, score) if scores else score
+            dets.append(Detection(box=(x + jx, y + jy, w + jw, h + jh), score=s,
+                                  class_id=0, label="person"))
+        return dets
+
+
+def det(box: Box, score: float = 0.9, class_id: int = 0, label: str = "person") -> Detection:
+    return Detection(box=box, score=score, class_id=class_id, label=label)
+
+
+def ids(tracks: list[TrackedObject]) -> list[int]:
+    return sorted(t.id for t in tracks)
+
+
+def by_id(tracks: list[TrackedObject]) -> dict[int, TrackedObject]:
+    return {t.id: t for t in tracks}
+
+
+def nearest(tracks: list[TrackedObject], box: Box) -> TrackedObject | None:
+    """The shown track overlapping ``box`` best (IoU > 0.3), or None."""
+    best = max(tracks, key=lambda t: iou(t.box, box), default=None)
+    return best if best is not None and iou(best.box, box) > 0.3 else None
+
+
+def motion(**kw) -> MultiObjectTracker:
+    kw.setdefault("kind", "NONE")
+    return MultiObjectTracker("opencv", **kw)
+
+
+# --------------------------------------------------------------------------- birth
+
+
+def test_objects_on_first_detection_frame_are_shown_at_once() -> None:
+    scene = Scene([Obj(100, 100, 2, 1), Obj(400, 200, -2, 1)])
+    mot = motion(min_hits=3)
+    shown = mot.update(scene.frame(0), scene.detections(0))
+    assert ids(shown) == [1, 2]
+
+
+def test_birth_after_min_hits() -> None:
+    late = Obj(400, 250, -3, -1, start=3)
+    scene = Scene([Obj(100, 100, 3, 1), late])
+    mot = motion(min_hits=3)
+    for f in range(8):
+        shown = mot.update(scene.frame(f), scene.detections(f))
+        late_track = nearest(shown, late.box(f)) if late.present(f) else None
+        if f < 5:  # frames 3, 4: its 1st and 2nd matched detections
+            assert late_track is None, f"frame {f}: shown before its 3rd detection"
+        else:
+            assert late_track is not None and late_track.id == 2, f"frame {f}"
+        assert 1 in ids(shown)
+
+
+def test_birth_counts_detection_frames_not_frames_between() -> None:
+    late = Obj(400, 250, -3, -1, start=4)
+    scene = Scene([Obj(100, 100, 3, 1), late])
+    mot = motion(min_hits=3)
+    first_shown = None
+    for f in range(20):
+        if f % 4 == 0:
+            shown = mot.update(scene.frame(f), scene.detections(f))
+        else:
+            shown = mot.track(scene.frame(f))
+        if late.present(f) and nearest(shown, late.box(f)) is not None and first_shown is None:
+            first_shown = f
+    assert first_shown == 12  # detection frames 4, 8, 12
+
+
+# --------------------------------------------------------------------------- occlusion
+
+
+@pytest.mark.parametrize("missing", [3, 8])
+def test_short_occlusion_keeps_id(missing: int) -> None:
+    walker = Obj(80, 120, 4, 1.5)
+    scene = Scene([walker, Obj(500, 300, -1, -1)])
+    mot = motion(max_age=10)
+    for f in range(10):
+        shown = mot.update(scene.frame(f), scene.detections(f))
+    wid = nearest(shown, walker.box(9)).id
+    for f in range(10, 10 + missing):
+        shown = mot.update(scene.frame(f), scene.detections(f, hidden={0}))
+        assert wid not in ids(shown), f"frame {f}: a lost track is shown"
+        assert ids(shown) == [2]  # the other object is unaffected
+    for f in range(10 + missing, 14 + missing):
+        shown = mot.update(scene.frame(f), scene.detections(f))
+        t = nearest(shown, walker.box(f))
+        assert t is not None and t.id == wid
+    assert ids(shown) == [1, 2]
+
+
+def test_occlusion_up_to_max_age_frames_recovers_beyond_removes() -> None:
+    max_age = 6
+    for missing, same in ((max_age, True), (max_age + 1, False)):
+        walker = Obj(80, 120, 3, 1)
+        scene = Scene([walker])
+        mot = motion(max_age=max_age)
+        for f in range(10):
+            mot.update(scene.frame(f), scene.detections(f))
+        for f in range(10, 10 + missing):  # alternately no detector run, empty detections
+            if f % 2:
+                mot.track(scene.frame(f))
+            else:
+                mot.update(scene.frame(f), [])
+        f = 10 + missing
+        mot.update(scene.frame(f), scene.detections(f))
+        shown = mot.update(scene.frame(f + 1), scene.detections(f + 1))  # a new one needs 2 hits
+        assert len(shown) == 1
+        assert (shown[0].id == 1) is same, f"missing {missing} frames, max_age {max_age}"
+
+
+def test_removal_after_max_age_gives_new_id() -> None:
+    walker = Obj(80, 120, 2, 1)
+    scene = Scene([walker, Obj(500, 100, -1, 2)])
+    mot = motion(max_age=5, min_hits=2)
+    for f in range(8):
+        mot.update(scene.frame(f), scene.detections(f))
+    for f in range(8, 20):  # 12 frames > max_age
+        shown = mot.update(scene.frame(f), scene.detections(f, hidden={0}))
+        assert ids(shown) == [2]
+    new_ids = []
+    for f in range(20, 24):
+        shown = mot.update(scene.frame(f), scene.detections(f))
+        t = nearest(shown, walker.box(f))
+        new_ids.append(None if t is None else t.id)
+    assert new_ids == [None, 3, 3, 3]  # tentative once (min_hits=2), then a NEW id
+
+
+# --------------------------------------------------------------------------- IDs
+
+
+def test_ids_unique_increasing_and_per_instance() -> None:
+    objects = [Obj(40 + 110 * i, 60 + 40 * (i % 3), 2 - i % 3, 1 + i % 2,
+                   start=5 * i, end=5 * i + 12 + 3 * (i % 2)) for i in range(5)]
+    # the first object comes back far later: removed by then, so it must get a new ID
+    objects.append(Obj(40, 300, 2, -1, start=40, end=55, seed=7))
+    scene = Scene(objects)
+    mot = motion(max_age=4, min_hits=2)
+    first_seen: dict[int, int] = {}
+    for f in range(60):
+        shown = mot.update(scene.frame(f), scene.detections(f)) if f % 2 == 0 \
+            else mot.track(scene.frame(f))
+        assert len(set(ids(shown))) == len(shown)
+        for t in shown:
+            first_seen.setdefault(t.id, f)
+    issued = sorted(first_seen)
+    assert issued == list(range(1, len(objects) + 1)), "one ID per object, from 1, no gaps"
+    assert sorted(issued, key=first_seen.get) == issued, "IDs increase with first appearance"
+
+    other = motion()
+    shown = other.update(scene.frame(0), scene.detections(0))
+    assert ids(shown) == [1]
+
+
+# --------------------------------------------------------------------------- association
+
+
+def test_match_empty_sides() -> None:
+    assert match([], [], 0.3) == ([], [], [])
+    assert match([], [(0, 0, 10, 10), (50, 50, 10, 10)], 0.3) == ([], [], [0, 1])
+    assert match([(0, 0, 10, 10)], [], 0.3) == ([], [0], [])
+
+
+def test_match_one_detection_two_tracks_takes_better_iou() -> None:
+    tracks = [(5, 0, 10, 10), (0, 0, 10, 10)]  # the second overlaps the detection best
+    pairs, left, new = match(tracks, [(1, 0, 10, 10)], 0.3)
+    assert pairs == [(1, 0)] and left == [0] and new == []
+
+
+def test_match_gates_and_is_optimal() -> None:
+    # below the gate: refused on both sides
+    assert match([(0, 0, 10, 10)], [(8, 0, 10, 10)], 0.3) == ([], [0], [0])
+    # greedy would give det 0 to track 0 (IoU .82) and leave track 1 with IoU .43 -> refused;
+    # the optimal assignment keeps both above the gate
+    tracks = [(0, 0, 10, 10), (4, 0, 10, 10)]
+    dets = [(1, 0, 10, 10), (-3, 0, 10, 10)]
+    pairs, left, new = match(tracks, dets, 0.3)
+    assert sorted(pairs) == [(0, 1), (1, 0)] and left == [] and new == []
+
+
+def test_update_without_detections_loses_tracks_and_recovers() -> None:
+    scene = Scene([Obj(100, 100, 2, 1), Obj(400, 200, -2, 1)])
+    mot = motion(max_age=10)
+    mot.update(scene.frame(0), scene.detections(0))
+    mot.update(scene.frame(1), scene.detections(1))
+    assert mot.update(scene.frame(2), []) == []
+    assert mot.track(scene.frame(3)) == []
+    assert mot.update(scene.frame(4), []) == []
+    assert ids(mot.update(scene.frame(5), scene.detections(5))) == [1, 2]
+
+
+def test_update_with_no_tracks_starts_tentative_tracks() -> None:
+    scene = Scene([Obj(100, 100, 2, 1), Obj(300, 200, -2, 1), Obj(500, 50, 0, 3)])
+    mot = motion(min_hits=2)
+    assert mot.update(scene.frame(0), []) == []  # the run's first detection frame: empty
+    lows = {2: 0.3}  # object 2 is only ever detected at a low score
+    assert mot.update(scene.frame(1), scene.detections(1, scores=lows)) == []  # tentative
+    assert mot.track(scene.frame(2)) == []
+    shown = mot.update(scene.frame(3), scene.detections(3, scores=lows))
+    assert ids(shown) == [1, 2]
+    for f in range(4, 10):
+        shown = mot.update(scene.frame(f), scene.detections(f, scores=lows))
+    assert ids(shown) == [1, 2]  # the low-score object never started a track
+
+
+def test_low_score_detections_never_start_a_track() -> None:
+    scene = Scene([Obj(100, 100, 2, 1)])
+    mot = motion(min_hits=1, high_score=0.6)
+    for f in range(6):
+        assert mot.update(scene.frame(f), scene.detections(f, score=0.59)) == []
+
+
+def test_low_score_detection_continues_confirmed_track() -> None:
+    walker = Obj(100, 100, 3, 1)
+    scene = Scene([walker])
+    mot = motion(high_score=0.6, max_age=3)
+    for f in range(3):
+        mot.update(scene.frame(f), scene.detections(f))
+    for f in range(3, 12):  # longer than max_age: only the second pass keeps it
+        shown = mot.update(scene.frame(f), scene.detections(f, score=0.3))
+        assert ids(shown) == [1], f"frame {f}"
+        assert shown[0].score == pytest.approx(0.3)
+        assert iou(shown[0].box, walker.box(f)) > 0.8
+
+
+def test_one_detection_overlapping_two_tracks_matches_one() -> None:
+    a, b = (100.0, 100.0, 48.0, 96.0), (120.0, 100.0, 48.0, 96.0)
+    mot = motion(max_age=5)
+    frame = Scene([]).frame(0)
+    for _ in range(3):  # two confirmed, still tracks side by side
+        mot.update(frame, [det(a), det(b)])
+    ta = nearest(mot.tracks, a).id
+    tb = nearest(mot.tracks, b).id
+    between = (106.0, 100.0, 48.0, 96.0)  # IoU .78 with a, .55 with b: both pass the gate
+    assert iou(between, a) > iou(between, b) > mot.iou_threshold
+    shown = mot.update(frame, [det(between)])
+    assert ids(shown) == [ta]  # b is unmatched: lost, not shown
+    shown = mot.update(frame, [det(a), det(b)])
+    assert ids(shown) == sorted([ta, tb])  # and b comes back with its ID
+
+
+# --------------------------------------------------------------------------- scores
+
+
+@pytest.mark.parametrize("kind", ["NONE", "MEDIANFLOW"])
+def test_bridged_score_decays_and_class_kept(kind: str) -> None:
+    walker = Obj(200, 150, 2, 1)
+    scene = Scene([walker])
+    mot = MultiObjectTracker("opencv", kind, score_decay=0.9)
+    box = walker.box(0)
+    shown = mot.update(scene.frame(0), [det(box, 0.8, class_id=2, label="car")])
+    assert shown[0].score == pytest.approx(0.8)
+    for k in range(1, 4):
+        (t,) = mot.track(scene.frame(k))
+        assert t.score == pytest.approx(0.8 * 0.9 ** k, rel=1e-6)
+        assert (t.id, t.class_id, t.label) == (1, 2, "car")
+    (t,) = mot.update(scene.frame(4), [det(walker.box(4), 0.7, class_id=2, label="car")])
+    assert t.score == pytest.approx(0.7)
+
+
+# --------------------------------------------------------------------------- bridging
+
+
+@pytest.mark.parametrize("kind", ["MEDIANFLOW", "KCF"])
+def test_visual_tracker_bridges_between_detections(kind: str) -> None:
+    objects = [Obj(60, 80, 3, 2), Obj(520, 300, -4, -1), Obj(300, 40, 1, 4)]
+    scene = Scene(objects)
+    mot = MultiObjectTracker("opencv", kind)
+    worst = 1.0
+    try:
+        for f in range(33):
+            frame = scene.frame(f)
+            shown = mot.update(frame, scene.detections(f)) if f % 4 == 0 else mot.track(frame)
+            assert ids(shown) == [1, 2, 3]
+            if f % 4:
+                for t in shown:
+                    worst = min(worst, iou(t.box, objects[t.id - 1].box(f)))
+    finally:
+        mot.close()
+    assert worst >= 0.5, f"{kind}: worst IoU between detections {worst:.2f}"
+
+
+def test_failed_visual_tracker_falls_back_to_kalman() -> None:
+    """On frames between detections the object is flat grey (MEDIANFLOW loses it at
+    once); the track then follows its Kalman prediction, exactly as a motion-only
+    tracker given the same detections, and keeps its ID to the next detection."""
+    walker = Obj(60, 80, 3, 2)
+    scene = Scene([walker])
+    visual = MultiObjectTracker("opencv", "MEDIANFLOW")
+    blind = motion()
+    for f in range(26):
+        if f % 4 == 0:
+            dets = scene.detections(f)
+            shown = visual.update(scene.frame(f), dets)
+            ref = blind.update(scene.frame(f), dets)
+        else:
+            shown = visual.track(scene.frame(f, flat={0}))
+            ref = blind.track(scene.frame(f))
+        assert ids(shown) == [1], f"frame {f}"
+        np.testing.assert_allclose(shown[0].box, ref[0].box, atol=1e-3)
+        if f >= 8:  # the Kalman filter has its velocity by now
+            assert iou(shown[0].box, walker.box(f)) >= 0.5, f"frame {f}"
+
+
+# --------------------------------------------------------------------------- workers
+
+
+@pytest.mark.parametrize("kind", ["KCF", "MOSSE"])
+def test_two_workers_same_boxes_as_one(kind: str) -> None:
+    objects = [Obj(40 + 120 * i, 60 + 60 * (i % 3), 3 - i, 2 - i % 3, seed=i) for i in range(5)]
+    runs = []
+    for workers in (1, 2):
+        scene = Scene(objects)  # same seed: same frames and jitter
+        mot = MultiObjectTracker("opencv", kind, workers=workers)
+        out = []
+        try:
+            for f in range(20):
+                frame = scene.frame(f)
+                shown = mot.update(frame, scene.detections(f)) if f % 4 == 0 \
+                    else mot.track(frame)
+                out.append(sorted((t.id, t.box, t.score) for t in shown))
+        finally:
+            mot.close()
+        runs.append(out)
+    assert len(runs[0][-1]) == 5
+    assert runs[0] == runs[1]
