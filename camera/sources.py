@@ -316,19 +316,20 @@ def _open_video(path: Path, fps: float | None) -> FrameSource:
 def _open_device(index: int, fps: float | None) -> FrameSource:
     if index < 0:
         raise UserError(f"cannot open camera device {index}")
-    capture = cv2.VideoCapture(index)
+    return _live_source(cv2.VideoCapture(index), "device", f"camera device {index}", fps,
+                        f"cannot open camera device {index}")
+
+
+def _live_source(capture: cv2.VideoCapture, kind: str, description: str,
+                 fps: float | None, error: str) -> FrameSource:
+    """A live source from an opened capture, or ``UserError(error)`` with no first frame."""
     first = _first_frame(capture) if capture.isOpened() else None
     if first is None:
         capture.release()
-        raise UserError(f"cannot open camera device {index}")
-    info = SourceInfo(
-        kind="device",
-        description=f"camera device {index}",
-        fps=fps if fps is not None else _capture_fps(capture),
-        frame_count=None,
-        size=_size_of(first),
-        is_live=True,
-    )
+        raise UserError(error)
+    info = SourceInfo(kind=kind, description=description,
+                      fps=fps if fps is not None else _capture_fps(capture),
+                      frame_count=None, size=_size_of(first), is_live=True)
     return CaptureSource(capture, info, first)
 
 
@@ -347,19 +348,7 @@ def _open_stream(url: str, fps: float | None, timeout_ms: int) -> FrameSource:
         capture = cv2.VideoCapture(url, cv2.CAP_FFMPEG, params)
     except (cv2.error, TypeError):  # backend or binding without the params overload
         capture = cv2.VideoCapture(url)
-    first = _first_frame(capture) if capture.isOpened() else None
-    if first is None:
-        capture.release()
-        raise UserError(f"cannot open stream {url}")
-    info = SourceInfo(
-        kind="stream",
-        description=f"stream {url}",
-        fps=fps if fps is not None else _capture_fps(capture),
-        frame_count=None,
-        size=_size_of(first),
-        is_live=True,
-    )
-    return CaptureSource(capture, info, first)
+    return _live_source(capture, "stream", f"stream {url}", fps, f"cannot open stream {url}")
 
 
 def _list_images(folder: Path, extensions: frozenset[str]) -> list[Path]:
