@@ -169,15 +169,23 @@ def _cached(name: str, target: Path, candidate: Path | None) -> bool:
     return True
 
 
+def _from_cache_or_offline(name: str, target: Path, offline: Path | None,
+                           offline_names: Sequence[str]) -> bool:
+    """Keep a cached ``target`` or copy it from the offline folder; ``True`` when done."""
+    candidate = _offline_candidate(offline, offline_names)
+    if _cached(name, target, candidate):
+        return True
+    if candidate is None:
+        return False
+    _atomic_copy(candidate, target)
+    _check_hash(name, target, where=str(candidate))
+    _say(name, f"ok (copied from {candidate}) {target}")
+    return True
+
+
 def _fetch_model(dest: Path, offline: Path | None) -> Path | None:
     target = dest / MODEL_NAME
-    candidate = _offline_candidate(offline, [MODEL_NAME])
-    if _cached(MODEL_NAME, target, candidate):
-        return target
-    if candidate is not None:
-        _atomic_copy(candidate, target)
-        _check_hash(MODEL_NAME, target, where=str(candidate))
-        _say(MODEL_NAME, f"ok (copied from {candidate}) {target}")
+    if _from_cache_or_offline(MODEL_NAME, target, offline, [MODEL_NAME]):
         return target
     try:
         _download(MODEL_URL, target)
@@ -241,13 +249,7 @@ def _video_from_opencv_doc(target: Path) -> str | None:
 
 def _fetch_video(dest: Path, offline: Path | None) -> Path | None:
     target = dest / VIDEO_NAME
-    candidate = _offline_candidate(offline, VIDEO_OFFLINE_NAMES)
-    if _cached(VIDEO_NAME, target, candidate):
-        return target
-    if candidate is not None:
-        _atomic_copy(candidate, target)
-        _check_hash(VIDEO_NAME, target, where=str(candidate))
-        _say(VIDEO_NAME, f"ok (copied from {candidate}) {target}")
+    if _from_cache_or_offline(VIDEO_NAME, target, offline, VIDEO_OFFLINE_NAMES):
         return target
     source = _video_from_opencv_doc(target)
     if source is None:

@@ -228,7 +228,7 @@ class OpenCVTracker(VisualTracker):
     def __init__(self, kind: str) -> None:
         super().__init__()
         _, self.kind = validate_tracker("opencv", kind)
-        module_path, factory_name, self._legacy = _OPENCV_FACTORIES[self.kind]
+        module_path, factory_name, _ = _OPENCV_FACTORIES[self.kind]
         # cv2.legacy only exists in contrib builds.
         module: Any = getattr(cv2, "legacy", None) if module_path == "cv2.legacy" else cv2
         factory = getattr(module, factory_name, None)
