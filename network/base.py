@@ -26,8 +26,12 @@ class Detector(abc.ABC):
     """Turns a BGR frame (original resolution, ``uint8``, HxWx3) into detections."""
 
     @abc.abstractmethod
-    def detect(self, frame: np.ndarray) -> list[Detection]:
-        """Detect objects in ``frame``; boxes are in the frame's own pixels."""
+    def detect(self, frame: np.ndarray, frame_index: int | None = None) -> list[Detection]:
+        """Detect objects in ``frame``; boxes are in the frame's own pixels.
+
+        ``frame_index`` (1-based, in source order) is passed by the pipeline; network
+        detectors ignore it, a detections-file detector looks its rows up by it.
+        """
 
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release the backend's resources (sessions, threads)."""

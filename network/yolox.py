@@ -144,7 +144,7 @@ class YoloxDetector(Detector):
             for k in keep
         ]
 
-    def detect(self, frame: np.ndarray) -> list[Detection]:
+    def detect(self, frame: np.ndarray, frame_index: int | None = None) -> list[Detection]:
         """Detect objects in a BGR frame; boxes in the frame's own pixels, best score first."""
         blob, r = self.preprocess(frame)
         out = self._session.run(None, {self._input_name: blob})[0]

@@ -79,6 +79,7 @@ class DelayedRealTimeBuffer:
         self._end_reason = "end_of_stream"
         self._aborted: str | None = None
         self._detect_requested = False
+        self._detection_enabled = True
         self._results: deque[Any] = deque()  # tracker output, in frame order
         self._results_closed = False
 
@@ -133,7 +134,9 @@ class DelayedRealTimeBuffer:
             self._cond.notify_all()
 
     def _schedule_on_arrival(self, slot: FrameSlot) -> None:
-        if self._interval is not None:
+        if not self._detection_enabled:
+            due = False
+        elif self._interval is not None:
             due = (self._last_key_index is None
                    or slot.index - self._last_key_index >= self._interval)
         else:  # buffer scheduler: a free network takes the frame that just came
@@ -181,16 +184,38 @@ class DelayedRealTimeBuffer:
         the next arrival is claimed (see :meth:`_schedule_on_arrival`).
         """
         after = self._last_key_index or 0
-        newest = next((s for s in reversed(self._slots)
-                       if s.image is not None and s.index > after), None)
+        newest = None
+        if self._detection_enabled:
+            newest = next((s for s in reversed(self._slots)
+                           if s.image is not None and s.index > after), None)
         if newest is not None:
             self._mark_key(newest)
         self._network_idle = newest is None
 
     def request_detection(self) -> None:
-        """Ask for a detection on the next frame that arrives (GUI *Run now*)."""
+        """One detection now (GUI *Run now*), even while detection is disabled.
+
+        It goes to the newest frame the tracker has not reached, so the tracks are
+        re-seeded from there on; with no such frame, to the next one that arrives.
+        """
         with self._cond:
-            self._detect_requested = True
+            newest = next((s for s in reversed(self._slots)
+                           if s.image is not None and not s.key), None)
+            if newest is not None:
+                self._mark_key(newest)
+            else:
+                self._detect_requested = True
+            self._cond.notify_all()
+
+    def set_detection_enabled(self, enabled: bool) -> None:
+        """Turn scheduled detection on or off (GUI *Run continuous*).
+
+        Off: no new key frames are scheduled, the network idles and the tracker keeps
+        tracking every frame; :meth:`request_detection` still works.
+        """
+        with self._cond:
+            self._detection_enabled = enabled
+            self._cond.notify_all()
 
     # -- tracker side ----------------------------------------------------------------
     def next_frame(self) -> tuple[FrameSlot | None, float, int]:

@@ -166,7 +166,7 @@ class Pipeline:
         while (slot := self.buffer.next_detection_job()) is not None:
             started = time.perf_counter()
             try:
-                detections, error = self.detector.detect(slot.image), None
+                detections, error = self.detector.detect(slot.image, slot.index), None
             except Exception as exc:  # noqa: BLE001 - one frame's failure, logged with it
                 detections, error = None, f"{type(exc).__name__}: {exc}"
             seconds = time.perf_counter() - started
@@ -280,6 +280,18 @@ class Pipeline:
                 raise RuntimeError(
                     f"{stage.name} thread failed: {stage.error}\n{stage.error_traceback}")
         return self.summary()
+
+    def request_detection(self) -> None:
+        """Run one detection as soon as possible and re-seed the tracks from it."""
+        self.buffer.request_detection()
+
+    def set_detection_enabled(self, enabled: bool) -> None:
+        """Pause or resume scheduled detection; tracking goes on either way."""
+        self.buffer.set_detection_enabled(enabled)
+
+    def stop(self) -> None:
+        """Ask a running pipeline to stop (from any thread, e.g. the GUI's)."""
+        self.buffer.abort("stopped")
 
     def close(self) -> None:
         """Release the source and the detector (also for a pipeline that never ran)."""

@@ -32,10 +32,10 @@ class SlowedDetector(Detector):
         self.inner, self.delay = inner, delay
         self.calls = 0
 
-    def detect(self, frame: np.ndarray) -> list[Detection]:
+    def detect(self, frame: np.ndarray, frame_index: int | None = None) -> list[Detection]:
         self.calls += 1
         time.sleep(self.delay)
-        return self.inner.detect(frame)
+        return self.inner.detect(frame, frame_index)
 
     def close(self) -> None:
         self.inner.close()
@@ -139,11 +139,11 @@ def test_detector_error_on_a_frame_is_logged_and_tracking_continues(tud_campus, 
     config = make_config(tud_campus, yolox_model, **{"Tracker.Interval": 4})
 
     class FailsOnSecondCall(SlowedDetector):
-        def detect(self, frame):
+        def detect(self, frame, frame_index=None):
             if self.calls == 1:
                 self.calls += 1
                 raise RuntimeError("injected failure")
-            return super().detect(frame)
+            return super().detect(frame, frame_index)
 
     pipeline = Pipeline(config, detector=FailsOnSecondCall(build_detector(config), 0.0))
     results, summary = run_collect(pipeline)
@@ -180,3 +180,23 @@ def test_track_ids_persist_across_detections(tud_campus, yolox_model):
     assert len(ids_on[1] & ids_on[5]) >= len(ids_on[1]) // 2
     # Tracked frames carry the identities of the key frame before them.
     assert ids_on[2] <= ids_on[1] and ids_on[4] <= ids_on[1]
+
+
+def test_detection_can_be_paused_and_requested(tud_campus, yolox_model):
+    """GUI controls: detection off -> tracking only; Run now -> exactly one detection."""
+    config = make_config(tud_campus, yolox_model, **{"Tracker.Interval": 4})
+    pipeline = Pipeline(config)
+    pipeline.set_detection_enabled(False)
+    results: list[FrameResult] = []
+
+    def run_now_at_frame_10(result: FrameResult) -> None:
+        results.append(result)
+        if result.index == 10:
+            pipeline.request_detection()
+
+    summary = pipeline.run([run_now_at_frame_10])
+    assert_every_frame_once(results, summary, TUD_FRAMES)
+    keys = [r.index for r in results if r.source == "network"]
+    assert len(keys) == 1 and keys[0] > 10
+    assert not any(r.objects for r in results[:keys[0] - 1])  # nothing before the detection
+    assert results[keys[0]].objects  # the next tracker frame carries its boxes
