@@ -83,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
     from logger.progress import ProgressBar
     from logger.writers import RunWriter
     from pipeline.errors import UserError
+    from pipeline.buffer import StageStalled
     from pipeline.runner import Pipeline
 
     config = load_effective_config(args)
@@ -104,6 +105,9 @@ def run(args: argparse.Namespace) -> int:
         summary = pipeline.run(sinks)
     except KeyboardInterrupt:
         status, summary = EXIT_SIGINT, pipeline.summary()
+    except StageStalled as exc:
+        status, summary = EXIT_INTERNAL, pipeline.summary()
+        print(f"objecttracker: error: {exc}", file=sys.stderr)
     except Terminated:
         status, summary = EXIT_SIGTERM, pipeline.summary()
         summary["end_reason"] = "terminated"

@@ -49,3 +49,6 @@ Logger:
 
 GUI:
   Enabled: true        # show the GUI when a display is available (--no-gui: never)
+
+Watchdog:
+  Seconds: 60          # no output for this long -> stop, naming the stuck stage (0: never)

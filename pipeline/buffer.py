@@ -52,8 +52,8 @@ class FrameSlot:
     detection_seconds: float = 0.0
 
 
-class PipelineAborted(Exception):
-    """Raised inside a stage when the buffer was closed early (interrupt or error)."""
+class StageStalled(RuntimeError):
+    """The watchdog saw no output for too long; the message names the stuck stage."""
 
 
 class DelayedRealTimeBuffer:
@@ -82,6 +82,8 @@ class DelayedRealTimeBuffer:
         self._detection_enabled = True
         self._results: deque[Any] = deque()  # tracker output, in frame order
         self._results_closed = False
+        now = time.monotonic()
+        self._progress = {"camera": now, "network": now, "tracker": now}  # last step of each
 
     # -- state shared with observers -------------------------------------------------
     @property
@@ -117,6 +119,7 @@ class DelayedRealTimeBuffer:
                 self._held += 1
                 self._schedule_on_arrival(slot)
             self._slots.append(slot)
+            self._progress["camera"] = time.monotonic()
             self._cond.notify_all()
             return True
 
@@ -172,6 +175,7 @@ class DelayedRealTimeBuffer:
             slot.detection_error = error
             slot.detection_seconds = seconds
             slot.detection_done = True
+            self._progress["network"] = time.monotonic()
             if self._interval is None:
                 self._claim_newest()
             self._cond.notify_all()
@@ -263,6 +267,7 @@ class DelayedRealTimeBuffer:
             if self._aborted is not None:
                 return False
             self._results.append(result)
+            self._progress["tracker"] = time.monotonic()
             self._cond.notify_all()
             return True
 
@@ -272,20 +277,37 @@ class DelayedRealTimeBuffer:
             self._results_closed = True
             self._cond.notify_all()
 
-    def next_result(self) -> Any | None:
+    def next_result(self, timeout: float | None = None) -> Any | None:
         """The next result in frame order; ``None`` when the tracker has finished.
 
-        After an abort the results already queued are still handed out, so an
-        interrupted run logs every frame it completed.
+        After an abort the results already queued are still handed out.  With a
+        ``timeout``, raises :class:`StageStalled` when no result came for that long.
         """
         with self._cond:
+            deadline = None if timeout is None else time.monotonic() + timeout
             while not self._results:
                 if self._results_closed:
                     return None
-                self._cond.wait()
+                left = None if deadline is None else deadline - time.monotonic()
+                if left is not None and left <= 0:
+                    raise StageStalled(self._stall_report(timeout))
+                self._cond.wait(left)
             result = self._results.popleft()
             self._cond.notify_all()
             return result
+
+    def _stall_report(self, timeout: float | None) -> str:
+        now = time.monotonic()
+        ages = {stage: now - t for stage, t in self._progress.items()}
+        waiting_for_network = bool(self._slots) and self._slots[0].key \
+            and not self._slots[0].detection_done
+        if waiting_for_network:
+            culprit = "network"  # the tracker waits on a detection that never comes
+        else:
+            culprit = max(ages, key=ages.get)
+        detail = ", ".join(f"{stage} {age:.1f} s ago" for stage, age in ages.items())
+        return (f"pipeline stalled: no output for {timeout:.0f} s, the {culprit} stage is "
+                f"not progressing (last progress: {detail})")
 
     # -- everyone --------------------------------------------------------------------
     def abort(self, reason: str) -> None:

@@ -135,6 +135,9 @@ SCHEMA: tuple[Key, ...] = (
     Key("Logger.Path", (str,), "out", "output folder", path=True),
     Key("Logger.FrameFiles", (bool,), True, "write one YAML file per frame (frames/000001.yml)"),
     Key("GUI.Enabled", (bool,), True, "show the GUI when a display is available"),
+    Key("Watchdog.Seconds", (int, float), 60,
+        "stop with an error naming the stuck stage when no frame comes out for this "
+        "long (0: never)", lambda v: v >= 0 and math.isfinite(v), "a number >= 0"),
 )
 
 KEYS: dict[str, Key] = {key.name: key for key in SCHEMA}

@@ -20,15 +20,16 @@ from typing import Any, Callable
 from camera.sources import FrameSource, SourceReadError, open_source
 from network.base import Detector
 from network.registry import create_detector
-from pipeline.buffer import DelayedRealTimeBuffer, FrameSlot
+from pipeline.buffer import DelayedRealTimeBuffer, FrameSlot, StageStalled
 from pipeline.config import Config
 from pipeline.errors import ConfigError, UserError
 from pipeline.regime import Regime, RegimeController
 from logger.writers import FrameResult
-from tracker.multi import MOTION_ONLY, MultiObjectTracker
+from tracker.multi import MOTION_ONLY, MultiObjectTracker, VisualFactory
 from tracker.single import validate_tracker
 
 ResultSink = Callable[[FrameResult], None]
+STUCK_STAGE_GRACE = 2.0  # seconds a stalled stage gets to notice the abort
 
 
 def build_detector(config: Config) -> Detector:
@@ -41,10 +42,11 @@ def build_detector(config: Config) -> Detector:
         threads=config["Network.Threads"])
 
 
-def build_tracker(config: Config, lib: str, kind: str) -> MultiObjectTracker:
+def build_tracker(config: Config, lib: str, kind: str,
+                  visual_factory: VisualFactory | None = None) -> MultiObjectTracker:
     """The multi-object tracker the config asks for (lib/kind already validated)."""
     return MultiObjectTracker(
-        lib, kind, iou_threshold=config["Tracker.IouThreshold"],
+        lib, kind, visual_factory=visual_factory, iou_threshold=config["Tracker.IouThreshold"],
         low_iou_threshold=config["Tracker.LowIouThreshold"],
         high_score=config["Tracker.HighScore"], min_hits=config["Tracker.MinHits"],
         max_age=config["Tracker.MaxAge"], psr_threshold=config["Tracker.PsrThreshold"],
@@ -87,14 +89,17 @@ class Pipeline:
     """
 
     def __init__(self, config: Config, *, realtime: bool = False,
-                 detector: Detector | None = None) -> None:
+                 detector: Detector | None = None, source: FrameSource | None = None,
+                 visual_factory: VisualFactory | None = None) -> None:
         self.config = config
+        self.visual_factory = visual_factory
         if config["Tracker.Type"].upper() == MOTION_ONLY:
             self.tracker_lib, self.tracker_type = config["Tracker.Lib"].lower(), MOTION_ONLY
         else:
             self.tracker_lib, self.tracker_type = validate_tracker(
                 config["Tracker.Lib"], config["Tracker.Type"])
-        self.source: FrameSource = open_source(config["Source.Path"], fps=config["Source.Fps"])
+        self.source: FrameSource = source if source is not None else open_source(
+            config["Source.Path"], fps=config["Source.Fps"])
         try:
             self.detector = detector if detector is not None else build_detector(config)
         except BaseException:
@@ -145,8 +150,10 @@ class Pipeline:
         while self.max_frames is None or index < self.max_frames:
             try:
                 frame = self.source.read()
-            except SourceReadError as exc:
-                reason = f"source_error: {exc}"
+            except Exception as exc:  # noqa: BLE001 - a broken source ends the run, with why
+                detail = str(exc) if isinstance(exc, SourceReadError) \
+                    else f"{type(exc).__name__}: {exc}"
+                reason = f"source_error: {detail}"
                 break
             if frame is None:
                 break
@@ -176,7 +183,7 @@ class Pipeline:
 
     def _tracker_body(self) -> None:
         config = self.config
-        mot = build_tracker(config, self.tracker_lib, self.tracker_type)
+        mot = build_tracker(config, self.tracker_lib, self.tracker_type, self.visual_factory)
         try:
             self._track_frames(mot)
         finally:
@@ -257,20 +264,27 @@ class Pipeline:
         for stage in stages:
             stage.start()
         interrupted: BaseException | None = None
+        watchdog = self.config["Watchdog.Seconds"] or None
         try:
-            while (result := self.buffer.next_result()) is not None:
+            while (result := self.buffer.next_result(watchdog)) is not None:
                 for sink in sinks:
                     sink(result)
                 self._frames_out += 1  # counted once every sink has it
+        except StageStalled as exc:
+            interrupted = exc
+            self.buffer.abort(str(exc))
         except BaseException as exc:
             interrupted = exc
             self.buffer.abort("interrupted" if isinstance(exc, KeyboardInterrupt)
                               else f"error: {exc}")
         finally:
             for stage in stages:
-                stage.join()
+                # A stage stuck inside a library call cannot be interrupted; after a
+                # stall it is left behind (daemon) rather than hanging the run.
+                stage.join(STUCK_STAGE_GRACE if isinstance(interrupted, StageStalled) else None)
             self._wall = time.monotonic() - started
-            self.close()
+            if not any(stage.is_alive() for stage in stages):
+                self.close()
         if interrupted is not None:
             raise interrupted
         for stage in stages:

@@ -37,6 +37,7 @@ import itertools
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import Callable
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -44,9 +45,10 @@ from scipy.optimize import linear_sum_assignment
 from network.base import Detection
 from tracker.geometry import iou_matrix
 from tracker.kalman import BoxKalman
-from tracker.single import VisualTracker, create_visual_tracker
+from tracker.single import TrackerUpdate, VisualTracker, create_visual_tracker
 
 Box = tuple[float, float, float, float]
+VisualFactory = Callable[..., VisualTracker]  # (lib, kind, *, psr_threshold) -> tracker
 MOTION_ONLY = "NONE"
 _VISUAL_NOISE = 2.0  # a visual tracker's box counts as a measurement 2x noisier than a detection
 
@@ -111,11 +113,12 @@ class MultiObjectTracker:
     """Keeps identities across frames; owned by the tracker thread alone."""
 
     def __init__(self, lib: str = "opencv", kind: str = "MEDIANFLOW", *,
-                 iou_threshold: float = 0.3, low_iou_threshold: float = 0.5,
+                 visual_factory: VisualFactory | None = None, iou_threshold: float = 0.3, low_iou_threshold: float = 0.5,
                  high_score: float = 0.6, min_hits: int = 2, max_age: int = 30,
                  psr_threshold: float = 7.0, score_decay: float = 0.95,
                  workers: int = 1) -> None:
         self.lib, self.kind = lib, kind
+        self._visual_factory = visual_factory or create_visual_tracker
         self.iou_threshold = iou_threshold
         self.low_iou_threshold = low_iou_threshold
         self.high_score = high_score
@@ -197,11 +200,11 @@ class MultiObjectTracker:
     def _new_visual(self, frame: np.ndarray, box: Box) -> VisualTracker | None:
         if self.kind == MOTION_ONLY:
             return None
-        visual = create_visual_tracker(self.lib, self.kind, psr_threshold=self.psr_threshold)
         try:
+            visual = self._visual_factory(self.lib, self.kind, psr_threshold=self.psr_threshold)
             visual.init(frame, box)
-        except ValueError:  # no area inside the frame: the motion model carries it
-            return None
+        except Exception:  # noqa: BLE001 - no area in the frame, or a library error:
+            return None    # the motion model carries the track
         return visual
 
     # -- frames between detections ---------------------------------------------------
@@ -221,13 +224,21 @@ class MultiObjectTracker:
                 track.seed = None
         followed = [t for t in alive if t.visual is not None]
         if self._pool is not None and len(followed) > 1:
-            updates = list(self._pool.map(lambda t: t.visual.update(frame), followed))
+            updates = list(self._pool.map(lambda t: _safe_update(t.visual, frame), followed))
         else:
-            updates = [t.visual.update(frame) for t in followed]
+            updates = [_safe_update(t.visual, frame) for t in followed]
         for track, result in zip(followed, updates):
-            if result.ok:
+            if result is not None and result.ok:
                 track.kalman.correct(result.box, _VISUAL_NOISE)
                 track.box = result.box
             else:  # the visual tracker lost it: the motion model bridges to the next detection
                 track.visual = None
         return self.tracks
+
+
+def _safe_update(visual: VisualTracker, frame: np.ndarray) -> TrackerUpdate | None:
+    """One visual-tracker step; an exception counts as a lost target (``None``)."""
+    try:
+        return visual.update(frame)
+    except Exception:  # noqa: BLE001 - that track falls back to its motion model
+        return None

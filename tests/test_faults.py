@@ -1,0 +1,100 @@
+"""Defined behaviour under injected faults, on real frames and the real detector."""
+
+from __future__ import annotations
+
+import errno
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from camera.sources import open_source
+from logger.writers import FrameResult, RunWriter
+from pipeline.buffer import StageStalled
+from pipeline.faults import (Fault, FaultyDetector, FaultySource, faulty_sink,
+                             faulty_visual_factory)
+from pipeline.runner import Pipeline, build_detector
+from tests.conftest import REPO_ROOT
+from tests.test_pipeline import STAGE_NAMES, TUD_FRAMES, assert_every_frame_once, make_config
+
+
+def run(pipeline: Pipeline, sinks=()) -> tuple[list[FrameResult], dict]:
+    results: list[FrameResult] = []
+    summary = pipeline.run([results.append, *sinks])
+    return results, summary
+
+
+def test_random_detector_errors_are_logged_per_frame(tud_campus, yolox_model):
+    config = make_config(tud_campus, yolox_model, **{"Tracker.Interval": 2})
+    fault = Fault("raise", probability=0.3, seed=4)
+    results, summary = run(Pipeline(config, detector=FaultyDetector(build_detector(config), fault)))
+    assert_every_frame_once(results, summary, TUD_FRAMES)
+    failed = [r for r in results if r.error]
+    assert failed and summary["detection_errors"] == len(failed)
+    assert all("injected fault" in r.error and r.source == "tracker" for r in failed)
+
+
+def test_visual_tracker_errors_fall_back_to_the_motion_model(tud_campus, yolox_model):
+    config = make_config(tud_campus, yolox_model, **{"Tracker.Interval": 4})
+    clean, _ = run(Pipeline(config))
+    fault = Fault("raise", probability=1.0)  # every visual update fails
+    faulty, summary = run(Pipeline(config, visual_factory=faulty_visual_factory(fault)))
+    assert_every_frame_once(faulty, summary, TUD_FRAMES)
+    assert fault.count > 0
+    # Bridged frames still carry the identities of the detection before them.
+    for frame in (2, 3, 4):
+        assert {o.id for o in faulty[frame - 1].objects} == {o.id for o in clean[0].objects}
+
+
+def test_source_error_mid_stream_ends_the_run_with_its_reason(tud_campus, yolox_model):
+    config = make_config(tud_campus, yolox_model)
+    source = FaultySource(open_source(str(tud_campus)), Fault("raise", calls=[31]))
+    results, summary = run(Pipeline(config, source=source))
+    assert_every_frame_once(results, summary, 30)
+    assert summary["end_reason"].startswith("source_error: InjectedFault")
+
+
+def test_writer_error_stops_the_run_without_partial_files(tud_campus, yolox_model, tmp_path):
+    config = make_config(tud_campus, yolox_model)
+    writer = RunWriter(tmp_path)
+    full = Fault("raise", calls=[12], error=lambda: OSError(errno.ENOSPC, "No space left"))
+    with pytest.raises(OSError):
+        Pipeline(config).run([faulty_sink(writer.write_frame, full)])
+    writer.abandon()
+    assert sorted(p.name for p in (tmp_path / "frames").iterdir()) == \
+        [f"{i:06d}.yml" for i in range(1, 12)]
+    assert not list(tmp_path.glob("results.txt*")) and not list(tmp_path.rglob(".*.tmp"))
+    assert not [t for t in threading.enumerate() if t.name in STAGE_NAMES and t.is_alive()]
+
+
+def test_stalled_detector_is_reported_by_the_watchdog(tud_campus, yolox_model):
+    config = make_config(tud_campus, yolox_model, **{"Watchdog.Seconds": 1})
+    stall = Fault("stall", calls=[3], seconds=30)
+    pipeline = Pipeline(config, detector=FaultyDetector(build_detector(config), stall))
+    started = time.monotonic()
+    with pytest.raises(StageStalled, match="network stage"):
+        run(pipeline)
+    assert time.monotonic() - started < 15
+    assert "stalled" in pipeline.summary()["end_reason"]
+
+
+def test_cli_reports_a_stall_in_one_line(tmp_path, tud_campus, yolox_model):
+    """The same through the command line: one line, exit 1, summary written."""
+    script = tmp_path / "stall.py"
+    script.write_text(
+        "import sys, time\n"
+        f"sys.path.insert(0, {str(REPO_ROOT)!r})\n"
+        "import objecttracker\n"
+        "from network import yolox\n"
+        "yolox.YoloxDetector.detect = lambda self, frame, frame_index=None: time.sleep(60)\n"
+        "sys.exit(objecttracker.main(sys.argv[1:]))\n")
+    proc = subprocess.run(
+        [sys.executable, str(script), "--no-gui", "--source", str(tud_campus), "--output",
+         str(tmp_path / "out"), "--set", f"Network.Model={yolox_model}",
+         "--set", "Watchdog.Seconds=1"], capture_output=True, text=True, timeout=60)
+    lines = [line for line in proc.stderr.splitlines() if "error" in line]
+    assert proc.returncode == 1, proc.stderr
+    assert len(lines) == 1 and "network stage" in lines[0] and "Traceback" not in proc.stderr
+    assert "stalled" in (tmp_path / "out" / "summary.yml").read_text()
