@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import abc
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,3 +36,24 @@ class Detector(abc.ABC):
 
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release the backend's resources (sessions, threads)."""
+
+
+def sanitize_detections(detections: list[Detection], width: int, height: int) -> list[Detection]:
+    """Drop detections with non-finite values, clip boxes to the frame, drop empty ones.
+
+    The pipeline applies this to every detector's output, so a buggy or foreign
+    model (NaN scores, boxes outside the image or of no area) cannot poison the
+    tracks or the MOT output.
+    """
+    clean = []
+    for det in detections:
+        x, y, w, h = det.box
+        if not all(math.isfinite(v) for v in (x, y, w, h, det.score)):
+            continue
+        x0, y0 = min(max(x, 0.0), width), min(max(y, 0.0), height)
+        x1, y1 = min(max(x + w, 0.0), width), min(max(y + h, 0.0), height)
+        if x1 - x0 < 1.0 or y1 - y0 < 1.0:
+            continue
+        box = (x0, y0, x1 - x0, y1 - y0)
+        clean.append(det if box == det.box else Detection(box, det.score, det.class_id, det.label))
+    return clean

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from camera.sources import FrameSource, SourceReadError, open_source
-from network.base import Detector
+from network.base import Detector, sanitize_detections
 from network.registry import create_detector
 from pipeline.buffer import DelayedRealTimeBuffer, FrameSlot, StageStalled
 from pipeline.config import Config
@@ -173,7 +173,10 @@ class Pipeline:
         while (slot := self.buffer.next_detection_job()) is not None:
             started = time.perf_counter()
             try:
-                detections, error = self.detector.detect(slot.image, slot.index), None
+                height, width = slot.image.shape[:2]
+                detections = sanitize_detections(
+                    self.detector.detect(slot.image, slot.index), width, height)
+                error = None
             except Exception as exc:  # noqa: BLE001 - one frame's failure, logged with it
                 detections, error = None, f"{type(exc).__name__}: {exc}"
             seconds = time.perf_counter() - started
