@@ -11,22 +11,33 @@ Source:
   BufferSize: 32       # most frames held between camera and output (memory, delay)
 
 Network:
-  Architecture: yolox  # decoder by name (see docs/configuration.md)
+  Architecture: auto   # auto (from the model's output shapes) | yolox | nanodet | fastestdet
+                       # | yolov5 | yolov8 | detections-file
   Model: assets/yolox_nano.onnx
-  Backend: onnxruntime
-  Threads: 0           # inference threads; 0 = backend default
+  Backend: onnxruntime # onnxruntime | opencv (OpenCV DNN)
+  Threads: 0           # onnxruntime intra-op threads; 0 = backend default
+  Providers: [CPUExecutionProvider]  # onnxruntime, by preference: CUDA, TensorRT, OpenVINO,
+                       # CoreML, ... (an unavailable one falls back to CPU with a warning)
+  OpencvBackend: default  # Backend opencv: default | opencv | openvino | cuda | vulkan | ...
+  OpencvTarget: cpu    # Backend opencv: cpu | opencl | opencl_fp16 | cuda | cuda_fp16 | ...
   Dataset: COCO        # label set of the model
   Classes: [person]    # classes to keep; [] = all
   Confidence: 0.3      # minimum detection score
   Nms: 0.45            # NMS IoU threshold
-  InputSize: null      # for models with dynamic input only; null = model's size
+  InputSize: null      # network input side; null = the model's own size
 
 Tracker:
   Lib: opencv          # opencv | dlib
   Type: MEDIANFLOW     # KCF CSRT MOSSE MEDIANFLOW MIL TLD BOOSTING | CORRELATION (dlib) | NONE
   PsrThreshold: 7.0    # dlib: peak-to-side-lobe ratio under which a track fails
-  Scheduler: interval  # buffer (thesis: detect when the network is free) | interval | every_frame
+  Scheduler: interval  # buffer (thesis: detect when the network is free) | interval | every_frame | adaptive
   Interval: 4          # detect on every N-th frame with the interval scheduler
+  Adaptive:            # Scheduler: adaptive (detect when it pays, reasons in frame files)
+    MaxInterval: 8     # longest run of frames without a detection
+    ChangeThreshold: 6.0   # mean grey-level change since the last detection
+    BorderThreshold: 10.0  # the same in the border band (new objects enter there)
+    BorderFraction: 0.1    # border band width, fraction of the frame side
+    TargetFps: null    # throughput budget for spacing detections; null = none
   IouThreshold: 0.2    # a detection overlapping a track this much keeps its ID
   LowIouThreshold: 0.5 # the same for low-score detections (second matching pass)
   HighScore: 0.65      # detections >= this match first and start tracks

@@ -32,6 +32,7 @@ class FrameResult:
     objects: list[TrackedObject] = field(default_factory=list)
     drop_reason: str | None = None
     error: str | None = None
+    schedule: str = ""  # the scheduler's reason to detect on this frame, or not to
     image: Any = field(default=None, repr=False)  # the frame, for display sinks; not logged
 
     def as_dict(self) -> dict[str, Any]:
@@ -48,6 +49,9 @@ class FrameResult:
                 for o in self.objects
             ],
         }
+        if self.schedule:
+            record["schedule"] = {"detect": self.source == "network" or bool(
+                self.error), "reason": self.schedule}
         if self.drop_reason:
             record["drop_reason"] = self.drop_reason
         if self.error:
@@ -107,8 +111,12 @@ class RunWriter:
         if self._closed:
             return
         self._closed = True
-        self._results.close()
-        os.replace(self._results_part, self.out_dir / "results.txt")
+        try:
+            self._results.close()  # the last buffered rows are written here (disk full?)
+            os.replace(self._results_part, self.out_dir / "results.txt")
+        except BaseException:
+            self._results_part.unlink(missing_ok=True)  # no half-written results.txt.part
+            raise
         write_atomic(self.out_dir / "summary.yml",
                      yaml.safe_dump(dict(summary), sort_keys=False))
 
@@ -116,5 +124,9 @@ class RunWriter:
         """Remove the partial results after a failure that leaves nothing worth keeping."""
         if not self._closed:
             self._closed = True
-            self._results.close()
-            self._results_part.unlink(missing_ok=True)
+            try:
+                self._results.close()  # flushes the buffered rows: fails on a full disk
+            except OSError:
+                pass  # those rows are being thrown away anyway
+            finally:
+                self._results_part.unlink(missing_ok=True)

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from network.base import Detection
+from pipeline.adaptive import AdaptiveScheduler
 
 
 @dataclass
@@ -50,6 +51,8 @@ class FrameSlot:
     detection_error: str | None = None
     detection_done: bool = False
     detection_seconds: float = 0.0
+    schedule_reason: str = ""  # why the scheduler did or did not pick it for detection
+    thumb: np.ndarray | None = None  # for the adaptive scheduler's change measure
 
 
 class StageStalled(RuntimeError):
@@ -63,18 +66,22 @@ class DelayedRealTimeBuffer:
     ``buffer`` scheduler.  ``live`` selects dropping instead of blocking when full.
     """
 
-    def __init__(self, capacity: int, interval: int | None, live: bool) -> None:
+    def __init__(self, capacity: int, interval: int | None, live: bool,
+                 adaptive: AdaptiveScheduler | None = None) -> None:
         if capacity < 2:
             raise ValueError("capacity must be at least 2")
         self._capacity = capacity
-        self._interval = interval
+        self._interval = None if adaptive is not None else interval
+        self._adaptive = adaptive
         self._live = live
         self._cond = threading.Condition()
         self._slots: deque[FrameSlot] = deque()  # arrived, not yet taken by the tracker
         self._held = 0  # frames with an image not yet released by the tracker
         self._pending: deque[FrameSlot] = deque()  # key frames waiting for the network
         self._last_key_index: int | None = None
-        self._network_idle = interval is None  # buffer scheduler: the network starts free
+        # The thesis' buffer scheduler: no fixed interval and no adaptive rules.
+        self._thesis_rule = interval is None and adaptive is None
+        self._network_idle = self._thesis_rule  # buffer scheduler: the network starts free
         self._ended = False
         self._end_reason = "end_of_stream"
         self._aborted: str | None = None
@@ -103,15 +110,19 @@ class DelayedRealTimeBuffer:
             return len(self._slots)
 
     # -- camera side -----------------------------------------------------------------
-    def put(self, index: int, timestamp: float, image: np.ndarray) -> bool:
-        """Append a frame.  Blocks while full (batch); returns ``False`` once aborted."""
+    def put(self, index: int, timestamp: float, image: np.ndarray,
+            thumb: np.ndarray | None = None) -> bool:
+        """Append a frame.  Blocks while full (batch); returns ``False`` once aborted.
+
+        ``thumb`` (:func:`pipeline.adaptive.thumbnail`) feeds the adaptive scheduler.
+        """
         with self._cond:
             if not self._live:
                 while self._held >= self._capacity and self._aborted is None:
                     self._cond.wait()
             if self._aborted is not None:
                 return False
-            slot = FrameSlot(index, timestamp, time.monotonic(), image)
+            slot = FrameSlot(index, timestamp, time.monotonic(), image, thumb=thumb)
             if self._held >= self._capacity:
                 slot.image = None
                 slot.drop_reason = "buffer_full"
@@ -137,20 +148,32 @@ class DelayedRealTimeBuffer:
             self._cond.notify_all()
 
     def _schedule_on_arrival(self, slot: FrameSlot) -> None:
+        since = None if self._last_key_index is None else slot.index - self._last_key_index
         if not self._detection_enabled:
-            due = False
+            due, reason = False, "paused"
+        elif self._adaptive is not None:
+            due, reason = self._adaptive.decide(since, slot.thumb)
         elif self._interval is not None:
-            due = (self._last_key_index is None
-                   or slot.index - self._last_key_index >= self._interval)
+            due = since is None or since >= self._interval
+            reason = "interval" if due else "between_detections"
         else:  # buffer scheduler: a free network takes the frame that just came
-            due = self._network_idle
-        if due or self._detect_requested:
+            due, reason = self._network_idle, "network_free" if self._network_idle \
+                else "network_busy"
+        if self._detect_requested:
+            due, reason = True, "requested"
+        slot.schedule_reason = reason
+        if due:
             self._mark_key(slot)
 
-    def _mark_key(self, slot: FrameSlot) -> None:
+    def _mark_key(self, slot: FrameSlot, reason: str | None = None) -> None:
         slot.key = True
+        if reason is not None:
+            slot.schedule_reason = reason
         self._network_idle = False
-        self._last_key_index = slot.index
+        if self._last_key_index is None or slot.index >= self._last_key_index:
+            self._last_key_index = slot.index
+            if self._adaptive is not None:
+                self._adaptive.key_frame(slot.thumb)
         self._detect_requested = False
         self._pending.append(slot)
 
@@ -176,7 +199,9 @@ class DelayedRealTimeBuffer:
             slot.detection_seconds = seconds
             slot.detection_done = True
             self._progress["network"] = time.monotonic()
-            if self._interval is None:
+            if self._adaptive is not None and error is None:
+                self._adaptive.observe_detection(seconds)
+            if self._thesis_rule:
                 self._claim_newest()
             self._cond.notify_all()
 
@@ -193,7 +218,7 @@ class DelayedRealTimeBuffer:
             newest = next((s for s in reversed(self._slots)
                            if s.image is not None and s.index > after), None)
         if newest is not None:
-            self._mark_key(newest)
+            self._mark_key(newest, "network_free")
         self._network_idle = newest is None
 
     def request_detection(self) -> None:
@@ -206,9 +231,31 @@ class DelayedRealTimeBuffer:
             newest = next((s for s in reversed(self._slots)
                            if s.image is not None and not s.key), None)
             if newest is not None:
-                self._mark_key(newest)
+                self._mark_key(newest, "requested")
             else:
                 self._detect_requested = True
+            self._cond.notify_all()
+
+    def report_tracking(self, seconds: float, alarm: str | None = None) -> None:
+        """The tracker's cost for one frame, and an alarm (``track_lost``) if any.
+
+        Used by the adaptive scheduler only: an alarm makes the next frame the tracker
+        will take a key frame, when the budget allows, else the next frame to arrive.
+        """
+        if self._adaptive is None:
+            return
+        with self._cond:
+            self._adaptive.observe_tracking(seconds)
+            if alarm is None or not self._detection_enabled:
+                return
+            following = self._slots[0] if self._slots else None
+            since = None if following is None or self._last_key_index is None \
+                else following.index - self._last_key_index
+            if following is not None and following.image is not None and not following.key \
+                    and (since is None or since >= self._adaptive.min_interval):
+                self._mark_key(following, alarm)
+            else:
+                self._adaptive.alarm(alarm)
             self._cond.notify_all()
 
     def set_detection_enabled(self, enabled: bool) -> None:

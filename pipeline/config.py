@@ -20,11 +20,11 @@ from typing import Any, Callable, Iterable, Mapping
 
 import yaml
 
+from network.backends import BACKENDS, OPENCV_BACKENDS, OPENCV_TARGETS
 from pipeline.errors import ConfigError
 
 TRACKER_LIBS = ("opencv", "dlib")
-SCHEDULERS = ("buffer", "interval", "every_frame")
-BACKENDS = ("onnxruntime",)
+SCHEDULERS = ("buffer", "interval", "every_frame", "adaptive")
 
 
 @dataclass(frozen=True)
@@ -62,12 +62,23 @@ SCHEMA: tuple[Key, ...] = (
     Key("Source.BufferSize", (int,), 32,
         "most frames held between the camera and the output (bounds memory and delay)",
         lambda v: v >= 2, "an integer >= 2"),
-    Key("Network.Architecture", (str,), "yolox", "detector decoder, by registry name"),
+    Key("Network.Architecture", (str,), "auto",
+        "detector decoder by registry name (yolox, nanodet, fastestdet, yolov5, yolov8, "
+        "detections-file), or auto: chosen from the model's output shapes"),
     Key("Network.Model", (str,), "assets/yolox_nano.onnx", "ONNX model file", path=True),
     Key("Network.Backend", (str,), "onnxruntime", "inference backend",
         lambda v: v in BACKENDS, f"one of {', '.join(BACKENDS)}"),
     Key("Network.Threads", (int,), 0,
         "inference threads (0: the backend's default)", lambda v: v >= 0, "an integer >= 0"),
+    Key("Network.Providers", (list,), ["CPUExecutionProvider"],
+        "onnxruntime execution providers in order of preference (CPU is always the last "
+        "resort; an unavailable one is skipped with a warning)",
+        lambda v: bool(v) and all(isinstance(x, str) and x.strip() for x in v),
+        "a non-empty list of provider names"),
+    Key("Network.OpencvBackend", (str,), "default", "OpenCV DNN backend (Backend: opencv)",
+        lambda v: v.strip().lower() in OPENCV_BACKENDS, f"one of {', '.join(OPENCV_BACKENDS)}"),
+    Key("Network.OpencvTarget", (str,), "cpu", "OpenCV DNN target (Backend: opencv)",
+        lambda v: v.strip().lower() in OPENCV_TARGETS, f"one of {', '.join(OPENCV_TARGETS)}"),
     Key("Network.Dataset", (str,), "COCO", "label set the model was trained on"),
     Key("Network.Classes", (list,), ["person"],
         "class names to keep (empty list: every class)",
@@ -77,7 +88,8 @@ SCHEMA: tuple[Key, ...] = (
     Key("Network.Nms", (int, float), 0.45, "IoU threshold of non-maximum suppression",
         _fraction, "a number in (0, 1]"),
     Key("Network.InputSize", (int,), None,
-        "network input side in pixels for models with dynamic input (null: the model's)",
+        "network input side in pixels (null: the model's own, or the architecture's "
+        "default for a dynamic-input model)",
         lambda v: v >= 32 and v % 32 == 0, "a multiple of 32, >= 32", nullable=True),
     Key("Tracker.Lib", (str,), "opencv", "visual tracker library",
         lambda v: v.lower() in TRACKER_LIBS, f"one of {', '.join(TRACKER_LIBS)}"),
@@ -89,10 +101,27 @@ SCHEMA: tuple[Key, ...] = (
         "a positive number"),
     Key("Tracker.Scheduler", (str,), "interval",
         "which frames the network detects on: buffer (whenever it is free, as in the "
-        "thesis), interval (every N-th frame, deterministic), every_frame",
+        "thesis), interval (every N-th frame, deterministic), every_frame, adaptive "
+        "(detect when the scene changed, a track was lost, or at MaxInterval)",
         lambda v: v in SCHEDULERS, f"one of {', '.join(SCHEDULERS)}"),
     Key("Tracker.Interval", (int,), 4, "N for the interval scheduler",
         lambda v: v >= 1, "an integer >= 1"),
+    Key("Tracker.Adaptive.MaxInterval", (int,), 8,
+        "adaptive scheduler: longest run of frames without a detection",
+        lambda v: v >= 1, "an integer >= 1"),
+    Key("Tracker.Adaptive.ChangeThreshold", (int, float), 6.0,
+        "adaptive: detect when the mean grey-level change since the last detection "
+        "reaches this", _positive, "a positive number"),
+    Key("Tracker.Adaptive.BorderThreshold", (int, float), 10.0,
+        "adaptive: the same for the border band, where new objects enter", _positive,
+        "a positive number"),
+    Key("Tracker.Adaptive.BorderFraction", (int, float), 0.1,
+        "adaptive: width of the border band as a fraction of the frame side",
+        lambda v: 0 < v <= 0.5, "a number in (0, 0.5]"),
+    Key("Tracker.Adaptive.TargetFps", (int, float), None,
+        "adaptive: throughput budget; detections are spaced so that the measured "
+        "detect and track costs fit it (null: no budget)", _positive,
+        "a positive number", nullable=True),
     Key("Tracker.IouThreshold", (int, float), 0.2,
         "minimum IoU for a detection to continue an existing track's ID", _fraction,
         "a number in (0, 1]"),

@@ -11,25 +11,48 @@ already made were delivered.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 import traceback
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Callable
 
 from camera.sources import FrameSource, SourceReadError, open_source
 from network.base import Detector, sanitize_detections
 from network.registry import create_detector
+from pipeline.adaptive import AdaptiveScheduler, thumbnail
 from pipeline.buffer import DelayedRealTimeBuffer, FrameSlot, StageStalled
 from pipeline.config import Config
 from pipeline.errors import ConfigError, UserError
 from pipeline.regime import Regime, RegimeController
 from logger.writers import FrameResult
-from tracker.multi import MOTION_ONLY, MultiObjectTracker, VisualFactory
+from tracker.multi import MOTION_ONLY, MultiObjectTracker, TrackedObject, VisualFactory
 from tracker.single import validate_tracker
 
 ResultSink = Callable[[FrameResult], None]
 STUCK_STAGE_GRACE = 2.0  # seconds a stalled stage gets to notice the abort
+
+
+def clip_to_frame(objects: list[TrackedObject], width: int, height: int) -> list[TrackedObject]:
+    """The objects as output: boxes clipped to the frame, none with < 1 px inside it.
+
+    A track bridged by its motion model (or a visual tracker) can drift past the
+    border; the output (files, GUI) only ever holds finite boxes inside the frame.
+    The tracks themselves keep their full boxes.
+    """
+    shown = []
+    for obj in objects:
+        x, y, w, h = obj.box
+        if not all(math.isfinite(v) for v in (x, y, w, h, obj.score)):
+            continue
+        x0, y0 = min(max(x, 0.0), width), min(max(y, 0.0), height)
+        x1, y1 = min(max(x + w, 0.0), width), min(max(y + h, 0.0), height)
+        if x1 - x0 < 1.0 or y1 - y0 < 1.0:
+            continue
+        box = (x0, y0, x1 - x0, y1 - y0)
+        shown.append(obj if box == tuple(obj.box) else replace(obj, box=box))
+    return shown
 
 
 def build_detector(config: Config) -> Detector:
@@ -39,7 +62,9 @@ def build_detector(config: Config) -> Detector:
         confidence=config["Network.Confidence"], nms=config["Network.Nms"],
         input_size=config["Network.InputSize"], classes=config["Network.Classes"],
         dataset=config["Network.Dataset"], backend=config["Network.Backend"],
-        threads=config["Network.Threads"])
+        threads=config["Network.Threads"], providers=config["Network.Providers"],
+        opencv_backend=config["Network.OpencvBackend"],
+        opencv_target=config["Network.OpencvTarget"])
 
 
 def build_tracker(config: Config, lib: str, kind: str,
@@ -112,18 +137,26 @@ class Pipeline:
             self.close()
             raise ConfigError(f"{config.source}: 'Tracker.Regime.SlowFps' must be below "
                               f"'Tracker.Regime.FastFps'")
-        if config["Tracker.Scheduler"] == "interval" \
-                and config["Tracker.MaxAge"] < config["Tracker.Interval"]:
+        longest = {"interval": "Tracker.Interval", "adaptive": "Tracker.Adaptive.MaxInterval"}
+        gap_key = longest.get(config["Tracker.Scheduler"])
+        if gap_key and config["Tracker.MaxAge"] < config[gap_key]:
             self.close()
             raise ConfigError(f"{config.source}: 'Tracker.MaxAge' "
                               f"({config['Tracker.MaxAge']}) must be at least "
-                              f"'Tracker.Interval' ({config['Tracker.Interval']}), or every "
+                              f"'{gap_key}' ({config[gap_key]}), or every "
                               "track is removed before the next detection")
         enabled = config["Tracker.Regime.Enabled"]
         self.regime_enabled = self.live if enabled == "auto" else bool(enabled)
         scheduler = config["Tracker.Scheduler"]
         interval = {"buffer": None, "every_frame": 1}.get(scheduler, config["Tracker.Interval"])
-        self.buffer = DelayedRealTimeBuffer(config["Source.BufferSize"], interval, self.live)
+        self.adaptive = AdaptiveScheduler(
+            max_interval=config["Tracker.Adaptive.MaxInterval"],
+            change_threshold=config["Tracker.Adaptive.ChangeThreshold"],
+            border_threshold=config["Tracker.Adaptive.BorderThreshold"],
+            border_fraction=config["Tracker.Adaptive.BorderFraction"],
+            target_fps=config["Tracker.Adaptive.TargetFps"]) if scheduler == "adaptive" else None
+        self.buffer = DelayedRealTimeBuffer(config["Source.BufferSize"], interval, self.live,
+                                            self.adaptive)
         self.max_frames: int | None = config["Source.MaxFrames"]
         self._camera = _Counters()
         self._network = _Counters()
@@ -164,7 +197,8 @@ class Pipeline:
                     time.sleep(delay)
             timestamp = (index - 1) / fps if fps and not self.source.info.is_live \
                 else time.monotonic() - start
-            if not self.buffer.put(index, timestamp, frame):
+            thumb = thumbnail(frame) if self.adaptive is not None else None
+            if not self.buffer.put(index, timestamp, frame, thumb):
                 break  # aborted
         self._camera.frames = index
         self.buffer.finish(reason)
@@ -213,6 +247,8 @@ class Pipeline:
             if result.source != "dropped":  # only real work measures the capacity
                 self._tracker.frames += 1
                 self._tracker.busy_seconds += now - began
+                self.buffer.report_tracking(
+                    now - began, "track_lost" if mot.lost_in_last_frame else None)
                 if controller is not None:
                     regime = controller.record(now, now - began)
             if controller is not None:
@@ -230,7 +266,7 @@ class Pipeline:
                  backlog: int) -> FrameResult:
         """Turn one frame into its result: detections folded in, tracked, or dropped."""
         result = FrameResult(slot.index, slot.timestamp, "tracker", regime.value,
-                             backlog, 0.0)
+                             backlog, 0.0, schedule=slot.schedule_reason)
         if slot.image is None:
             result.source, result.drop_reason = "dropped", slot.drop_reason
         elif slot.key and slot.detections is not None:
@@ -242,6 +278,9 @@ class Pipeline:
         else:
             result.error = slot.detection_error  # a failed detection: track without refresh
             result.objects = mot.track(slot.image)
+        if result.objects:
+            result.objects = clip_to_frame(result.objects, slot.image.shape[1],
+                                           slot.image.shape[0])
         if result.source == "dropped":
             self._dropped += 1
         if slot.detection_error:

@@ -129,6 +129,7 @@ class MultiObjectTracker:
         self._tracks: list[_Track] = []
         self._ids = itertools.count(1)
         self._first_detections = True
+        self.lost_in_last_frame = 0  # shown tracks whose visual tracker failed last frame
         self._pool = ThreadPoolExecutor(workers, thread_name_prefix="visual") \
             if workers > 1 else None
 
@@ -177,6 +178,7 @@ class MultiObjectTracker:
             kept.append(self._start(frame, high[j]))
         self._tracks = kept
         self._first_detections = False
+        self.lost_in_last_frame = 0
         return self.tracks
 
     def _start(self, frame: np.ndarray, det: Detection) -> _Track:
@@ -227,6 +229,9 @@ class MultiObjectTracker:
             updates = list(self._pool.map(lambda t: _safe_update(t.visual, frame), followed))
         else:
             updates = [_safe_update(t.visual, frame) for t in followed]
+        self.lost_in_last_frame = sum(
+            1 for t, r in zip(followed, updates)
+            if t.state is TrackState.CONFIRMED and (r is None or not r.ok))
         for track, result in zip(followed, updates):
             if result is not None and result.ok:
                 track.kalman.correct(result.box, _VISUAL_NOISE)
