@@ -1,9 +1,21 @@
 """Detector architectures by name, and the one factory the pipeline uses to build them.
 
 Architectures register themselves with :func:`register`; the configuration names one
-(``architecture: yolox``) and :func:`create_detector` turns the user's settings into a
-ready :class:`~network.base.Detector`, reporting every user mistake (unknown name,
-missing or unreadable model, unknown class) as a one-line :class:`UserError`.
+(``Network.Architecture: yolox``) or asks for ``auto``, and :func:`create_detector`
+turns the user's settings into a ready :class:`~network.base.Detector`, reporting
+every user mistake (unknown name, missing or unreadable model, a model whose outputs
+do not fit the architecture, unknown class) as a one-line :class:`UserError`.
+
+Two kinds of classes can be registered:
+
+* ONNX decoders, subclasses of :class:`network.common.NetworkDetector`: the factory
+  opens the model on the configured backend (:func:`network.backends.open_backend`),
+  matches the output shapes to the decoder's layout (:mod:`network.layouts`; with
+  ``auto`` the layout picks the decoder) and builds ``cls(backend, match, labels=,
+  class_filter=, confidence=, nms=)``.
+* any other :class:`~network.base.Detector` (e.g. the detections-file replayer), built
+  as ``cls(model_path, *, labels, class_filter, confidence, nms, input_size, backend,
+  threads)``; it may list the backends it accepts in a ``backends`` attribute.
 """
 
 from __future__ import annotations
@@ -12,15 +24,22 @@ import importlib
 from pathlib import Path
 from typing import Callable, TypeVar
 
+from typing import Sequence
+
 from network.base import Detector
 from network.labels import load_labels, resolve_class_filter
 from pipeline.errors import UserError
+
+AUTO = "auto"
 
 _REGISTRY: dict[str, type[Detector]] = {}
 
 # Modules that register the built-in architectures; imported on first use so that
 # `import network.registry` stays cheap and there is no import cycle.
-_BUILTIN_MODULES: tuple[str, ...] = ("network.yolox",)
+_BUILTIN_MODULES: tuple[str, ...] = (
+    "network.yolox", "network.nanodet", "network.fastestdet", "network.yolo_generic",
+    "network.detections_file",
+)
 _builtins_loaded = False
 
 D = TypeVar("D", bound=type[Detector])
@@ -29,9 +48,7 @@ D = TypeVar("D", bound=type[Detector])
 def register(name: str) -> Callable[[D], D]:
     """Class decorator: make a :class:`Detector` subclass available under ``name``.
 
-    The class is constructed by :func:`create_detector` as
-    ``cls(model_path, *, labels, class_filter, confidence, nms, input_size, backend,
-    threads)``; it may list the backends it supports in a ``backends`` attribute.
+    See the module docstring for how :func:`create_detector` constructs it.
     """
     key = name.strip().lower()
 
@@ -49,7 +66,11 @@ def _load_builtins() -> None:
     global _builtins_loaded
     if not _builtins_loaded:
         for module in _BUILTIN_MODULES:
-            importlib.import_module(module)
+            try:
+                importlib.import_module(module)
+            except ModuleNotFoundError as exc:  # an optional module not in this tree
+                if exc.name != module:
+                    raise
         _builtins_loaded = True
 
 
@@ -70,22 +91,36 @@ def create_detector(
     dataset: str,
     backend: str = "onnxruntime",
     threads: int = 0,
+    providers: Sequence[str] = ("CPUExecutionProvider",),
+    opencv_backend: str = "default",
+    opencv_target: str = "cpu",
 ) -> Detector:
-    """Build the detector for ``architecture`` from the user's settings.
+    """Build the detector for ``architecture`` (a registered name or ``auto``).
 
     ``confidence`` is the minimum score kept, ``nms`` the IoU threshold of class-aware
-    NMS, ``input_size`` the network side for models with dynamic input (ignored
-    otherwise), ``classes`` the class names to keep (empty: all) from ``dataset``'s
-    label list, ``threads`` the backend's intra-op thread count (0: its default).
-    Raises :class:`UserError` for anything the user can fix.
+    NMS, ``input_size`` the network side to run at (``None``: the model's own, or the
+    architecture's default for a dynamic-input model), ``classes`` the class names to
+    keep (empty: all) from ``dataset``'s label list. ``backend`` is ``onnxruntime``
+    (with ``providers`` and ``threads``) or ``opencv`` (with ``opencv_backend`` and
+    ``opencv_target``). Raises :class:`UserError` for anything the user can fix.
     """
+    from network.common import NetworkDetector
+
     names = available()
-    cls = _REGISTRY.get(architecture.strip().lower())
-    if cls is None:
+    key = architecture.strip().lower()
+    cls = _REGISTRY.get(key)
+    if cls is None and key != AUTO:
         raise UserError(
-            f"unknown detector architecture '{architecture}'; valid: {', '.join(names)}"
+            f"unknown detector architecture '{architecture}'; valid: "
+            f"{', '.join([AUTO] + names)}"
         )
-    backends: tuple[str, ...] = tuple(getattr(cls, "backends", ("onnxruntime",)))
+    decoder = cls is None or issubclass(cls, NetworkDetector)
+    if decoder:
+        from network.backends import BACKENDS
+
+        backends: tuple[str, ...] = BACKENDS
+    else:
+        backends = tuple(getattr(cls, "backends", ("onnxruntime",)))
     if backend not in backends:
         raise UserError(
             f"backend '{backend}' is not supported by {architecture}; valid: {', '.join(backends)}"
@@ -105,15 +140,59 @@ def create_detector(
 
     labels = load_labels(dataset)
     class_filter = resolve_class_filter(labels, list(classes), dataset.strip().upper())
-    # Registered classes take the settings as keywords (see register()).
-    factory: Callable[..., Detector] = cls
-    return factory(
-        path,
-        labels=labels,
-        class_filter=class_filter,
-        confidence=confidence,
-        nms=nms,
-        input_size=input_size,
-        backend=backend,
-        threads=threads,
-    )
+    if not decoder:
+        # Registered classes take the settings as keywords (see the module docstring).
+        factory: Callable[..., Detector] = cls  # type: ignore[assignment]
+        return factory(
+            path,
+            labels=labels,
+            class_filter=class_filter,
+            confidence=confidence,
+            nms=nms,
+            input_size=input_size,
+            backend=backend,
+            threads=threads,
+        )
+    return _create_decoder(
+        cls, path, backend, labels=labels,
+        class_filter=class_filter, confidence=confidence, nms=nms, input_size=input_size,
+        dataset=dataset, threads=threads, providers=providers,
+        opencv_backend=opencv_backend, opencv_target=opencv_target)
+
+
+def _create_decoder(
+    cls: type[Detector] | None,
+    path: Path,
+    backend: str,
+    *,
+    labels: list[str],
+    class_filter: set[int] | None,
+    confidence: float,
+    nms: float,
+    input_size: int | None,
+    dataset: str,
+    threads: int,
+    providers: Sequence[str],
+    opencv_backend: str,
+    opencv_target: str,
+) -> Detector:
+    """Open ``path`` on ``backend``, match its outputs, build decoder ``cls`` (``None``: auto)."""
+    from network.backends import DEFAULT_INPUT_SIZE, open_backend
+    from network.layouts import resolve_layout
+
+    layout = None if cls is None else getattr(cls, "layout")
+    fallback = getattr(cls, "default_input_size", DEFAULT_INPUT_SIZE)
+    engine = open_backend(
+        path, backend, providers=providers, threads=threads, opencv_backend=opencv_backend,
+        opencv_target=opencv_target, input_size=input_size, fallback_size=fallback)
+    try:
+        match = resolve_layout(layout, engine.output_shapes, len(labels),
+                               engine.input_hw, model=path, dataset=dataset.strip().upper())
+        if cls is None:  # auto: the decoder registered for the layout found
+            cls = next(c for c in _REGISTRY.values() if getattr(c, "layout", None) == match.layout)
+        factory: Callable[..., Detector] = cls
+        return factory(engine, match, labels=labels, class_filter=class_filter,
+                       confidence=confidence, nms=nms)
+    except BaseException:
+        engine.close()
+        raise
