@@ -2,12 +2,15 @@
 
     python objecttracker.py [CONFIG] [--no-gui] [--source S] [--output DIR]
                             [--set Section.Key=VALUE ...] [--realtime]
+                            [--screenshot PNG] [--quit-after SECONDS]
 
 Runs the Camera, Network and Tracker threads over one source and writes, per input
 frame, ``OUT/frames/NNNNNN.yml``, the MOTChallenge rows in ``OUT/results.txt`` and a
-run summary in ``OUT/summary.yml``.  Without a display, or with ``--no-gui``, it runs
-headless.  Exit status: 0 done, 2 bad input (one line on stderr), 130 interrupted
-(Ctrl-C), 143 terminated (SIGTERM), 1 internal error.
+run summary in ``OUT/summary.yml``.  With ``GUI.Enabled``, a display and no
+``--no-gui`` it shows the PyQt5 window (:mod:`gui.app`); otherwise it runs headless, and
+then nothing from Qt is imported.  Exit status: 0 done, 2 bad input (one line on stderr), 130 interrupted
+(Ctrl-C), 143 terminated (SIGTERM), 1 internal error or a source that failed mid-run
+(corrupt image, truncated video: the frames before it are written).
 """
 
 from __future__ import annotations
@@ -20,11 +23,15 @@ from pathlib import Path
 from typing import Any, Sequence
 
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")  # keep OpenCV's own warnings off stderr
+# ... and FFmpeg's ("[tcp @ 0x..] Connection refused", "[mjpeg @ 0x..] overread"): the
+# one-line error names the problem; set OPENCV_FFMPEG_LOGLEVEL=24 to see them again.
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
 REPO_ROOT = Path(__file__).resolve().parent
 DEFAULT_CONFIG = REPO_ROOT / "objecttracker.yml"
 
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_SOURCE_ERROR = EXIT_INTERNAL  # the source failed mid-run; its frames are written
 EXIT_SIGINT, EXIT_SIGTERM = 130, 143
 
 
@@ -42,7 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
                "  objecttracker --no-gui --set Tracker.Scheduler=interval "
                "--set Tracker.Interval=4\n"
                "  objecttracker my.yml --source 0 --realtime   # webcam 0\n"
-               "Exit status: 0 ok, 2 bad input, 130 Ctrl-C, 143 SIGTERM, 1 internal error.",
+               "Exit status: 0 ok, 2 bad input, 130 Ctrl-C, 143 SIGTERM, 1 internal error\n"
+               "or source failed mid-run.",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("config", nargs="?", default=None,
                         help=f"configuration file (default: {DEFAULT_CONFIG.name} beside "
@@ -58,7 +66,23 @@ def build_parser() -> argparse.ArgumentParser:
                         help="replay a file at its frame rate like a live camera "
                              "(frames may be dropped, the regime controller is on)")
     parser.add_argument("--no-gui", action="store_true", help="run headless")
+    parser.add_argument("--screenshot", metavar="PNG",
+                        help="GUI: save the window as a PNG when it closes")
+    parser.add_argument("--quit-after", metavar="SECONDS", type=_seconds,
+                        help="GUI: close the window after SECONDS (stops the run, writes "
+                             "the logs)")
     return parser
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") \
+            from None
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds >= 0, got {text!r}")
+    return value
 
 
 def load_effective_config(args: argparse.Namespace):  # -> pipeline.config.Config
@@ -75,7 +99,41 @@ def load_effective_config(args: argparse.Namespace):  # -> pipeline.config.Confi
 
 
 def display_available() -> bool:
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    """A display the GUI can open: ``DISPLAY`` (an X server that answers) or
+    ``WAYLAND_DISPLAY`` (its socket exists).  Qt aborts the process when it cannot
+    connect, so a stale ``DISPLAY`` (ssh without X forwarding) must not get that far."""
+    x_display = os.environ.get("DISPLAY")
+    if x_display:
+        return _x_server_answers(x_display)
+    wayland = os.environ.get("WAYLAND_DISPLAY")
+    if wayland:
+        path = Path(os.environ.get("XDG_RUNTIME_DIR", "/run/user/0"), wayland)
+        return path.exists()
+    return False
+
+
+def _x_server_answers(display: str) -> bool:
+    """Whether the X server of ``display`` (``[host]:N[.S]``) accepts a connection."""
+    import socket
+
+    host, _, rest = display.rpartition(":")
+    number = rest.split(".")[0]
+    if not number.isdigit():
+        return False
+    try:
+        if host in ("", "unix") or host.startswith("/"):
+            path = host if host.startswith("/") else f"/tmp/.X11-unix/X{number}"
+            with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as sock:
+                sock.settimeout(1.0)
+                try:
+                    sock.connect(path)
+                except OSError:  # Linux X servers also listen on an abstract socket
+                    sock.connect(f"\0{path}")
+        else:
+            socket.create_connection((host, 6000 + int(number)), timeout=1.0).close()
+    except OSError:
+        return False
+    return True
 
 
 def run(args: argparse.Namespace) -> int:
@@ -87,9 +145,14 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.runner import Pipeline
 
     config = load_effective_config(args)
-    if config["GUI.Enabled"] and not args.no_gui and display_available():
-        print("objecttracker: the GUI is not available in this version; running headless",
-              file=sys.stderr)
+    if config["GUI.Enabled"] and not args.no_gui:
+        if display_available():
+            from gui.app import run_gui  # the only place Qt gets imported
+
+            return run_gui(config, args)
+        if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+            print("objecttracker: cannot connect to the display; running headless",
+                  file=sys.stderr)
     pipeline = Pipeline(config, realtime=args.realtime)
     try:
         writer = RunWriter(config["Logger.Path"], config["Logger.FrameFiles"]) \
@@ -124,7 +187,20 @@ def run(args: argparse.Namespace) -> int:
         raise
     progress.close()
     if writer:
-        writer.close(summary)
+        try:
+            writer.close(summary)
+        except OSError as exc:  # disk full while finishing results.txt / summary.yml
+            raise UserError(f"cannot write output in {config['Logger.Path']}: "
+                            f"{exc.strerror or exc}") from None
+    reason = summary["end_reason"]
+    if status == EXIT_OK and reason.startswith("source_error"):
+        # The source broke mid-stream (corrupt image, truncated video): the frames before
+        # it are written, complete; say so in one line and fail the command.
+        print(f"objecttracker: error: the source failed after frame {summary['frames_in']}: "
+              f"{reason.partition(': ')[2]}"
+              + (f"; output for those frames in {config['Logger.Path']}" if writer else ""),
+              file=sys.stderr)
+        return EXIT_SOURCE_ERROR
     print(f"objecttracker: {summary['frames_out']} frames "
           f"({summary['frames_dropped']} dropped, {summary['detections_run']} detections) "
           f"in {summary['wall_seconds']:.1f} s, {summary['fps_pipeline']:.1f} FPS; "

@@ -1,0 +1,266 @@
+"""Pipeline FPS with the GUI open versus headless, on the same input.
+
+    python -m bench.gui_fps [--source PATH] [--model PATH] [--tracker MEDIANFLOW]
+                            [--interval 4] [--repeat 2] [--max-frames N] [--write-frames]
+
+Runs the same configuration (``Tracker.Scheduler: interval``, ``--interval``, the
+visual tracker ``--tracker``; every other key at its default, so a batch run with the
+regime controller off) alternately headless (``Pipeline.run`` in this process, as
+``bench.pipeline_fps`` does) and with the GUI's main window open (:class:`gui.app.
+MainWindow`, the pipeline on its worker thread, the views redrawn at the screen's
+pace), ``--repeat`` times each after one warm-up run of each kind, and prints a
+Markdown report: the pipeline FPS of every run (from the run's summary), the medians,
+and the ratio GUI / headless, plus the CPU time of the process and how many frames the
+GUI actually drew.
+
+Qt's platform is ``QT_QPA_PLATFORM`` when set, else the X server of ``DISPLAY`` (e.g.
+under ``xvfb-run -a``), else ``offscreen`` (no X server needed).
+``Logger.Status`` is false unless ``--write-frames`` (then both kinds write the
+per-frame YAML files into a temporary folder).  Nothing asserts on the figures.
+
+Exit status: 0 done, 2 bad input (a missing asset, a bad setting: one line on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import shlex
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_SOURCE = REPO_ROOT / "assets" / "PETS09-S2L1.avi"
+DEFAULT_MODEL = REPO_ROOT / "assets" / "yolox_nano.onnx"
+WARMUP_FRAMES = 16
+EXIT_OK, EXIT_BAD_INPUT = 0, 2
+PROG = "bench.gui_fps"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    parser.add_argument("--source", default=str(DEFAULT_SOURCE),
+                        help="input (default: assets/PETS09-S2L1.avi)")
+    parser.add_argument("--model", default=str(DEFAULT_MODEL),
+                        help="ONNX model (default: assets/yolox_nano.onnx)")
+    parser.add_argument("--tracker", default="MEDIANFLOW",
+                        help="visual tracker type (default: MEDIANFLOW; CORRELATION: dlib)")
+    parser.add_argument("--interval", type=_positive_int, default=4,
+                        help="detect on every N-th frame (default: 4)")
+    parser.add_argument("--repeat", type=_positive_int, default=2,
+                        help="runs of each kind (default: 2)")
+    parser.add_argument("--max-frames", type=_positive_int, default=None,
+                        help="stop each run after N frames (default: the whole source)")
+    parser.add_argument("--write-frames", action="store_true",
+                        help="write the per-frame YAML and results.txt in both kinds")
+    return parser
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+class BenchError(Exception):
+    """Bad input: printed as one line, exit status 2."""
+
+
+def cpu_seconds() -> float:
+    import resource
+
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def make_config(args: argparse.Namespace, out_dir: str | None):  # -> Config
+    from pipeline.config import load_config
+    from tracker.single import TRACKER_TYPES
+
+    kind = args.tracker.strip().upper()
+    overrides: dict[str, Any] = {
+        "Source.Path": os.path.abspath(args.source),
+        "Network.Model": os.path.abspath(args.model),
+        "Tracker.Lib": "dlib" if kind in TRACKER_TYPES["dlib"] else "opencv",
+        "Tracker.Type": kind,
+        "Tracker.Scheduler": "interval",
+        "Tracker.Interval": args.interval,
+        "Logger.Status": out_dir is not None,
+        "GUI.Enabled": False,
+    }
+    if out_dir is not None:
+        overrides["Logger.Path"] = out_dir
+    if args.max_frames is not None:
+        overrides["Source.MaxFrames"] = args.max_frames
+    return load_config(None).with_overrides(overrides, origin=PROG)
+
+
+def run_headless(config) -> dict[str, Any]:
+    from logger.writers import RunWriter
+    from pipeline.runner import Pipeline
+
+    pipeline = Pipeline(config)
+    writer = RunWriter(config["Logger.Path"], config["Logger.FrameFiles"]) \
+        if config["Logger.Status"] else None
+    summary = pipeline.run([writer.write_frame] if writer else [])
+    if writer:
+        writer.close(summary)
+    return summary
+
+
+def run_gui(config, app) -> tuple[dict[str, Any], dict[str, int], float]:
+    """One run with the main window open; returns its summary, frames drawn per view,
+    and the display rate the window used."""
+    from PyQt5.QtCore import QEventLoop, QTimer
+
+    from gui.app import MainWindow
+    from gui.worker import open_run
+
+    window = MainWindow(config, opened=open_run(config))
+    window.show()
+    loop = QEventLoop()
+    poll = QTimer()
+    poll.timeout.connect(lambda: None if window.worker.alive else loop.quit())
+    poll.start(50)
+    loop.exec_()
+    poll.stop()
+    app.processEvents()
+    drawn = {name: view.frames_shown for name, view in window.views.items()}
+    summary = window.worker.summary
+    error = window.worker.error
+    window.close()
+    app.processEvents()
+    if error:
+        raise BenchError(f"the GUI run failed: {error.splitlines()[0]}")
+    return summary, drawn, window.display_fps
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    if not os.environ.get("DISPLAY"):
+        os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    from pipeline.errors import UserError
+
+    try:
+        for what, path in (("source", args.source), ("model", args.model)):
+            if not Path(path).exists():
+                raise BenchError(f"{what} not found: {path} (run scripts/setup.sh)")
+        from PyQt5.QtWidgets import QApplication
+
+        app = QApplication.instance() or QApplication([PROG])
+        args.load_before = load_average()
+        with tempfile.TemporaryDirectory(prefix="objecttracker-guibench-") as tmp:
+            out = tmp if args.write_frames else None
+            config = make_config(args, out)
+            warm = config.with_overrides({"Source.MaxFrames": WARMUP_FRAMES}, origin=PROG)
+            print(f"{PROG}: warm-up ({WARMUP_FRAMES} frames each, not counted)",
+                  file=sys.stderr, flush=True)
+            run_headless(warm)
+            run_gui(warm, app)
+            rows: list[tuple[str, int, dict[str, Any], float, dict[str, int] | None]] = []
+            started = time.monotonic()
+            for rep in range(1, args.repeat + 1):
+                kinds = ("headless", "gui") if rep % 2 else ("gui", "headless")
+                for kind in kinds:
+                    before = cpu_seconds()
+                    if kind == "headless":
+                        summary, drawn = run_headless(config), None
+                    else:
+                        summary, drawn, display_fps = run_gui(config, app)
+                    cpu = cpu_seconds() - before
+                    rows.append((kind, rep, summary, cpu, drawn))
+                    print(f"{PROG}: {kind:<8} run {rep}/{args.repeat}: "
+                          f"{summary['frames_out']} frames, {summary['fps_pipeline']:.2f} FPS "
+                          f"pipeline, {summary['wall_seconds']:.1f} s wall, {cpu:.1f} s CPU"
+                          + (f", drawn {drawn}" if drawn else ""),
+                          file=sys.stderr, flush=True)
+            elapsed = time.monotonic() - started
+    except (BenchError, UserError) as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+    print(report(args, argv, rows, elapsed, display_fps), flush=True)
+    return EXIT_OK
+
+
+def load_average() -> str:
+    try:
+        return f"{os.getloadavg()[0]:.2f}"
+    except OSError:
+        return "n/a"
+
+
+def qt_platform() -> str:
+    from PyQt5.QtGui import QGuiApplication
+
+    name = QGuiApplication.platformName()
+    return f"{name} (DISPLAY {os.environ['DISPLAY']})" if name == "xcb" else name
+
+
+def report(args: argparse.Namespace, argv: Sequence[str], rows, elapsed: float,
+           display_fps: float) -> str:
+    def med(kind: str, key: str) -> float:
+        return statistics.median(r[2][key] for r in rows if r[0] == kind)
+
+    def med_cpu(kind: str) -> float:
+        return statistics.median(r[3] for r in rows if r[0] == kind)
+
+    from PyQt5.QtCore import PYQT_VERSION_STR, QT_VERSION_STR
+
+    from bench.pipeline_fps import core_count, cpu_model, versions
+
+    load = load_average()
+    lines = [
+        "## GUI vs headless pipeline FPS",
+        "",
+        f"- command: `{shlex.join(['python', '-m', PROG, *argv])}`",
+        f"- machine: {cpu_model()}, {core_count()} cores, {platform.system()} "
+        f"{platform.release()}; load average (1 min) before / after: {args.load_before} / "
+        f"{load} (other processes count too)",
+        "- versions: " + ", ".join(f"{name} {ver}" for name, ver in versions().items())
+        + f", Qt {QT_VERSION_STR}, PyQt5 {PYQT_VERSION_STR}",
+        f"- Qt platform: {qt_platform()}; display timer {display_fps:.0f} Hz",
+        f"- source: {rows[0][2]['source']}; tracker {args.tracker.upper()}, interval "
+        f"{args.interval}; output: "
+        + ("per-frame YAML + results.txt" if args.write_frames else "none (Logger.Status false)"),
+        f"- runs: {args.repeat} of each kind, alternating, after one warm-up of each; "
+        f"{elapsed:.0f} s in all",
+        "",
+        "| kind | run | frames | detections | FPS pipeline | FPS network | FPS tracker | "
+        "wall s | CPU s | frames drawn (input/output/network/tracker) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for kind, rep, summary, cpu, drawn in rows:
+        shown = "/".join(str(drawn[k]) for k in ("input", "output", "network", "tracker")) \
+            if drawn else "-"
+        lines.append(f"| {kind} | {rep} | {summary['frames_out']} | "
+                     f"{summary['detections_run']} | {summary['fps_pipeline']:.2f} | "
+                     f"{summary['fps_network']:.2f} | {summary['fps_tracker']:.2f} | "
+                     f"{summary['wall_seconds']:.1f} | {cpu:.1f} | {shown} |")
+    headless, gui = med("headless", "fps_pipeline"), med("gui", "fps_pipeline")
+    ratio = gui / headless if headless else float("nan")
+    lines += [
+        "",
+        f"Median FPS pipeline: headless **{headless:.2f}**, GUI **{gui:.2f}**; "
+        f"ratio GUI / headless **{ratio:.3f}** ({(ratio - 1) * 100:+.1f} %). "
+        f"Median CPU s: headless {med_cpu('headless'):.1f}, GUI {med_cpu('gui'):.1f}.",
+    ]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

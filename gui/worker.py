@@ -1,0 +1,424 @@
+"""The pipeline on a worker thread, and the keep-latest mailbox the GUI thread reads.
+
+No Qt here.  :class:`PipelineWorker` owns one thread (``gui-pipeline``) that builds a
+:class:`~pipeline.runner.Pipeline` (unless given one), calls ``Pipeline.run`` with the
+run's writer and the :class:`Mailbox` as sinks, and closes the writer with the summary,
+exactly as a headless run does.  Every :class:`~logger.writers.FrameResult` reaches the
+writer, in that thread; the mailbox only keeps references to the *latest* results, so
+the GUI, which drains it on a timer at screen pace, drops display frames and never
+pipeline frames.  The GUI thread commands the pipeline only through the thread-safe
+:meth:`PipelineWorker.request_detection`, :meth:`set_continuous` and :meth:`stop`.
+
+Two wrappers feed the views that show what happens *before* the output:
+:class:`RecordingSource` hands each frame the camera thread reads to the mailbox (the
+Input view: the live input, which runs a buffer ahead of the output), and
+:class:`RecordingDetector` each key frame with its raw detections (the Network view).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import traceback
+from collections import deque
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from camera.sources import FrameSource, open_source
+from logger.writers import FrameResult, RunWriter
+from network.base import Detection, Detector
+from pipeline.config import Config
+from pipeline.errors import UserError
+
+#: Seconds of results the running FPS figures average over.
+RATE_WINDOW = 2.0
+#: Recent detections the running network FPS averages over.
+NETWORK_WINDOW = 10
+#: Names of the threads a worker starts (its own, then the pipeline's).
+THREAD_NAME = "gui-pipeline"
+
+
+@dataclass(frozen=True)
+class NetworkOutput:
+    """One detector run: the key frame (by reference, never modified) and its detections."""
+
+    index: int | None
+    image: np.ndarray
+    detections: list[Detection]
+    seconds: float
+
+
+class RecordingDetector(Detector):
+    """The configured detector, reporting each run's output to ``listener``."""
+
+    def __init__(self, inner: Detector,
+                 listener: Callable[[NetworkOutput], None] | None = None) -> None:
+        self.inner = inner
+        self.listener = listener
+
+    def detect(self, frame: np.ndarray, frame_index: int | None = None) -> list[Detection]:
+        started = time.perf_counter()
+        detections = self.inner.detect(frame, frame_index)
+        listener = self.listener
+        if listener is not None:
+            listener(NetworkOutput(frame_index, frame, list(detections),
+                                   time.perf_counter() - started))
+        return detections
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+class RecordingSource(FrameSource):
+    """A frame source that also hands every frame it delivers to ``listener``."""
+
+    def __init__(self, inner: FrameSource,
+                 listener: Callable[[int, np.ndarray], None] | None = None) -> None:
+        self.inner = inner
+        self.info = inner.info
+        self.listener = listener
+        self._count = 0
+
+    def read(self) -> np.ndarray | None:
+        frame = self.inner.read()
+        if frame is not None:
+            self._count += 1  # the camera thread's 1-based frame index
+            listener = self.listener
+            if listener is not None:
+                listener(self._count, frame)
+        return frame
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+@dataclass(frozen=True)
+class CameraFrame:
+    """The newest frame from the camera (by reference, never modified)."""
+
+    index: int
+    image: np.ndarray
+
+
+@dataclass(frozen=True)
+class Status:
+    """The figures of the status line."""
+
+    state: str  # starting | running | finished | failed
+    frame: int  # index of the latest result (0: none yet)
+    total: int | None
+    frames_out: int
+    dropped: int
+    detections: int
+    fps_network: float
+    fps_tracker: float
+    fps_pipeline: float
+    regime: str
+    buffer_len: int
+    end_reason: str | None = None
+    error: str | None = None
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """What the GUI thread needs for one refresh; ``seq`` changes with every new result."""
+
+    seq: int
+    camera: CameraFrame | None  # newest input frame (Input view)
+    latest: FrameResult | None  # newest result with an image (Output view)
+    tracker: FrameResult | None  # newest result carried by the trackers (Tracker view)
+    network: NetworkOutput | None  # newest detector output (Network view)
+    status: Status
+    summary: dict[str, Any] | None = None
+
+
+class Mailbox:
+    """Latest results and running counters, written by the pipeline, read by the GUI.
+
+    :meth:`result` is a sink of ``Pipeline.run`` (the worker thread), :meth:`camera`
+    the source's listener (the camera thread) and :meth:`network` the detector's (the
+    network thread); they only store references and count, under one lock, so they
+    cost the pipeline next to nothing.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._seq = 0
+        self._camera: CameraFrame | None = None
+        self._latest: FrameResult | None = None
+        self._tracker: FrameResult | None = None
+        self._network: NetworkOutput | None = None
+        self._last: FrameResult | None = None
+        self._state = "starting"
+        self._total: int | None = None
+        self._frames_out = 0
+        self._dropped = 0
+        self._detections = 0
+        self._detection_seconds: deque[float] = deque(maxlen=NETWORK_WINDOW)
+        self._times: deque[tuple[float, bool]] = deque()  # (monotonic, processed)
+        self._started_at = time.monotonic()
+        self._summary: dict[str, Any] | None = None
+        self._error: str | None = None
+
+    # -- writers (pipeline side) -------------------------------------------------------
+    def started(self, total: int | None) -> None:
+        with self._lock:
+            self._state, self._total = "running", total
+            self._started_at = time.monotonic()
+            self._seq += 1
+
+    def result(self, result: FrameResult) -> None:
+        """Sink: keep a reference to ``result`` (called for every frame, in order)."""
+        now = time.monotonic()
+        processed = result.source != "dropped"
+        with self._lock:
+            self._seq += 1
+            self._frames_out += 1
+            self._last = result
+            if processed and result.image is not None:
+                self._latest = result
+                if result.source == "tracker":
+                    self._tracker = result
+            else:
+                self._dropped += 1
+            self._times.append((now, processed))
+            while self._times and self._times[0][0] < now - RATE_WINDOW:
+                self._times.popleft()
+
+    def camera(self, index: int, image: np.ndarray) -> None:
+        """Source listener: keep the newest input frame."""
+        with self._lock:
+            self._seq += 1
+            self._camera = CameraFrame(index, image)
+
+    def network(self, output: NetworkOutput) -> None:
+        """Detector listener: keep the latest key frame and its detections."""
+        with self._lock:
+            self._seq += 1
+            self._network = output
+            self._detections += 1
+            self._detection_seconds.append(output.seconds)
+
+    def finished(self, summary: dict[str, Any] | None, error: str | None) -> None:
+        with self._lock:
+            self._seq += 1
+            self._state = "failed" if error else "finished"
+            self._summary, self._error = summary, error
+
+    # -- reader (GUI side) -------------------------------------------------------------
+    @property
+    def detections(self) -> int:
+        """Detector runs so far."""
+        with self._lock:
+            return self._detections
+
+    def snapshot(self) -> Snapshot:
+        with self._lock:
+            return Snapshot(self._seq, self._camera, self._latest, self._tracker,
+                            self._network, self._status(), self._summary)
+
+    def _status(self) -> Status:
+        summary = self._summary
+        last = self._last
+        if summary is not None:  # the run's own figures once it has ended
+            fps_network, fps_tracker = summary["fps_network"], summary["fps_tracker"]
+            fps_pipeline = summary["fps_pipeline"]
+        else:
+            now = time.monotonic()
+            span = min(RATE_WINDOW, max(1e-6, now - self._started_at))
+            recent = [processed for t, processed in self._times if t >= now - RATE_WINDOW]
+            fps_pipeline = len(recent) / span
+            fps_tracker = sum(recent) / span
+            busy = sum(self._detection_seconds)
+            fps_network = len(self._detection_seconds) / busy if busy > 0 else 0.0
+        return Status(
+            state=self._state, frame=last.index if last else 0, total=self._total,
+            frames_out=self._frames_out, dropped=self._dropped,
+            detections=self._detections, fps_network=float(fps_network),
+            fps_tracker=float(fps_tracker), fps_pipeline=float(fps_pipeline),
+            regime=last.regime if last else "-", buffer_len=last.buffer_len if last else 0,
+            end_reason=summary["end_reason"] if summary else None, error=self._error)
+
+
+@dataclass
+class OpenedRun:
+    """A pipeline ready to run, its writer (``None`` with ``Logger.Status: false``) and
+    the wrappers that report the camera's frames and the network's output."""
+
+    pipeline: Any  # pipeline.runner.Pipeline
+    writer: RunWriter | None
+    source: RecordingSource
+    recorder: RecordingDetector
+
+    def attach(self, mailbox: Mailbox) -> None:
+        self.source.listener = mailbox.camera
+        self.recorder.listener = mailbox.network
+
+
+def open_run(config: Config, *, realtime: bool = False,
+             detector_factory: Callable[[Config], Detector] | None = None) -> OpenedRun:
+    """Build a pipeline and its writer as a headless run does (bad input: ``UserError``)."""
+    from pipeline.runner import Pipeline, build_detector
+
+    source = RecordingSource(open_source(config["Source.Path"], fps=config["Source.Fps"]))
+    try:
+        recorder = RecordingDetector((detector_factory or build_detector)(config))
+    except BaseException:
+        source.close()
+        raise
+    try:
+        pipeline = Pipeline(config, realtime=realtime, detector=recorder, source=source)
+    except BaseException:
+        source.close()
+        recorder.close()
+        raise
+    try:
+        writer = RunWriter(config["Logger.Path"], config["Logger.FrameFiles"]) \
+            if config["Logger.Status"] else None
+    except BaseException:
+        pipeline.close()
+        raise
+    return OpenedRun(pipeline, writer, source, recorder)
+
+
+@dataclass
+class _Controls:
+    continuous: bool
+    run_now: int = 0
+    stop_reason: str | None = None
+    pipeline: Any = None
+
+
+class PipelineWorker:
+    """One run of the pipeline on its own thread, commanded from the GUI thread.
+
+    ``opened`` is a run already built by :func:`open_run` (the command line builds the
+    first run before the window opens, so bad input exits with status 2 as headless);
+    otherwise the worker thread builds one from ``config`` and reports a failure in
+    the mailbox.  ``extra_sinks`` are called with every result after the writer, in the
+    worker thread (tests record results with it).
+    """
+
+    def __init__(self, config: Config, *, realtime: bool = False, continuous: bool = True,
+                 opened: OpenedRun | None = None,
+                 detector_factory: Callable[[Config], Detector] | None = None,
+                 extra_sinks: Sequence[Callable[[FrameResult], None]] = ()) -> None:
+        self.config = config
+        self.realtime = realtime
+        self.mailbox = Mailbox()
+        self.summary: dict[str, Any] | None = None
+        self.error: str | None = None
+        self.error_is_user = False
+        self._opened = opened
+        self._detector_factory = detector_factory
+        self._extra_sinks = list(extra_sinks)
+        self._lock = threading.Lock()
+        self._controls = _Controls(continuous)
+        self._thread = threading.Thread(target=self._body, name=THREAD_NAME, daemon=True)
+
+    # -- commands (any thread) ---------------------------------------------------------
+    def start(self) -> None:
+        self._thread.start()
+
+    def request_detection(self) -> None:
+        """*Run now*: one detection on the newest untracked frame; never blocks."""
+        with self._lock:
+            if self._controls.pipeline is not None:
+                self._controls.pipeline.request_detection()
+            else:
+                self._controls.run_now += 1
+
+    def set_continuous(self, enabled: bool) -> None:
+        """*Run continuous*: scheduled detection on or off (tracking goes on)."""
+        with self._lock:
+            self._controls.continuous = enabled
+            if self._controls.pipeline is not None:
+                self._controls.pipeline.set_detection_enabled(enabled)
+
+    @property
+    def continuous(self) -> bool:
+        with self._lock:
+            return self._controls.continuous
+
+    def stop(self, reason: str = "stopped") -> None:
+        """End the run: ``stopped`` (window closed, restart), ``interrupted`` or
+        ``terminated`` (signals); the reason becomes the summary's ``end_reason``."""
+        with self._lock:
+            if self._controls.stop_reason is None:
+                self._controls.stop_reason = reason
+            pipeline = self._controls.pipeline
+            if pipeline is not None:
+                pipeline.buffer.abort(self._controls.stop_reason)
+        if not self._thread.is_alive() and self._thread.ident is None \
+                and self._opened is not None:  # never started: release what it holds
+            opened, self._opened = self._opened, None
+            opened.pipeline.close()
+            if opened.writer is not None:
+                opened.writer.abandon()
+
+    def join(self, timeout: float | None = None) -> bool:
+        """Wait for the thread (the pipeline's threads end before it); True if it ended."""
+        if self._thread.ident is not None:
+            self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    @property
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
+    # -- the worker thread -------------------------------------------------------------
+    def _body(self) -> None:
+        try:
+            opened = self._opened or open_run(self.config, realtime=self.realtime,
+                                              detector_factory=self._detector_factory)
+        except UserError as exc:
+            self._fail(str(exc), user=True)
+            return
+        except Exception:  # noqa: BLE001 - a bug: shown with its traceback
+            self._fail(traceback.format_exc())
+            return
+        self._opened = None
+        pipeline, writer = opened.pipeline, opened.writer
+        opened.attach(self.mailbox)
+        with self._lock:
+            controls = self._controls
+            controls.pipeline = pipeline
+            pipeline.set_detection_enabled(controls.continuous)
+            for _ in range(controls.run_now):
+                pipeline.request_detection()
+            if controls.stop_reason is not None:
+                pipeline.buffer.abort(controls.stop_reason)
+        self.mailbox.started(pipeline.total_frames)
+        sinks = ([writer.write_frame] if writer else []) + [self.mailbox.result,
+                                                            *self._extra_sinks]
+        summary: dict[str, Any] | None = None
+        error: str | None = None
+        user = False
+        try:
+            summary = pipeline.run(sinks)
+        except OSError as exc:  # a writer failed (disk full, folder removed)
+            if writer:
+                writer.abandon()
+                writer = None
+            error, user = (f"cannot write output in {self.config['Logger.Path']}: "
+                           f"{exc.strerror or exc}"), True
+        except UserError as exc:
+            error, user = str(exc), True
+        except BaseException as exc:  # noqa: BLE001 - reported in the window and on exit
+            error = f"{type(exc).__name__}: {exc}"
+        if summary is None:
+            summary = pipeline.summary()
+        if writer is not None:
+            try:
+                writer.close(summary)
+            except OSError as exc:
+                error, user = (f"cannot write output in {self.config['Logger.Path']}: "
+                               f"{exc.strerror or exc}"), True
+        self.summary, self.error, self.error_is_user = summary, error, user
+        self.mailbox.finished(summary, error)
+
+    def _fail(self, message: str, user: bool = False) -> None:
+        self.error, self.error_is_user = message, user
+        self.mailbox.finished(None, message)

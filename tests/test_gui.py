@@ -1,0 +1,406 @@
+"""The PyQt5 GUI: views, Run now / Run continuous, status line, closing, restarting,
+headless runs without Qt, and a real X window under Xvfb (screenshot not blank).
+
+The window tests run Qt's ``offscreen`` platform (set before Qt starts) on the real
+TUD-Campus sequence with the real YOLOX-nano model.  The runs that must be watched
+while they go on replay the sequence at 15 FPS (``realtime``, regime controller off),
+so they last a few seconds whatever the machine's speed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import struct
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+import zlib
+from pathlib import Path
+
+os.environ["QT_QPA_PLATFORM"] = "offscreen"  # before any QApplication exists
+
+import numpy as np
+import pytest
+import yaml
+
+from tests.conftest import REPO_ROOT, demo_video
+
+pytest.importorskip("PyQt5.QtWidgets")
+pytest.importorskip("pytestqt")
+
+from PyQt5.QtCore import Qt  # noqa: E402
+
+from gui.app import MainWindow, format_status  # noqa: E402
+from gui.render import draw_tracks, scaled  # noqa: E402
+from gui.views import bgr_to_qimage  # noqa: E402
+from gui.worker import Status  # noqa: E402
+from pipeline.config import load_config  # noqa: E402
+
+PIPELINE_THREADS = ("camera", "network", "tracker", "gui-pipeline")
+STATUS_RE = re.compile(
+    r"network (?P<net>[\d.]+) FPS \| tracker (?P<trk>[\d.]+) FPS \| pipeline "
+    r"(?P<pipe>[\d.]+) FPS \| regime (?P<regime>\w+) \| buffer (?P<buffer>\d+) \| "
+    r"dropped (?P<dropped>\d+) \| detections (?P<det>\d+) \| frame (?P<frame>\d+)/"
+    r"(?P<total>\d+|\?) \| (?P<state>.+)")
+
+
+def make_config(source: Path, model: Path, out: Path, **overrides):
+    values = {"Source.Path": str(source), "Network.Model": str(model),
+              "Logger.Path": str(out), "Tracker.Regime.Enabled": False}
+    values.update({key.replace("_", "."): value for key, value in overrides.items()})
+    return load_config(None).with_overrides(values, origin="test")
+
+
+class Recorder:
+    """An extra sink (worker thread): every result's index, source, IDs, and a checksum
+    of its frame, to check later that the GUI never drew on a pipeline frame."""
+
+    def __init__(self) -> None:
+        self.rows: list[tuple[int, str, list[int]]] = []
+        self.frames: list[tuple[object, int]] = []
+
+    def __call__(self, result) -> None:
+        self.rows.append((result.index, result.source, [o.id for o in result.objects]))
+        if result.image is not None and len(self.frames) < 200:
+            self.frames.append((result.image, zlib.crc32(result.image.tobytes())))
+
+    def untouched(self) -> bool:
+        return all(zlib.crc32(image.tobytes()) == crc for image, crc in self.frames)
+
+
+def pipeline_threads() -> list[str]:
+    return [t.name for t in threading.enumerate() if t.name in PIPELINE_THREADS]
+
+
+@pytest.fixture
+def open_window(qtbot):
+    """Opens a main window with a :class:`Recorder`; closes it after the test (qtbot
+    only keeps a weak reference, and a window deleted unclosed would leave its
+    pipeline running) and checks that no pipeline thread is left."""
+    windows: list[MainWindow] = []
+
+    def factory(config, **kwargs) -> tuple[MainWindow, Recorder]:
+        recorder = Recorder()
+        window = MainWindow(config, extra_sinks=[recorder], **kwargs)
+        qtbot.addWidget(window)
+        windows.append(window)
+        window.show()
+        return window, recorder
+
+    yield factory
+    for window in windows:
+        window.close()
+    assert pipeline_threads() == []
+
+
+def status_figures(window: MainWindow) -> dict[str, str] | None:
+    match = STATUS_RE.fullmatch(window.status_label.text())
+    return match.groupdict() if match else None
+
+
+# -- pieces -------------------------------------------------------------------------
+
+def test_qimage_is_an_owned_copy_with_the_row_stride() -> None:
+    rng = np.random.default_rng(1)
+    big = rng.integers(0, 256, (37, 700, 3), dtype=np.uint8)
+    frame = big[:, 3:644]  # 641 px wide, not contiguous: rows are 2100 bytes apart
+    expected = frame.copy()
+    image = bgr_to_qimage(frame)
+    assert (image.width(), image.height()) == (641, 37)
+    assert image.bytesPerLine() % 4 == 0
+    big[:] = 0  # the QImage must not point into the array
+    del big, frame
+    for x, y in ((0, 0), (640, 0), (0, 36), (640, 36), (321, 17)):
+        b, g, r = expected[y, x]
+        color = image.pixelColor(x, y)
+        assert (color.red(), color.green(), color.blue()) == (r, g, b), (x, y)
+
+
+def test_overlays_are_drawn_on_copies() -> None:
+    class Obj:
+        id, box, label = 3, (10.0, 10.0, 50.0, 80.0), "person"
+
+    frame = np.full((120, 160, 3), 90, np.uint8)
+    before = frame.copy()
+    same = scaled(frame, (160, 120))
+    assert not np.shares_memory(same, frame)
+    draw_tracks(same, [Obj()], 1.0)
+    draw_tracks(scaled(frame, (80, 60)), [Obj()], 0.5)
+    assert np.array_equal(frame, before)
+    assert not np.array_equal(same, before)
+
+
+def test_status_line_format() -> None:
+    status = Status("running", 12, 71, 12, 1, 3, 20.5, 30.25, 29.0, "normal", 7)
+    figures = STATUS_RE.fullmatch(format_status(status)).groupdict()
+    assert figures == {"net": "20.5", "trk": "30.2", "pipe": "29.0", "regime": "normal",
+                       "buffer": "7", "dropped": "1", "det": "3", "frame": "12",
+                       "total": "71", "state": "running"}
+
+
+# -- the window on TUD-Campus ---------------------------------------------------------
+
+def test_views_receive_frames_and_keep_aspect_ratio(qtbot, open_window, tud_campus,
+                                                    yolox_model, tmp_path) -> None:
+    config = make_config(tud_campus, yolox_model, tmp_path / "out")
+    window, recorder = open_window(config)
+    assert window.detector_combo.currentData() == config["Network.Architecture"].lower()
+    assert window.tracker_combo.currentData() == ("opencv", "MEDIANFLOW")
+    qtbot.waitUntil(lambda: not window.worker.alive, timeout=60_000)
+    qtbot.wait(100)  # the last snapshot is shown
+    views = window.views
+    for name, view in views.items():
+        assert view.frames_shown > 0, name
+    assert views["input"].last_index == 71
+    assert views["output"].last_index == 71
+    assert views["network"].last_index in [i for i, src, _ in recorder.rows if src == "network"]
+    assert views["tracker"].last_index in [i for i, src, _ in recorder.rows if src == "tracker"]
+    assert len(recorder.rows) == 71  # every pipeline frame reached the sinks
+    assert recorder.untouched()  # nothing was drawn on the pipeline's frames
+    for size in ((1000, 900), (1300, 520)):
+        window.resize(*size)
+        qtbot.wait(50)
+        for name, view in views.items():
+            rect = view.canvas.image_rect()
+            assert rect.width() > 0 and abs(rect.width() / rect.height() - 640 / 480) < 0.02, \
+                (name, size, rect)
+            assert rect.width() <= view.canvas.width() and rect.height() <= view.canvas.height()
+    figures = status_figures(window)
+    assert figures and figures["state"] == "finished (end_of_stream)"
+    assert figures["frame"] == "71" and figures["total"] == "71"
+
+
+def test_continuous_off_no_detections_while_frames_flow(qtbot, open_window, tud_campus, yolox_model,
+                                                        tmp_path) -> None:
+    config = make_config(tud_campus, yolox_model, tmp_path / "out", Source_Fps=15,
+                         Source_MaxFrames=40)
+    window, recorder = open_window(config, realtime=True, continuous=False)
+    assert not window.continuous_button.isChecked()
+    qtbot.waitUntil(lambda: (window.output_view.last_index or 0) >= 12, timeout=30_000)
+    assert window.worker.mailbox.detections == 0
+    assert window.network_view.frames_shown == 0
+    assert window.input_view.frames_shown > 0 and window.tracker_view.frames_shown > 0
+    sources = [src for _, src, _ in recorder.rows]
+    assert "tracker" in sources and set(sources) <= {"tracker", "dropped"}  # (a busy machine)
+    qtbot.mouseClick(window.continuous_button, Qt.LeftButton)  # back on: detections resume
+    assert window.worker.continuous
+    qtbot.waitUntil(lambda: window.worker.mailbox.detections > 0, timeout=30_000)
+    qtbot.waitUntil(lambda: window.network_view.frames_shown > 0, timeout=10_000)
+
+
+def test_run_now_triggers_exactly_one_detection(qtbot, open_window, tud_campus, yolox_model,
+                                                tmp_path) -> None:
+    config = make_config(tud_campus, yolox_model, tmp_path / "out", Source_Fps=15,
+                         Source_MaxFrames=45)
+    window, recorder = open_window(config, realtime=True, continuous=False)
+    qtbot.waitUntil(lambda: len(recorder.rows) >= 6, timeout=30_000)
+    assert window.worker.mailbox.detections == 0
+    started = time.perf_counter()
+    qtbot.mouseClick(window.run_now_button, Qt.LeftButton)
+    assert time.perf_counter() - started < 0.2  # the GUI thread does not wait for it
+    qtbot.waitUntil(lambda: not window.worker.alive, timeout=60_000)
+    assert window.worker.mailbox.detections == 1
+    keyed = [n for n, (_, src, _) in enumerate(recorder.rows) if src == "network"]
+    assert len(keyed) == 1
+    key_index, _, key_ids = recorder.rows[keyed[0]]
+    assert key_index > 6 and key_ids  # on a frame after the click, people found
+    following = [row for row in recorder.rows[keyed[0] + 1:] if row[1] != "dropped"][:5]
+    assert len(following) == 5
+    for index, source, ids in following:  # the tracks carry on from that detection
+        assert source == "tracker" and ids and set(ids) <= set(key_ids), (index, ids)
+    assert all(not ids for _, _, ids in recorder.rows[:keyed[0]])
+    summary = yaml.safe_load((tmp_path / "out" / "summary.yml").read_text())
+    assert summary["detections_run"] == 1
+
+
+def test_status_line_shows_running_figures(qtbot, open_window, tud_campus, yolox_model,
+                                           tmp_path) -> None:
+    config = make_config(tud_campus, yolox_model, tmp_path / "out", Source_Fps=15,
+                         Source_MaxFrames=40)
+    window, _ = open_window(config, realtime=True)
+
+    def running() -> bool:
+        figures = status_figures(window)
+        return bool(figures and figures["state"] == "running" and int(figures["frame"]) >= 10
+                    and int(figures["det"]) >= 1 and float(figures["net"]) > 0)
+
+    qtbot.waitUntil(running, timeout=30_000)
+    figures = status_figures(window)
+    assert figures["total"] == "40"
+    assert float(figures["pipe"]) > 1 and float(figures["trk"]) > 1
+    assert figures["regime"] == "normal" and figures["dropped"] == "0"
+    assert int(figures["buffer"]) >= 0
+
+
+def test_closing_stops_every_thread_and_writes_the_logs(qtbot, open_window, tud_campus, yolox_model,
+                                                        tmp_path) -> None:
+    out = tmp_path / "out"
+    config = make_config(tud_campus, yolox_model, out, Source_Fps=15)
+    window, recorder = open_window(config, realtime=True)
+    qtbot.waitUntil(lambda: len(recorder.rows) >= 5, timeout=30_000)
+    assert sorted(pipeline_threads()) == sorted(PIPELINE_THREADS)
+    window.close()
+    assert pipeline_threads() == []
+    summary = yaml.safe_load((out / "summary.yml").read_text())
+    assert summary["end_reason"] == "stopped"
+    assert summary["frames_out"] == len(recorder.rows) >= 5
+    assert len(list((out / "frames").glob("*.yml"))) == summary["frames_out"]
+    assert (out / "results.txt").exists() and not (out / "results.txt.part").exists()
+    assert window.exit_status == 0
+
+
+def test_tracker_choice_restarts_the_pipeline(qtbot, open_window, tud_campus, yolox_model,
+                                              tmp_path) -> None:
+    config = make_config(tud_campus, yolox_model, tmp_path / "out", Source_Fps=15)
+    window, recorder = open_window(config, realtime=True)
+    qtbot.waitUntil(lambda: len(recorder.rows) >= 3, timeout=30_000)
+    first = window.worker
+    combo = window.tracker_combo
+    index = combo.findText("KCF (opencv)")
+    assert index >= 0 and combo.currentText() == "MEDIANFLOW (opencv)"
+    combo.setCurrentIndex(index)
+    combo.activated.emit(index)
+    assert not first.alive and first.summary["end_reason"] == "stopped"
+    assert window.runs_started == 2 and window.worker is not first
+    assert window.config["Tracker.Type"] == "KCF"
+    count = len(recorder.rows)
+    qtbot.waitUntil(lambda: len(recorder.rows) >= count + 3, timeout=30_000)
+    assert window.worker.summary is None  # still running, with the new tracker
+    # A source that cannot be opened is shown in the window; nothing crashes.
+    window.restart({"Source.Path": str(tmp_path / "missing.avi")})
+    qtbot.waitUntil(lambda: not window.worker.alive, timeout=10_000)
+    qtbot.waitUntil(lambda: window.error_label.isVisible(), timeout=5_000)
+    assert "missing.avi" in window.error_label.text()
+    assert pipeline_threads() == []
+
+
+# -- the command line ---------------------------------------------------------------
+
+HEADLESS_SCRIPT = textwrap.dedent("""
+    import json, os, sys
+    sys.path.insert(0, sys.argv[1])
+    import objecttracker
+    common = ["--source", sys.argv[2], "--set", "Network.Model=" + sys.argv[3],
+              "--set", "Source.MaxFrames=3"]
+    report = {}
+    os.environ["DISPLAY"] = ":0"  # a display, but --no-gui
+    report["no_gui"] = objecttracker.main(["--no-gui", "--output", sys.argv[4] + "/a", *common])
+    os.environ.pop("DISPLAY")  # GUI.Enabled but no display
+    report["no_display"] = objecttracker.main(["--output", sys.argv[4] + "/b", *common])
+    os.environ["DISPLAY"] = ":987"  # a display nobody serves
+    report["stale_display"] = objecttracker.main(["--output", sys.argv[4] + "/c", *common])
+    report["qt_modules"] = sorted(m for m in sys.modules
+                                  if m.split(".")[0] in ("PyQt5", "sip", "gui"))
+    print(json.dumps(report))
+""")
+
+
+def test_headless_runs_import_nothing_from_qt(tud_campus, yolox_model, tmp_path) -> None:
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM")}
+    proc = subprocess.run(
+        [sys.executable, "-c", HEADLESS_SCRIPT, str(REPO_ROOT), str(tud_campus),
+         str(yolox_model), str(tmp_path)],
+        cwd=REPO_ROOT, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert report == {"no_gui": 0, "no_display": 0, "stale_display": 0, "qt_modules": []}
+    assert "cannot connect to the display; running headless" in proc.stderr
+    for run in "abc":
+        assert yaml.safe_load((tmp_path / run / "summary.yml").read_text())["frames_out"] == 3
+
+
+def png_text(path: Path) -> dict[str, str]:
+    """The text chunks (tEXt, zTXt, iTXt) of a PNG file."""
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    texts, pos = {}, 8
+    while pos < len(data):
+        length, kind = struct.unpack(">I4s", data[pos:pos + 8])
+        body = data[pos + 8:pos + 8 + length]
+        pos += 12 + length
+        if kind == b"tEXt":
+            key, _, value = body.partition(b"\0")
+            texts[key.decode("latin-1")] = value.decode("latin-1")
+        elif kind == b"zTXt":
+            key, _, rest = body.partition(b"\0")
+            texts[key.decode("latin-1")] = zlib.decompress(rest[1:]).decode("latin-1")
+        elif kind == b"iTXt":
+            key, _, rest = body.partition(b"\0")
+            compressed, rest = rest[0], rest[2:]
+            _, _, rest = rest.partition(b"\0")  # language tag
+            _, _, value = rest.partition(b"\0")  # translated keyword
+            texts[key.decode("utf-8")] = (zlib.decompress(value) if compressed
+                                          else value).decode("utf-8")
+    return texts
+
+
+XVFB_DRIVER = textwrap.dedent("""
+    import json, os, signal, subprocess, sys, time
+    script, out, model, video = sys.argv[1:5]
+    env = dict(os.environ)
+    env.pop("QT_QPA_PLATFORM", None)  # the real X server (xcb)
+    base = [sys.executable, script, "--set", "Network.Model=" + model]
+    report = {"display": os.environ.get("DISPLAY")}
+    bad = subprocess.run(base + ["--source", out + "/missing.avi", "--output", out + "/bad"],
+                         env=env, capture_output=True, text=True, timeout=60)
+    report["bad"] = [bad.returncode, bad.stderr]
+    shot = subprocess.run(base + ["--source", video, "--output", out + "/run",
+                                  "--quit-after", "5", "--screenshot", out + "/gui.png"],
+                          env=env, capture_output=True, text=True, timeout=120)
+    report["shot"] = [shot.returncode, shot.stderr]
+    term = subprocess.Popen(base + ["--source", video, "--output", out + "/term"],
+                            env=env, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and not os.path.exists(out + "/term/frames/000003.yml"):
+        time.sleep(0.1)
+    term.send_signal(signal.SIGTERM)
+    report["term"] = [term.wait(timeout=60), term.stderr.read()]
+    print(json.dumps(report))
+""")
+
+
+@pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="xvfb-run not installed "
+                    "(Debian package xvfb; scripts/setup.sh installs it as root)")
+def test_real_window_under_xvfb(yolox_model, tmp_path) -> None:
+    video = demo_video()
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM")}
+    proc = subprocess.run(
+        ["xvfb-run", "-a", "-s", "-screen 0 1400x1000x24", sys.executable, "-c", XVFB_DRIVER,
+         str(REPO_ROOT / "objecttracker.py"), str(tmp_path), str(yolox_model), str(video)],
+        cwd=REPO_ROOT, env=env, capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert report["display"]
+    # Bad input: exit 2, one line, before any window opens.
+    status, stderr = report["bad"]
+    lines = [line for line in stderr.splitlines() if line.strip() and "XDG_RUNTIME" not in line]
+    assert status == 2 and len(lines) == 1 and "missing.avi" in lines[0], stderr
+    # --quit-after / --screenshot: the window ran, was grabbed, closed, logs written.
+    status, stderr = report["shot"]
+    assert status == 0, stderr
+    assert "screenshot saved to" in stderr and "end: stopped" in stderr, stderr
+    summary = yaml.safe_load((tmp_path / "run" / "summary.yml").read_text())
+    assert summary["end_reason"] == "stopped" and summary["frames_out"] > 0
+    shot = tmp_path / "gui.png"
+    import cv2
+
+    image = cv2.imread(str(shot))
+    assert image is not None and image.shape[1] >= 800 and image.shape[0] >= 600
+    rects = json.loads(png_text(shot)["objecttracker-views"])
+    assert set(rects) == {"input", "output", "network", "tracker"}
+    for name, (x, y, w, h) in rects.items():
+        assert w >= 200 and h >= 150, (name, rects[name])
+        area = image[y:y + h, x:x + w]
+        assert area.std() > 20, (name, float(area.std()))  # a picture, not a blank area
+    # SIGTERM: the window closes, the logs are written, exit 143.
+    status, stderr = report["term"]
+    assert status == 143, stderr
+    summary = yaml.safe_load((tmp_path / "term" / "summary.yml").read_text())
+    assert summary["end_reason"] == "terminated"
