@@ -11,11 +11,10 @@ already made were delivered.
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 import traceback
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any, Callable
 
 from camera.sources import FrameSource, SourceReadError, open_source
@@ -27,32 +26,11 @@ from pipeline.config import Config
 from pipeline.errors import ConfigError, UserError
 from pipeline.regime import Regime, RegimeController
 from logger.writers import FrameResult
-from tracker.multi import MOTION_ONLY, MultiObjectTracker, TrackedObject, VisualFactory
+from tracker.multi import MOTION_ONLY, MultiObjectTracker, VisualFactory
 from tracker.single import validate_tracker
 
 ResultSink = Callable[[FrameResult], None]
 STUCK_STAGE_GRACE = 2.0  # seconds a stalled stage gets to notice the abort
-
-
-def clip_to_frame(objects: list[TrackedObject], width: int, height: int) -> list[TrackedObject]:
-    """The objects as output: boxes clipped to the frame, none with < 1 px inside it.
-
-    A track bridged by its motion model (or a visual tracker) can drift past the
-    border; the output (files, GUI) only ever holds finite boxes inside the frame.
-    The tracks themselves keep their full boxes.
-    """
-    shown = []
-    for obj in objects:
-        x, y, w, h = obj.box
-        if not all(math.isfinite(v) for v in (x, y, w, h, obj.score)):
-            continue
-        x0, y0 = min(max(x, 0.0), width), min(max(y, 0.0), height)
-        x1, y1 = min(max(x + w, 0.0), width), min(max(y + h, 0.0), height)
-        if x1 - x0 < 1.0 or y1 - y0 < 1.0:
-            continue
-        box = (x0, y0, x1 - x0, y1 - y0)
-        shown.append(obj if box == tuple(obj.box) else replace(obj, box=box))
-    return shown
 
 
 def build_detector(config: Config) -> Detector:
@@ -278,9 +256,6 @@ class Pipeline:
         else:
             result.error = slot.detection_error  # a failed detection: track without refresh
             result.objects = mot.track(slot.image)
-        if result.objects:
-            result.objects = clip_to_frame(result.objects, slot.image.shape[1],
-                                           slot.image.shape[0])
         if result.source == "dropped":
             self._dropped += 1
         if slot.detection_error:
