@@ -10,7 +10,8 @@ Bad input is reported as a one-line :class:`~pipeline.errors.UserError` from
 :func:`open_source` itself (each source reads its first frame while opening), so a run
 never starts on a path that cannot deliver a single frame. A file that cannot be
 decoded in the middle of an image sequence raises :class:`SourceReadError` from
-:meth:`FrameSource.read`, so the pipeline can end the run naming that file.
+:meth:`FrameSource.read`, so the pipeline can end the run naming that file; so does a
+video file that ends more than one frame before the frame count in its header (truncated).
 """
 
 from __future__ import annotations
@@ -137,20 +138,32 @@ class CaptureSource(FrameSource):
     an input that opens but delivers nothing fails in :func:`open_source`.
     """
 
-    def __init__(self, capture: cv2.VideoCapture, info: SourceInfo, first: np.ndarray) -> None:
+    def __init__(self, capture: cv2.VideoCapture, info: SourceInfo, first: np.ndarray,
+                 expected: int | None = None) -> None:
         self._capture: cv2.VideoCapture | None = capture
         self._pending: np.ndarray | None = first
         self.info = info
+        self._expected = expected  # frames the file's header promises (video files only)
+        self._delivered = 0
 
     def read(self) -> np.ndarray | None:
         if self._pending is not None:
             frame, self._pending = self._pending, None
+            self._delivered += 1
             return frame
         if self._capture is None:
             return None
         ok, frame = self._capture.read()
         if not ok or frame is None or frame.size == 0:
+            if self._expected is not None and self._delivered < self._expected - 1:
+                # More than one frame short of the header's count: the file is cut off
+                # or corrupt, which must not pass for a normal end of stream.
+                expected, self._expected = self._expected, None
+                raise SourceReadError(
+                    f"{self.info.description} ended after {self._delivered} of {expected} "
+                    "frames (file truncated or corrupt)")
             return None
+        self._delivered += 1
         return _to_bgr(frame)
 
     def close(self) -> None:
@@ -310,7 +323,7 @@ def _open_video(path: Path, fps: float | None) -> FrameSource:
         size=_size_of(first),
         is_live=False,
     )
-    return CaptureSource(capture, info, first)
+    return CaptureSource(capture, info, first, expected=info.frame_count)
 
 
 def _open_device(index: int, fps: float | None) -> FrameSource:

@@ -71,13 +71,16 @@ def test_writer_error_stops_the_run_without_partial_files(tud_campus, yolox_mode
 
 def test_stalled_detector_is_reported_by_the_watchdog(tud_campus, yolox_model):
     config = make_config(tud_campus, yolox_model, **{"Watchdog.Seconds": 1})
-    stall = Fault("stall", calls=[3], seconds=30)
+    stall = Fault("stall", calls=[3], seconds=6)
     pipeline = Pipeline(config, detector=FaultyDetector(build_detector(config), stall))
     started = time.monotonic()
     with pytest.raises(StageStalled, match="network stage"):
         run(pipeline)
-    assert time.monotonic() - started < 15
+    assert time.monotonic() - started < 6  # reported before the stalled call returns
     assert "stalled" in pipeline.summary()["end_reason"]
+    for thread in threading.enumerate():  # let the stuck stage finish, for later tests
+        if thread.name in STAGE_NAMES:
+            thread.join(30)
 
 
 def test_cli_reports_a_stall_in_one_line(tmp_path, tud_campus, yolox_model):

@@ -1,0 +1,204 @@
+"""Randomised stress: many short runs on real frames with random faults, schedulers,
+trackers and modes, each checked for the pipeline's invariant.
+
+Every run draws its scenario from ``random.Random(SEED + run)``, so a failing run is
+reproduced by its test id alone.  The suite runs ``DEFAULT_RUNS`` runs; the full
+version is
+
+    OBJECTTRACKER_STRESS_RUNS=100 python -m pytest tests/test_stress.py -q
+
+(``OBJECTTRACKER_STRESS_SEED`` picks another set of scenarios).  Each run is checked
+for: every input frame exactly once, in order (up to the frame where an injected
+source error ends the run); the summary's counters agree with the results; no thread
+named camera/network/tracker alive afterwards; and the run returns within
+``RUN_BOUND_S`` (it runs in a thread that is joined with that timeout: a deadlock
+fails the test instead of hanging the suite).
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from camera.sources import open_source
+from logger.writers import FrameResult
+from network.base import Detection, Detector
+from pipeline.faults import Fault, FaultyDetector, FaultySource, faulty_visual_factory
+from pipeline.runner import Pipeline, build_detector
+from tests.test_pipeline import STAGE_NAMES, make_config
+
+DEFAULT_RUNS = 24
+RUNS = int(os.environ.get("OBJECTTRACKER_STRESS_RUNS", DEFAULT_RUNS))
+SEED = int(os.environ.get("OBJECTTRACKER_STRESS_SEED", 20240607))
+RUN_BOUND_S = 60.0  # a normal run here takes well under 5 s, even on a busy machine
+FAULTS = ("none", "detector_raise", "detector_slow", "tracker_raise", "source_raise")
+SCHEDULERS = ("buffer", "interval", "every_frame")
+TRACKERS = ("MOSSE", "KCF", "MEDIANFLOW", "NONE")
+
+
+class SharedDetector(Detector):
+    """The module's one real detector, lent to a run: ``close`` leaves it open."""
+
+    def __init__(self, inner: Detector) -> None:
+        self.inner = inner
+
+    def detect(self, frame: np.ndarray, frame_index: int | None = None) -> list[Detection]:
+        return self.inner.detect(frame, frame_index)
+
+    def close(self) -> None:
+        pass
+
+
+@dataclass(frozen=True)
+class Scenario:
+    run: int
+    frames: int
+    fault: str
+    fault_at: int  # source_raise: the read that fails (1-based)
+    scheduler: str
+    interval: int
+    tracker: str
+    realtime: bool
+    workers: int
+
+    @classmethod
+    def draw(cls, run: int) -> Scenario:
+        rng = random.Random(SEED + run)
+        frames = rng.randint(12, 20)
+        return cls(run=run, frames=frames, fault=rng.choice(FAULTS),
+                   fault_at=rng.randint(2, frames), scheduler=rng.choice(SCHEDULERS),
+                   interval=rng.randint(1, 5), tracker=rng.choice(TRACKERS),
+                   realtime=rng.random() < 0.4, workers=rng.choice((1, 1, 2)))
+
+    @property
+    def expected_frames(self) -> int:
+        return self.fault_at - 1 if self.fault == "source_raise" else self.frames
+
+    def __str__(self) -> str:
+        fault = f"{self.fault}@{self.fault_at}" if self.fault == "source_raise" else self.fault
+        sched = f"interval{self.interval}" if self.scheduler == "interval" else self.scheduler
+        return (f"run{self.run:03d}-{fault}-{sched}-{self.tracker}-"
+                f"{'realtime' if self.realtime else 'batch'}-{self.frames}f-w{self.workers}")
+
+
+SCENARIOS = [Scenario.draw(run) for run in range(RUNS)]
+
+
+@pytest.fixture(scope="module")
+def shared_detector(tud_campus_path: Path, yolox_model_path: Path) -> Detector:
+    config = make_config(tud_campus_path, yolox_model_path)
+    detector = build_detector(config)
+    yield detector
+    detector.close()
+
+
+@pytest.fixture(scope="module")
+def tud_campus_path() -> Path:
+    from tests.conftest import shared_path
+    return shared_path("data", "mot15", "TUD-Campus")
+
+
+@pytest.fixture(scope="module")
+def yolox_model_path() -> Path:
+    from tests.conftest import shared_path
+    return shared_path("models", "yolox_nano.onnx")
+
+
+def build_pipeline(s: Scenario, source_path: Path, model: Path,
+                   detector: Detector) -> tuple[Pipeline, Fault | None]:
+    config = make_config(source_path, model, **{
+        "Source.MaxFrames": s.frames, "Tracker.Scheduler": s.scheduler,
+        "Tracker.Interval": s.interval, "Tracker.Type": s.tracker,
+        "Tracker.Workers": s.workers, "Tracker.Regime.SamplePeriod": 0.1,
+        "Watchdog.Seconds": 30})
+    det: Detector = SharedDetector(detector)
+    source = None
+    visual_factory = None
+    fault = None
+    if s.fault == "detector_raise":
+        fault = Fault("raise", probability=0.4, seed=s.run)
+        det = FaultyDetector(det, fault)
+    elif s.fault == "detector_slow":
+        fault = Fault("slow", probability=0.5, seconds=0.08, seed=s.run)
+        det = FaultyDetector(det, fault)
+    elif s.fault == "tracker_raise":
+        fault = Fault("raise", probability=0.3, seed=s.run)
+        visual_factory = faulty_visual_factory(fault)
+    elif s.fault == "source_raise":
+        fault = Fault("raise", calls=[s.fault_at])
+        source = FaultySource(open_source(str(source_path)), fault)
+    pipeline = Pipeline(config, realtime=s.realtime, detector=det, source=source,
+                        visual_factory=visual_factory)
+    return pipeline, fault
+
+
+def run_bounded(pipeline: Pipeline, bound: float) -> tuple[list[FrameResult], dict]:
+    """``pipeline.run`` in a thread joined with ``bound``; fails on a hang or an error."""
+    results: list[FrameResult] = []
+    outcome: dict = {}
+
+    def target() -> None:
+        try:
+            outcome["summary"] = pipeline.run([results.append])
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            outcome["error"] = exc
+
+    thread = threading.Thread(target=target, name="stress-run", daemon=True)
+    thread.start()
+    thread.join(bound)
+    if thread.is_alive():
+        pipeline.stop()
+        thread.join(5)
+        pytest.fail(f"the run did not finish within {bound:.0f} s (deadlock?); "
+                    f"{len(results)} results so far")
+    if "error" in outcome:
+        raise outcome["error"]
+    return results, outcome["summary"]
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS, ids=str)
+def test_random_run_keeps_the_invariant(scenario: Scenario, tud_campus_path: Path,
+                                        yolox_model_path: Path,
+                                        shared_detector: Detector) -> None:
+    before = {t for t in threading.enumerate() if t.name in STAGE_NAMES}
+    pipeline, fault = build_pipeline(scenario, tud_campus_path, yolox_model_path,
+                                     shared_detector)
+    results, summary = run_bounded(pipeline, RUN_BOUND_S)
+    expected = scenario.expected_frames
+
+    # Every frame exactly once, in order; the counters agree with the results.
+    assert [r.index for r in results] == list(range(1, expected + 1)), scenario
+    assert summary["frames_in"] == summary["frames_out"] == expected
+    dropped = [r for r in results if r.source == "dropped"]
+    assert summary["frames_dropped"] == len(dropped)
+    assert all(not r.objects and r.drop_reason for r in dropped)
+    assert all(r.source in ("network", "tracker", "dropped") for r in results)
+    failed = [r for r in results if r.error]
+    assert summary["detections_run"] == \
+        sum(r.source == "network" for r in results) + summary["detection_errors"]
+    assert summary["detection_errors"] == len(failed)
+    if not scenario.realtime:
+        assert not dropped  # a batch run over a file never drops
+    if scenario.scheduler == "every_frame" and not scenario.realtime:
+        assert summary["detections_run"] == expected
+
+    # The fault had its documented effect.
+    if scenario.fault == "source_raise":
+        assert summary["end_reason"].startswith("source_error: InjectedFault")
+    else:
+        assert summary["end_reason"] == "end_of_stream"
+    if scenario.fault == "detector_raise":
+        assert all("injected fault" in r.error and r.source == "tracker" for r in failed)
+    else:
+        assert not failed
+
+    # No stage thread outlives the run.
+    left = [t for t in threading.enumerate()
+            if t.name in STAGE_NAMES and t.is_alive() and t not in before]
+    assert not left, left
