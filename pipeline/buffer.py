@@ -186,7 +186,9 @@ class DelayedRealTimeBuffer:
                     return None
                 if self._pending:
                     return self._pending.popleft()
-                if self._ended:
+                if self._ended and not self._slots:
+                    # Only once the tracker has taken every frame: until then a tracker
+                    # alarm or Run now may still make one of them a key frame.
                     return None
                 self._cond.wait()
 

@@ -110,3 +110,22 @@ def test_pipeline_logs_every_decision(tmp_path, yolox_model):
     logged = yaml.safe_load((tmp_path / "out" / "frames" / "000012.yml").read_text())
     assert logged["schedule"] == {"detect": False, "reason": "static"}
     assert all(r.schedule for r in results)
+
+
+def test_network_stays_for_an_alarm_raised_after_the_stream_ended():
+    """A key frame marked after end of stream (tracker alarm) still gets detected."""
+    import threading
+
+    buffer = DelayedRealTimeBuffer(16, None, live=False, adaptive=AdaptiveScheduler(30))
+    for index in range(1, 4):
+        buffer.put(index, 0.0, scene(), thumbnail(scene()))
+    buffer.finish()
+    buffer.post_detections(buffer.next_detection_job(), [])
+    jobs: list = []
+    network = threading.Thread(target=lambda: jobs.append(buffer.next_detection_job()))
+    network.start()
+    first, _, _ = buffer.next_frame()
+    buffer.release(first)
+    buffer.report_tracking(0.01, "track_lost")
+    network.join(5)
+    assert not network.is_alive() and jobs[0] is not None and jobs[0].index == 2

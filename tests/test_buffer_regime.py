@@ -23,10 +23,14 @@ def test_interval_marks_key_frames_on_arrival():
     fill(buffer, 1, 10)
     buffer.finish()
     jobs = []
-    while (job := buffer.next_detection_job()) is not None:
+    for _ in range(4):
+        job = buffer.next_detection_job()
         jobs.append(job.index)
         buffer.post_detections(job, [])
     assert jobs == [1, 4, 7, 10]
+    while (slot := buffer.next_frame()[0]) is not None:  # the tracker takes every frame
+        buffer.release(slot)
+    assert buffer.next_detection_job() is None  # only then does the network stop
 
 
 def test_tracker_waits_at_a_key_frame_until_its_detections_arrive():
