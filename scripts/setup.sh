@@ -67,13 +67,14 @@ fi
 PY=.venv/bin/python
 export PIP_DISABLE_PIP_VERSION_CHECK=1
 "$PY" -m pip install -q -r requirements.txt -r requirements-dev.txt
+"$PY" -m pip install -q --no-deps -r requirements-nodeps.txt  # see the file for why
 # Editable install (console script `objecttracker`), redone only when pyproject.toml
 # or the requirements change, or objecttracker.py appears (the finder maps it at install time).
 # Without build isolation when the venv can build it itself (setuptools >= 70.1, or >= 64
 # with wheel); otherwise pip fetches setuptools. Its chatty build warnings are shown only
 # on failure.
 STAMP=.venv/.objecttracker-editable
-want="$({ cat pyproject.toml requirements.txt requirements-dev.txt; ls objecttracker.py 2>/dev/null || true; } | sha256sum | cut -d' ' -f1)"
+want="$({ cat pyproject.toml requirements.txt requirements-dev.txt requirements-nodeps.txt; ls objecttracker.py 2>/dev/null || true; } | sha256sum | cut -d' ' -f1)"
 if [ "$(cat "$STAMP" 2>/dev/null)" != "$want" ] || ! "$PY" -m pip show -q objecttracker >/dev/null 2>&1; then
     editable=(-m pip install -q --no-deps -e .)
     if "$PY" - 2>/dev/null <<'PYCHECK'

@@ -1,0 +1,216 @@
+"""Detection average precision: PASCAL VOC all-points AP at one IoU threshold, one class.
+
+The thesis evaluated its detectors with Padilla's Object-Detection-Metrics (the VOC
+precision/recall curve and AP); this is the same computation:
+
+1. every detection of every frame, sorted by descending score (ties keep input order);
+2. each is matched to the ground-truth box of its frame it overlaps most; it is a true
+   positive when that IoU is at least ``iou`` and that box is not matched yet, else a
+   false positive (a box is matched at most once, by the best-scoring detection);
+3. precision and recall after each detection give the curve; AP is the area under its
+   monotone envelope, interpolated at every recall point (VOC 2010+ "all points").
+
+Boxes are ``x, y, w, h`` in pixels (IoU from :func:`tracker.geometry.iou_matrix`).
+Frames are any hashable keys; a frame in only one of the two mappings is a frame with
+no detections (its GT are misses) or no ground truth (its detections are false
+positives).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Iterable, Iterator, Mapping
+
+import numpy as np
+
+from tracker.geometry import iou_matrix
+
+
+def _detection_rows(detections: Any) -> np.ndarray:
+    """One frame's detections as ``(N, 5)`` ``[x, y, w, h, score]``.
+
+    Accepts an array of such rows, or an iterable of :class:`network.base.Detection`
+    (anything with ``.box`` and ``.score``) or of ``(x, y, w, h, score)`` tuples.
+    """
+    if isinstance(detections, np.ndarray):
+        rows = detections.astype(np.float64)
+    else:
+        rows = np.array([[*d.box, d.score] if hasattr(d, "box") else list(d)
+                         for d in detections], dtype=np.float64)
+    if rows.size == 0:
+        return np.zeros((0, 5))
+    rows = rows.reshape(-1, rows.shape[-1])
+    if rows.shape[1] != 5:
+        raise ValueError(f"detections need 5 values (x, y, w, h, score), got {rows.shape[1]}")
+    return rows
+
+
+def _gt_boxes(boxes: Any) -> np.ndarray:
+    """One frame's ground truth as ``(M, 4)`` ``[x, y, w, h]``."""
+    arr = np.asarray(boxes if isinstance(boxes, np.ndarray) else list(boxes), dtype=np.float64)
+    if arr.size == 0:
+        return np.zeros((0, 4))
+    arr = arr.reshape(-1, arr.shape[-1])
+    if arr.shape[1] != 4:
+        raise ValueError(f"ground-truth boxes need 4 values (x, y, w, h), got {arr.shape[1]}")
+    return arr
+
+
+def voc_ap(recall: np.ndarray, precision: np.ndarray) -> float:
+    """Area under the precision envelope at every recall point (VOC all points)."""
+    mrec = np.concatenate([[0.0], recall, [1.0]])
+    mpre = np.concatenate([[0.0], precision, [0.0]])
+    mpre = np.maximum.accumulate(mpre[::-1])[::-1]  # precision = max precision to the right
+    steps = np.flatnonzero(mrec[1:] != mrec[:-1])
+    return float(np.sum((mrec[steps + 1] - mrec[steps]) * mpre[steps + 1]))
+
+
+def average_precision(detections_by_frame: Mapping[Any, Any],
+                      gt_by_frame: Mapping[Any, Any], iou: float = 0.5, *,
+                      inclusive: bool = False) -> dict[str, Any]:
+    """VOC all-points AP of one class's detections against its ground truth.
+
+    ``detections_by_frame`` maps a frame to its detections (see :func:`_detection_rows`:
+    ``(N, 5)`` rows ``x, y, w, h, score``, or ``Detection`` objects); ``gt_by_frame``
+    maps a frame to its ``(M, 4)`` GT boxes. ``inclusive`` counts pixels as the VOC
+    devkit and Padilla's tool do (a box spans ``w + 1`` by ``h + 1`` pixels), which
+    raises IoU slightly for small boxes; the default is the continuous IoU used
+    everywhere else in objecttracker. Returns a dict with
+
+    - ``ap``: the average precision (``nan`` when there is no GT at all);
+    - ``precision``, ``recall``: at the end of the list, i.e. at the lowest score given
+      (``nan`` where undefined: no detections, resp. no GT);
+    - ``tp``, ``fp``: true and false positives; ``gt``: number of GT boxes;
+    - ``recall_curve``, ``precision_curve``: the curve, one point per detection.
+    """
+    frames = list(dict.fromkeys([*gt_by_frame.keys(), *detections_by_frame.keys()]))
+    gts = {f: _gt_boxes(gt_by_frame.get(f, ())) for f in frames}
+    n_gt = int(sum(len(g) for g in gts.values()))
+
+    records: list[tuple[float, int, Any, int]] = []  # (score, order, frame, row)
+    per_frame: dict[Any, np.ndarray] = {}
+    order = 0
+    for frame in frames:
+        rows = _detection_rows(detections_by_frame.get(frame, ()))
+        per_frame[frame] = rows
+        for i, score in enumerate(rows[:, 4]):
+            records.append((float(score), order, frame, i))
+            order += 1
+    records.sort(key=lambda r: (-r[0], r[1]))
+
+    # IoU of each detection with its frame's GT, computed once per frame.
+    pad = np.array([0.0, 0.0, 1.0, 1.0]) if inclusive else np.zeros(4)
+    overlaps = {f: iou_matrix(per_frame[f][:, :4] + pad, gts[f] + pad) for f in frames}
+    matched = {f: np.zeros(len(gts[f]), dtype=bool) for f in frames}
+    is_tp = np.zeros(len(records), dtype=bool)
+    for k, (_, _, frame, i) in enumerate(records):
+        if not len(gts[frame]):
+            continue  # no GT in this frame: a false positive
+        row = overlaps[frame][i]
+        best = int(np.argmax(row))
+        if row[best] >= iou and not matched[frame][best]:
+            matched[frame][best] = True
+            is_tp[k] = True
+
+    tp_cum, fp_cum = np.cumsum(is_tp), np.cumsum(~is_tp)
+    tp, fp = int(is_tp.sum()), int((~is_tp).sum())
+    recall_curve = tp_cum / n_gt if n_gt else np.full(len(records), np.nan)
+    precision_curve = tp_cum / (tp_cum + fp_cum)  # each point has >= 1 detection
+    if n_gt == 0:
+        ap = float("nan")
+    elif not records:
+        ap = 0.0
+    else:
+        ap = voc_ap(recall_curve, precision_curve)
+    return {
+        "ap": ap,
+        "precision": tp / (tp + fp) if records else float("nan"),
+        "recall": tp / n_gt if n_gt else float("nan"),
+        "tp": tp,
+        "fp": fp,
+        "gt": n_gt,
+        "recall_curve": recall_curve,
+        "precision_curve": precision_curve,
+    }
+
+
+def load_gt(path: str | Path, frames: Iterable[int] | None = None,
+            min_visibility: float | None = None) -> dict[int, np.ndarray]:
+    """Pedestrian GT boxes by frame from a MOTChallenge ``gt.txt``: ``{frame: (M, 4)}``.
+
+    MOT15 rows are ``frame, id, x, y, w, h, conf, wx, wy, wz`` and all pedestrians.
+    For MOT16+ files (9 columns: ``..., conf, class, visibility``) only rows with
+    ``conf`` != 0 and class 1 (pedestrian) are kept, and ``min_visibility`` may drop
+    occluded ones. ``frames`` restricts the result to those frames (each present,
+    possibly with no boxes), e.g. every 5th frame of a long sequence.
+    """
+    data = np.loadtxt(path, delimiter=",", ndmin=2)
+    if data.size and data.shape[1] == 9:
+        keep = (data[:, 6] != 0) & (data[:, 7] == 1)
+        if min_visibility is not None:
+            keep &= data[:, 8] >= min_visibility
+        data = data[keep]
+    wanted = sorted(set(frames)) if frames is not None else \
+        sorted(np.unique(data[:, 0]).astype(int).tolist()) if data.size else []
+    by_frame = {int(f): np.zeros((0, 4)) for f in wanted}
+    if data.size:
+        for f in by_frame:
+            by_frame[f] = data[data[:, 0] == f][:, 2:6].astype(np.float64)
+    return by_frame
+
+
+def iter_frames(source: str | Path, step: int = 1,
+                max_frames: int | None = None) -> Iterator[tuple[int, np.ndarray]]:
+    """``(frame_index, BGR image)`` of a MOT sequence folder (``img1/``) or a video file.
+
+    Indices are 1-based as in MOTChallenge; ``step`` keeps frames 1, 1+step, 1+2*step…
+    (``step=5``: every 5th frame). A video is decoded sequentially, so seeking never
+    shifts the frame numbering.
+    """
+    import cv2
+
+    source = Path(source)
+    if source.is_dir():
+        folder = source / "img1" if (source / "img1").is_dir() else source
+        paths = sorted(p for p in folder.iterdir() if p.suffix.lower() in (".jpg", ".png"))
+        for index, path in enumerate(paths, start=1):
+            if max_frames is not None and index > max_frames:
+                return
+            if (index - 1) % step == 0:
+                image = cv2.imread(str(path))
+                if image is None:
+                    raise ValueError(f"cannot read image {path}")
+                yield index, image
+        return
+    capture = cv2.VideoCapture(str(source))
+    if not capture.isOpened():
+        raise ValueError(f"cannot open video {source}")
+    try:
+        index = 0
+        while max_frames is None or index < max_frames:
+            ok, image = capture.read()
+            if not ok:
+                return
+            index += 1
+            if (index - 1) % step == 0:
+                yield index, image
+    finally:
+        capture.release()
+
+
+def detector_ap(detector: Any, frames: Iterable[tuple[int, np.ndarray]],
+                gt_by_frame: Mapping[int, Any], label: str | None = "person",
+                iou: float = 0.5, inclusive: bool = False) -> dict[str, Any]:
+    """Run ``detector`` (a :class:`network.base.Detector`) over ``frames`` and score it.
+
+    Only detections labelled ``label`` (case-insensitive) count (``None``: all); only
+    the frames given are scored, so ``gt_by_frame`` may hold more. The result is
+    :func:`average_precision`'s dict.
+    """
+    detections: dict[int, list] = {}
+    for index, image in frames:
+        found = detector.detect(image, index)
+        detections[index] = [d for d in found
+                             if label is None or d.label.lower() == label.lower()]
+    gt = {f: gt_by_frame.get(f, np.zeros((0, 4))) for f in detections}
+    return average_precision(detections, gt, iou, inclusive=inclusive)
