@@ -1,0 +1,164 @@
+"""The peer pipeline: what a user would assemble from today's libraries, measured here.
+
+    python -m bench.peer [--source PATH] [--gt GT.txt] [--score 0.6] [--max-frames N]
+
+OpenCV decode (:func:`camera.sources.open_source`, the same reader the pipeline uses)
+→ YOLOX-nano on onnxruntime (the detector :func:`network.registry.create_detector`
+builds for ``objecttracker.yml``, so both pipelines see the same detections) →
+roboflow ``trackers`` ByteTrack (``trackers.ByteTrackTracker`` on
+``supervision.Detections``), every frame, in one loop, no threads.
+
+``score`` is the peer's score threshold: the detector keeps detections scoring at
+least ``score`` and ByteTrack uses it as its high-confidence and track-activation
+threshold (0.6, the value at which the issue measured the peer at its best MOTA).
+
+Prints one JSON object: per-stage mean times (decode, detect, track, in ms), FPS,
+per-frame latency (frame decoded → its tracks ready) p50/p95, peak RSS of this process,
+and, with ``--gt``, MOTA and IDF1 (:func:`evaluation.metrics.clear_metrics`).
+``roboflow trackers`` is a benchmark-only dependency (``requirements-bench.txt``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_SOURCE = REPO_ROOT / "assets" / "PETS09-S2L1.avi"
+DEFAULT_MODEL = REPO_ROOT / "assets" / "yolox_nano.onnx"
+PEER_SCORE = 0.6
+
+
+def peak_rss_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def percentile(values: list[float], q: float) -> float:
+    import numpy as np
+
+    return float(np.percentile(values, q)) if values else float("nan")
+
+
+def truncated_gt(gt_path: str | Path, max_frames: int | None, folder: str) -> Path:
+    """``gt_path``, or a copy holding only frames 1..max_frames (scoring a partial run)."""
+    if max_frames is None:
+        return Path(gt_path)
+    out = Path(folder) / "gt.txt"
+    with open(gt_path, encoding="utf-8") as src, open(out, "w", encoding="utf-8") as dst:
+        for line in src:
+            if line.strip() and int(float(line.split(",", 1)[0])) <= max_frames:
+                dst.write(line)
+    return out
+
+
+def run_peer(source: str, model: str = str(DEFAULT_MODEL), *, gt: str | None = None,
+             score: float = PEER_SCORE, max_frames: int | None = None,
+             threads: int = 0) -> dict[str, Any]:
+    """One run of the peer pipeline over ``source``; see the module docstring."""
+    import numpy as np
+    import supervision as sv
+    from trackers import ByteTrackTracker
+
+    from camera.sources import open_source
+    from network.registry import create_detector
+
+    detector = create_detector("auto", model, confidence=score, nms=0.45, input_size=None,
+                               classes=["person"], dataset="COCO", threads=threads)
+    frames = open_source(source)
+    fps_in = frames.info.fps or 30.0
+    tracker = ByteTrackTracker(frame_rate=fps_in, track_activation_threshold=score,
+                               high_conf_det_threshold=score)
+    decode = detect = track = 0.0
+    latencies: list[float] = []
+    rows: list[str] = []
+    count = 0
+    started = time.perf_counter()
+    try:
+        while max_frames is None or count < max_frames:
+            t0 = time.perf_counter()
+            frame = frames.read()
+            t1 = time.perf_counter()
+            if frame is None:
+                break
+            count += 1
+            found = detector.detect(frame, count)
+            t2 = time.perf_counter()
+            if found:
+                xyxy = np.array([[d.box[0], d.box[1], d.box[0] + d.box[2], d.box[1] + d.box[3]]
+                                 for d in found], dtype=np.float32)
+                dets = sv.Detections(xyxy=xyxy,
+                                     confidence=np.array([d.score for d in found], np.float32),
+                                     class_id=np.array([d.class_id for d in found], int))
+            else:
+                dets = sv.Detections.empty()
+            tracked = tracker.update(dets)
+            for box, tid, conf in zip(tracked.xyxy, tracked.tracker_id,
+                                      tracked.confidence if tracked.confidence is not None
+                                      else [1.0] * len(tracked)):
+                if tid is None or int(tid) < 0:
+                    continue
+                x0, y0, x1, y1 = (float(v) for v in box)
+                rows.append(f"{count},{int(tid)},{x0:.2f},{y0:.2f},{x1 - x0:.2f},"
+                            f"{y1 - y0:.2f},{float(conf):.4f},-1,-1,-1\n")
+            t3 = time.perf_counter()
+            decode += t1 - t0
+            detect += t2 - t1
+            track += t3 - t2
+            latencies.append((t3 - t1) * 1000.0)
+    finally:
+        wall = time.perf_counter() - started
+        frames.close()
+        detector.close()
+    out: dict[str, Any] = {
+        "frames": count, "wall_s": round(wall, 3),
+        "fps": round(count / wall, 2) if wall else 0.0,
+        "decode_ms": 1000 * decode / max(count, 1), "detect_ms": 1000 * detect / max(count, 1),
+        "track_ms": 1000 * track / max(count, 1), "detections_run": count,
+        "latency_p50_ms": percentile(latencies, 50), "latency_p95_ms": percentile(latencies, 95),
+        "delay_max_frames": 0, "delay_p95_frames": 0, "dropped": 0,
+    }
+    if gt:
+        from evaluation.metrics import clear_metrics
+
+        with tempfile.TemporaryDirectory(prefix="objecttracker-peer-") as folder:
+            results = Path(folder) / "results.txt"
+            results.write_text("".join(rows), encoding="utf-8")
+            metrics = clear_metrics(truncated_gt(gt, max_frames, folder), results)
+        out["mota"], out["idf1"] = metrics["mota"], metrics["idf1"]
+    out["peak_rss_mb"] = round(peak_rss_mib(), 1)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench.peer",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("--source", default=str(DEFAULT_SOURCE))
+    parser.add_argument("--model", default=str(DEFAULT_MODEL))
+    parser.add_argument("--gt", default=None, help="MOTChallenge gt.txt to score against")
+    parser.add_argument("--score", type=float, default=PEER_SCORE)
+    parser.add_argument("--max-frames", type=int, default=None)
+    parser.add_argument("--threads", type=int, default=0,
+                        help="onnxruntime intra-op threads (0: its default)")
+    args = parser.parse_args(argv)
+    try:
+        result = run_peer(args.source, args.model, gt=args.gt, score=args.score,
+                          max_frames=args.max_frames, threads=args.threads)
+    except ImportError as exc:
+        print(f"bench.peer: error: {exc} (pip install --no-deps -r requirements-bench.txt)",
+              file=sys.stderr)
+        return 2
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,472 @@
+"""The speed benchmark suite: every scheduler and visual tracker against the peer pipeline.
+
+    python -m bench.suite [--sequences PETS09-S2L1 TUD-Campus] [--quick]
+                          [--max-frames N] [--no-heavy] [--no-overlap]
+                          [--plot docs/img/speed_accuracy.png] [--json PATH]
+
+For each sequence it runs, each in its own child process (``python -m bench.suite
+--one CONFIG_JSON``, which prints one JSON line), so peak RSS is per configuration:
+
+* the peer pipeline (:mod:`bench.peer`: OpenCV decode → the same YOLOX-nano detector →
+  roboflow ``trackers`` ByteTrack, every frame, one loop), first and last; its FPS is
+  the mean of both runs and every FPS is also given as a ratio to it;
+* ``every_frame``; ``interval`` 2/4/8 × MOSSE, MEDIANFLOW, KCF; the ``buffer``
+  scheduler (MEDIANFLOW); ``adaptive`` (MEDIANFLOW and MOSSE);
+
+and measures end-to-end FPS, per-stage mean time (decode: the camera thread's
+``read()``; detect: the network thread's busy time per detection; track: the tracker's
+work per frame, without its waits), per-frame latency p50/p95 (capture → result,
+``FrameResult.latency_ms``), output delay (frames read by the camera but not yet
+delivered when a result reaches the consumer), peak RSS and MOTA/IDF1
+(:func:`evaluation.metrics.clear_metrics`).
+
+Then, on the first sequence: the heavy-detector regime (``--realtime`` at
+``Source.Fps`` 30, the detector slowed down by sleeping 4× its measured time after each
+detection, i.e. ~5× its wall-clock cost without using more CPU) with the buffer and the
+adaptive scheduler, and the overlap settings (``Network.Threads`` 1/2 ×
+``Tracker.Workers`` 1/2, interval 4 MEDIANFLOW).
+
+Prints a Markdown report on stdout (progress on stderr) and writes the speed–accuracy
+plot.  ``--quick``: PETS09-S2L1 only, 100 frames, a few configurations (smoke check).
+Nothing asserts on timings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
+
+from bench.peer import percentile, peak_rss_mib, run_peer, truncated_gt  # noqa: E402
+from bench.pipeline_fps import core_count, cpu_model, load_average, versions  # noqa: E402
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+MOT15 = REPO_ROOT.parent / "shared" / "data" / "mot15"
+DEFAULT_MODEL = REPO_ROOT / "assets" / "yolox_nano.onnx"
+DEFAULT_PLOT = REPO_ROOT / "docs" / "img" / "speed_accuracy.png"
+PROG = "bench.suite"
+HEAVY_FACTOR = 4.0  # extra sleep per detection, as a multiple of its measured time
+REALTIME_FPS = 30
+
+
+def sequence_paths(name: str) -> tuple[str, str]:
+    """``(source, gt)`` for a sequence name (or a MOTChallenge sequence folder)."""
+    if name == "PETS09-S2L1":
+        return (str(REPO_ROOT / "assets" / "PETS09-S2L1.avi"),
+                str(MOT15 / "PETS09-S2L1" / "gt" / "gt.txt"))
+    folder = Path(name) if Path(name).is_dir() else MOT15 / name
+    return str(folder), str(folder / "gt" / "gt.txt")
+
+
+# ----------------------------------------------------------------------- configurations
+def spec(label: str, sequence: str, scheduler: str | None = None, tracker: str = "MEDIANFLOW",
+         interval: int | None = None, **extra: Any) -> dict[str, Any]:
+    overrides: dict[str, Any] = {}
+    if scheduler is not None:
+        overrides = {"Tracker.Scheduler": scheduler, "Tracker.Type": tracker}
+        if interval is not None:
+            overrides["Tracker.Interval"] = interval
+    overrides.update(extra.pop("overrides", {}))
+    return {"label": label, "sequence": sequence, "kind": "peer" if scheduler is None
+            else "pipeline", "overrides": overrides, **extra}
+
+
+def main_configs(sequence: str, quick: bool) -> list[dict[str, Any]]:
+    if quick:
+        return [spec("peer ByteTrack", sequence),
+                spec("every_frame", sequence, "every_frame"),
+                spec("interval 4 MOSSE", sequence, "interval", "MOSSE", 4),
+                spec("interval 4 MEDIANFLOW", sequence, "interval", "MEDIANFLOW", 4),
+                spec("adaptive MEDIANFLOW", sequence, "adaptive")]
+    configs = [spec("peer ByteTrack", sequence), spec("every_frame", sequence, "every_frame")]
+    for interval in (2, 4, 8):
+        for tracker in ("MOSSE", "MEDIANFLOW", "KCF"):
+            configs.append(spec(f"interval {interval} {tracker}", sequence, "interval",
+                                tracker, interval))
+    configs += [spec("buffer MEDIANFLOW", sequence, "buffer"),
+                spec("adaptive MEDIANFLOW", sequence, "adaptive"),
+                spec("adaptive MOSSE", sequence, "adaptive", "MOSSE"),
+                spec("peer ByteTrack (again)", sequence)]
+    return configs
+
+
+def heavy_configs(sequence: str) -> list[dict[str, Any]]:
+    # adaptive gets the input rate as its throughput budget (Tracker.Adaptive.TargetFps)
+    return [spec(f"heavy {name}", sequence, name, heavy=HEAVY_FACTOR, realtime=True,
+                 overrides={"Source.Fps": REALTIME_FPS, **extra})
+            for name, extra in (("buffer", {}),
+                                ("adaptive", {"Tracker.Adaptive.TargetFps": REALTIME_FPS}))]
+
+
+def overlap_configs(sequence: str) -> list[dict[str, Any]]:
+    return [spec(f"threads {threads} workers {workers}", sequence, "interval", "MEDIANFLOW", 4,
+                 overrides={"Network.Threads": threads, "Tracker.Workers": workers})
+            for threads in (1, 2) for workers in (1, 2)]
+
+
+# ----------------------------------------------------------------------- one run (child)
+class TimedSource:
+    """A frame source whose ``read()`` time and count are measured (the decode stage)."""
+
+    def __init__(self, inner) -> None:
+        self.inner, self.info = inner, inner.info
+        self.frames_read = 0
+        self.seconds = 0.0
+
+    def read(self):
+        started = time.perf_counter()
+        frame = self.inner.read()
+        self.seconds += time.perf_counter() - started
+        if frame is not None:
+            self.frames_read += 1
+        return frame
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def heavy_detector(inner, factor: float):
+    """``inner``, slowed down: after each detection it sleeps ``factor`` × its time."""
+    from network.base import Detector
+
+    class Heavy(Detector):
+        def detect(self, frame, frame_index=None):
+            started = time.perf_counter()
+            found = inner.detect(frame, frame_index)
+            time.sleep(factor * (time.perf_counter() - started))
+            return found
+
+        def close(self) -> None:
+            inner.close()
+
+    return Heavy()
+
+
+def run_pipeline_config(cfg: dict[str, Any], model: str) -> dict[str, Any]:
+    from camera.sources import open_source
+    from logger.writers import mot_rows
+    from pipeline.config import load_config
+    from pipeline.runner import Pipeline, build_detector
+
+    source_path, gt = sequence_paths(cfg["sequence"])
+    values: dict[str, Any] = {"Source.Path": source_path, "Network.Model": model,
+                              "Logger.Status": False, "GUI.Enabled": False}
+    if cfg.get("max_frames"):
+        values["Source.MaxFrames"] = cfg["max_frames"]
+    values.update(cfg["overrides"])
+    config = load_config(None).with_overrides(values, origin=PROG)
+    source = TimedSource(open_source(config["Source.Path"], fps=config["Source.Fps"]))
+    detector = build_detector(config)
+    if cfg.get("heavy"):
+        detector = heavy_detector(detector, cfg["heavy"])
+    track_time = [0.0, 0]
+
+    class Timed(Pipeline):
+        def _process(self, mot, slot, regime, backlog):
+            started = time.perf_counter()
+            result = super()._process(mot, slot, regime, backlog)
+            if result.source != "dropped":
+                track_time[0] += time.perf_counter() - started
+                track_time[1] += 1
+            return result
+
+    pipeline = Timed(config, realtime=bool(cfg.get("realtime")), detector=detector,
+                     source=source)
+    latencies: list[float] = []
+    delays: list[int] = []
+    rows: list[str] = []
+    drops: dict[str, int] = {}
+
+    def sink(result) -> None:
+        delays.append(source.frames_read - result.index)
+        if result.source == "dropped":
+            drops[result.drop_reason or "?"] = drops.get(result.drop_reason or "?", 0) + 1
+            return
+        latencies.append(result.latency_ms)
+        rows.append(mot_rows(result))
+
+    from pipeline.buffer import StageStalled
+
+    try:
+        summary = pipeline.run([sink])
+    except StageStalled:  # the stuck threads are still there: show where they wait
+        import faulthandler
+
+        faulthandler.dump_traceback(sys.stderr, all_threads=True)
+        raise
+    fps_in = source.info.fps or REALTIME_FPS
+    out: dict[str, Any] = {
+        "frames": summary["frames_out"], "wall_s": summary["wall_seconds"],
+        "fps": summary["fps_pipeline"],
+        "decode_ms": 1000 * source.seconds / max(source.frames_read, 1),
+        "detect_ms": 1000 / summary["fps_network"] if summary["fps_network"] else 0.0,
+        "track_ms": 1000 * track_time[0] / max(track_time[1], 1),
+        "detections_run": summary["detections_run"],
+        "latency_p50_ms": percentile(latencies, 50), "latency_p95_ms": percentile(latencies, 95),
+        "latency_max_ms": max(latencies) if latencies else float("nan"),
+        "delay_max_frames": max(delays) if delays else 0,
+        "delay_p95_frames": percentile(delays, 95),
+        "delay_max_ms": 1000 * max(delays) / fps_in if delays else 0.0,
+        "delay_p95_ms": 1000 * percentile(delays, 95) / fps_in,
+        "dropped": summary["frames_dropped"], "drop_reasons": drops,
+        "buffer_size": config["Source.BufferSize"], "input_fps": fps_in,
+    }
+    from evaluation.metrics import clear_metrics
+
+    with tempfile.TemporaryDirectory(prefix="objecttracker-suite-") as folder:
+        results = Path(folder) / "results.txt"
+        results.write_text("".join(rows), encoding="utf-8")
+        metrics = clear_metrics(truncated_gt(gt, cfg.get("max_frames"), folder), results)
+    out["mota"], out["idf1"] = metrics["mota"], metrics["idf1"]
+    return out
+
+
+def run_one(cfg: dict[str, Any]) -> dict[str, Any]:
+    model = cfg.get("model") or str(DEFAULT_MODEL)
+    if cfg["kind"] == "peer":
+        source, gt = sequence_paths(cfg["sequence"])
+        out = run_peer(source, model, gt=gt, max_frames=cfg.get("max_frames"))
+    else:
+        out = run_pipeline_config(cfg, model)
+    out["peak_rss_mb"] = round(peak_rss_mib(), 1)
+    return out
+
+
+def run_child(cfg: dict[str, Any]) -> dict[str, Any]:
+    """``cfg`` in a fresh interpreter (own peak RSS); its JSON result."""
+    command = [sys.executable, "-m", PROG, "--one", json.dumps(cfg)]
+    done = subprocess.run(command, cwd=REPO_ROOT, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"{cfg['label']} on {cfg['sequence']} failed "
+                           f"(exit {done.returncode}):\n{done.stderr[-3000:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+# ----------------------------------------------------------------------- report
+def _f(value: Any, digits: int = 1) -> str:
+    try:
+        return f"{float(value):.{digits}f}"
+    except (TypeError, ValueError):
+        return "–"
+
+
+def main_table(rows: list[dict[str, Any]], peer_fps: float) -> str:
+    lines = ["| config | FPS | ×peer | decode ms | detect ms | track ms | detections | "
+             "latency p50/p95 ms | delay frames p95/max | peak RSS MB | MOTA | IDF1 |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        name = f"**{r['label']}**" if r["kind"] == "peer" else r["label"]
+        lines.append(
+            f"| {name} | {_f(r['fps'])} | {_f(r['fps'] / peer_fps, 2)} | {_f(r['decode_ms'])} "
+            f"| {_f(r['detect_ms'])} | {_f(r['track_ms'])} | {r['detections_run']} "
+            f"| {_f(r['latency_p50_ms'], 0)}/{_f(r['latency_p95_ms'], 0)} "
+            f"| {_f(r['delay_p95_frames'], 0)}/{r['delay_max_frames']} "
+            f"| {_f(r['peak_rss_mb'], 0)} | {_f(100 * r['mota'])} | {_f(100 * r['idf1'])} |")
+    return "\n".join(lines)
+
+
+def heavy_table(rows: list[dict[str, Any]]) -> str:
+    lines = ["| config | FPS out | detect ms (incl. sleep) | detections | dropped (why) | "
+             "delay p95/max frames | delay p95/max ms | latency p95/max ms | BufferSize | "
+             "MOTA | IDF1 |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        why = ", ".join(f"{k} {v}" for k, v in sorted(r["drop_reasons"].items())) or "none"
+        lines.append(
+            f"| {r['label']} | {_f(r['fps'])} | {_f(r['detect_ms'])} | {r['detections_run']} "
+            f"| {r['dropped']} ({why}) | {_f(r['delay_p95_frames'], 0)}/{r['delay_max_frames']} "
+            f"| {_f(r['delay_p95_ms'], 0)}/{_f(r['delay_max_ms'], 0)} "
+            f"| {_f(r['latency_p95_ms'], 0)}/{_f(r['latency_max_ms'], 0)} | {r['buffer_size']} "
+            f"| {_f(100 * r['mota'])} | {_f(100 * r['idf1'])} |")
+    return "\n".join(lines)
+
+
+def goals(by_seq: dict[str, list[dict[str, Any]]], peers: dict[str, float]) -> list[str]:
+    out = []
+    for seq, rows in by_seq.items():
+        peer_fps = peers[seq]
+        peer = next(r for r in rows if r["kind"] == "peer")
+        peer_mota = sum(r["mota"] for r in rows if r["kind"] == "peer") / \
+            sum(1 for r in rows if r["kind"] == "peer")
+        get = {r["label"]: r for r in rows}
+        for name in ("interval 4 MOSSE", "interval 4 MEDIANFLOW"):
+            if name in get:
+                r = get[name]
+                ok = r["fps"] >= 2.5 * peer_fps and r["mota"] >= peer_mota
+                out.append(f"- {seq}, {name} ≥ 2.5× peer FPS at ≥ its MOTA: "
+                           f"**{'met' if ok else 'not met'}** ({r['fps'] / peer_fps:.2f}×, "
+                           f"MOTA {100 * r['mota']:.1f} vs peer {100 * peer_mota:.1f})")
+        if "every_frame" in get:
+            ratio = get["every_frame"]["fps"] / peer_fps
+            out.append(f"- {seq}, every_frame ≥ 1.15× peer: **{'met' if ratio >= 1.15 else 'not met'}**"
+                       f" ({ratio:.2f}×)")
+        fixed = [r for r in rows if r["label"].startswith("interval")]
+        adaptive = [r for r in rows if r["label"].startswith("adaptive")]
+        for a in adaptive:
+            dominated = [f["label"] for f in fixed if f["fps"] >= a["fps"] and f["mota"] >= a["mota"]]
+            beaten = [f["label"] for f in fixed if a["fps"] > f["fps"] and a["mota"] >= f["mota"]]
+            out.append(f"- {seq}, {a['label']} ({a['fps']:.1f} FPS, MOTA {100 * a['mota']:.1f}): "
+                       f"{'on the Pareto front of the fixed intervals' if not dominated else 'dominated by ' + ', '.join(dominated)}; "
+                       f"faster at ≥ MOTA than {len(beaten)} of {len(fixed)} fixed intervals")
+        del peer
+    pets = by_seq.get("PETS09-S2L1")
+    if pets:
+        peak = max(r["peak_rss_mb"] for r in pets)
+        out.append(f"- peak RSS ≤ 400 MB on PETS09-S2L1: **{'met' if peak <= 400 else 'not met'}** "
+                   f"(largest of any configuration: {peak:.0f} MB)")
+    return out
+
+
+def plot(by_seq: dict[str, list[dict[str, Any]]], peers: dict[str, float], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(by_seq), figsize=(7 * len(by_seq), 5.5), squeeze=False)
+    markers = {"MOSSE": "s", "MEDIANFLOW": "o", "KCF": "^"}
+    for ax, (seq, rows) in zip(axes[0], by_seq.items()):
+        for r in rows:
+            x, y = r["fps"], 100 * r["mota"]
+            if r["kind"] == "peer":
+                ax.scatter([x], [y], s=220, marker="*", color="crimson", zorder=5)
+                ax.annotate("peer ByteTrack", (x, y), textcoords="offset points", xytext=(6, -12),
+                            color="crimson", fontsize=8)
+                continue
+            tracker = next((t for t in markers if t in r["label"]), "MEDIANFLOW")
+            color = ("tab:green" if r["label"].startswith("adaptive") else
+                     "tab:purple" if r["label"].startswith("buffer") else
+                     "black" if r["label"] == "every_frame" else "tab:blue")
+            ax.scatter([x], [y], marker=markers[tracker] if r["label"] != "every_frame" else "D",
+                       color=color, s=50, zorder=4)
+            ax.annotate(r["label"], (x, y), textcoords="offset points", xytext=(5, 4), fontsize=7)
+        ax.axvline(peers[seq], color="crimson", lw=0.8, ls="--")
+        ax.set_title(f"{seq}: FPS vs MOTA (same run, same detector)")
+        ax.set_xlabel("end-to-end FPS")
+        ax.set_ylabel("MOTA (%)")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# ----------------------------------------------------------------------- driver
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=f"python -m {PROG}",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("--sequences", nargs="+", default=["PETS09-S2L1", "TUD-Campus"])
+    parser.add_argument("--quick", action="store_true",
+                        help="PETS09-S2L1, 100 frames, 5 configurations + short heavy regime")
+    parser.add_argument("--max-frames", type=int, default=None)
+    parser.add_argument("--no-heavy", action="store_true")
+    parser.add_argument("--no-overlap", action="store_true")
+    parser.add_argument("--plot", default=str(DEFAULT_PLOT))
+    parser.add_argument("--json", default=None, help="also write every raw result here")
+    parser.add_argument("--one", metavar="CONFIG_JSON", default=None, help=argparse.SUPPRESS)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    if args.one is not None:
+        print(json.dumps(run_one(json.loads(args.one))), flush=True)
+        return 0
+    sequences = ["PETS09-S2L1"] if args.quick else args.sequences
+    max_frames = args.max_frames or (100 if args.quick else None)
+    for seq in sequences:
+        for path in sequence_paths(seq):
+            if not Path(path).exists():
+                print(f"{PROG}: error: not found: {path} (scripts/setup.sh; ../shared holds "
+                      "the MOT15 sequences)", file=sys.stderr)
+                return 2
+    started, load_before = time.monotonic(), load_average()
+    loads: list[float] = []
+    plan: list[tuple[str, dict[str, Any]]] = []
+    for seq in sequences:
+        plan += [("main", c) for c in main_configs(seq, args.quick)]
+    if not args.no_heavy:
+        plan += [("heavy", c) for c in heavy_configs(sequences[0])]
+    if not args.no_overlap and not args.quick:
+        plan += [("overlap", c) for c in overlap_configs(sequences[0])]
+    results: list[tuple[str, dict[str, Any]]] = []
+    failed: list[str] = []
+    for number, (group, cfg) in enumerate(plan, 1):
+        if max_frames:
+            cfg["max_frames"] = max_frames
+        t0 = time.monotonic()
+        try:
+            out = {**cfg, **run_child(cfg)}
+        except RuntimeError as exc:  # one failed configuration does not sink the suite
+            reason = [line for line in str(exc).splitlines() if line.strip()][-1]
+            failed.append(f"{cfg['sequence']} {cfg['label']}: {reason}")
+            print(f"{PROG}: [{number}/{len(plan)}] FAILED {exc}", file=sys.stderr, flush=True)
+            continue
+        loads.append(os.getloadavg()[0])
+        results.append((group, out))
+        if args.json:  # written as it goes, so a cut-off run keeps what it measured
+            Path(args.json).write_text(json.dumps([r for _, r in results], indent=1),
+                                       encoding="utf-8")
+        print(f"{PROG}: [{number}/{len(plan)}] {cfg['sequence']} {cfg['label']}: "
+              f"{out['fps']:.1f} FPS, MOTA {100 * out['mota']:.1f}, "
+              f"{out['peak_rss_mb']:.0f} MB, {time.monotonic() - t0:.0f} s",
+              file=sys.stderr, flush=True)
+    by_seq: dict[str, list[dict[str, Any]]] = {}
+    for group, r in results:
+        if group == "main":
+            by_seq.setdefault(r["sequence"], []).append(r)
+    peers = {seq: sum(r["fps"] for r in rows if r["kind"] == "peer") /
+             sum(1 for r in rows if r["kind"] == "peer") for seq, rows in by_seq.items()}
+    lib = versions()
+    try:
+        import trackers  # noqa: F401
+        from importlib.metadata import version
+        lib["trackers"], lib["supervision"] = version("trackers"), version("supervision")
+    except Exception:  # noqa: BLE001 - the report only
+        pass
+    lines = [
+        "## Benchmark suite", "",
+        "- command: `" + " ".join(["python", "-m", PROG, *argv]) + "`",
+        f"- machine: {cpu_model()}, {core_count()} cores, {platform.system()} {platform.release()}",
+        "- versions: " + ", ".join(f"{k} {v}" for k, v in lib.items()),
+        f"- frames: {max_frames or 'all'} per sequence; each configuration in its own process, "
+        f"one run each; {time.monotonic() - started:.0f} s in all",
+        f"- load average (1 min): {load_before} before, {min(loads):.1f}–{max(loads):.1f} during, "
+        f"{load_average()} after (on {os.cpu_count()} cores; other processes count too)", ""]
+    for seq, rows in by_seq.items():
+        lines += [f"### {seq} (peer: mean of {sum(1 for r in rows if r['kind'] == 'peer')} runs, "
+                  f"{peers[seq]:.1f} FPS)", "", main_table(rows, peers[seq]), ""]
+    heavy = [r for g, r in results if g == "heavy"]
+    if heavy:
+        lines += [f"### Heavy-detector regime ({heavy[0]['sequence']}, --realtime at "
+                  f"{REALTIME_FPS} FPS input, detector + {HEAVY_FACTOR:g}× its time as sleep)",
+                  "", heavy_table(heavy), ""]
+    overlap = [r for g, r in results if g == "overlap"]
+    if overlap:
+        peer_fps = peers[overlap[0]["sequence"]]
+        lines += [f"### Overlap ({overlap[0]['sequence']}, interval 4 MEDIANFLOW)", "",
+                  main_table(overlap, peer_fps), ""]
+    if failed:
+        lines += ["### Failed configurations (not in the tables)", ""] + \
+            [f"- {line}" for line in failed] + [""]
+    lines += ["### Goals", ""] + goals(by_seq, peers)
+    print("\n".join(lines), flush=True)
+    if args.plot:
+        plot(by_seq, peers, Path(args.plot))
+        print(f"{PROG}: plot written to {args.plot}", file=sys.stderr)
+    if args.json:
+        Path(args.json).write_text(json.dumps([r for _, r in results], indent=1), encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
