@@ -48,6 +48,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+from bench.common import BenchError
 
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 
@@ -121,9 +122,6 @@ def build_parser() -> argparse.ArgumentParser:
                              "AP (default 200; 0: score every row)")
     return parser
 
-
-class BenchError(Exception):
-    """A missing asset: one line, exit 2."""
 
 
 #: The temporary folder of the int8 files, left out of the notes (set by main).

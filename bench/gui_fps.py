@@ -33,6 +33,7 @@ import tempfile
 import time
 from pathlib import Path
 from typing import Any, Sequence
+from bench.common import BenchError, positive_int
 
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 
@@ -52,29 +53,17 @@ def build_parser() -> argparse.ArgumentParser:
                         help="ONNX model (default: assets/yolox_nano.onnx)")
     parser.add_argument("--tracker", default="MEDIANFLOW",
                         help="visual tracker type (default: MEDIANFLOW; CORRELATION: dlib)")
-    parser.add_argument("--interval", type=_positive_int, default=4,
+    parser.add_argument("--interval", type=positive_int, default=4,
                         help="detect on every N-th frame (default: 4)")
-    parser.add_argument("--repeat", type=_positive_int, default=2,
+    parser.add_argument("--repeat", type=positive_int, default=2,
                         help="runs of each kind (default: 2)")
-    parser.add_argument("--max-frames", type=_positive_int, default=None,
+    parser.add_argument("--max-frames", type=positive_int, default=None,
                         help="stop each run after N frames (default: the whole source)")
     parser.add_argument("--write-frames", action="store_true",
                         help="write the per-frame YAML and results.txt in both kinds")
     return parser
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
-
-
-class BenchError(Exception):
-    """Bad input: printed as one line, exit status 2."""
 
 
 def cpu_seconds() -> float:

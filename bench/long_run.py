@@ -41,6 +41,7 @@ import numpy as np  # noqa: E402
 
 from bench.pipeline_fps import core_count, cpu_model, load_average, versions  # noqa: E402
 from camera.sources import FrameSource, SourceInfo, open_source  # noqa: E402
+from bench.common import positive_int
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_SOURCE = REPO_ROOT / "assets" / "PETS09-S2L1.avi"
@@ -166,9 +167,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Loop PETS09-S2L1 through the headless pipeline and record RSS and FPS.",
         epilog="Smoke check: python -m bench.long_run --frames 1500 --sample 250 "
                "--warmup 500 --no-plot")
-    parser.add_argument("--frames", type=_positive_int, default=20_000,
+    parser.add_argument("--frames", type=positive_int, default=20_000,
                         help="frames in the run (default: 20000)")
-    parser.add_argument("--sample", type=_positive_int, default=500,
+    parser.add_argument("--sample", type=positive_int, default=500,
                         help="record RSS and FPS every N frames (default: 500)")
     parser.add_argument("--warmup", type=int, default=2000,
                         help="frames before the memory reference is taken (default: 2000)")
@@ -178,7 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="ONNX detector (default: assets/yolox_nano.onnx)")
     parser.add_argument("--tracker", default="MEDIANFLOW",
                         help="visual tracker type (default: MEDIANFLOW)")
-    parser.add_argument("--interval", type=_positive_int, default=4,
+    parser.add_argument("--interval", type=positive_int, default=4,
                         help="detect on every N-th frame (default: 4)")
     parser.add_argument("--no-write", action="store_true",
                         help="do not write the frame files and results.txt")
@@ -187,15 +188,6 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-plot", action="store_true", help="do not write the plot")
     return parser
 
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
 
 
 def run(args: argparse.Namespace) -> tuple[dict[str, Any], list[Sample], int]:

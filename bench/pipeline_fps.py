@@ -36,6 +36,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
+from bench.common import BenchError, positive_int
 
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")  # keep OpenCV's own warnings off stderr
 
@@ -92,10 +93,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--tracker", metavar="TYPE", default="MEDIANFLOW",
                         help="visual tracker type, e.g. MEDIANFLOW, KCF, CSRT, MOSSE; "
                              "CORRELATION uses dlib (default: MEDIANFLOW)")
-    parser.add_argument("--repeat", metavar="N", type=_positive_int, default=3,
+    parser.add_argument("--repeat", metavar="N", type=positive_int, default=3,
                         help="runs per configuration; the table shows the median "
                              "(default: 3)")
-    parser.add_argument("--max-frames", metavar="N", type=_positive_int, default=None,
+    parser.add_argument("--max-frames", metavar="N", type=positive_int, default=None,
                         help="stop each run after N frames (default: the whole source)")
     parser.add_argument("--write-frames", action="store_true",
                         help="also write the per-frame YAML files and results.txt "
@@ -103,18 +104,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
-
-
-class BenchError(Exception):
-    """Bad input to the benchmark: printed as one line, exit status 2."""
 
 
 def check_assets(source: str, model: str) -> None:
