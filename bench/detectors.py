@@ -14,10 +14,12 @@ input size the detector accepts:
   runs, with the p10–p90 spread; every detector stays open and the runs are
   interleaved (one run of each per round), so a busy spell of the machine spreads over
   all rows;
-- **person AP@0.5** (VOC all points, :mod:`evaluation.ap`, continuous IoU) at the
-  model's reference score threshold and NMS 0.45 on the 71 TUD-Campus frames, and on
-  PETS09-S2L1 (every ``--pets-step``-th frame of ``assets/PETS09-S2L1.avi`` against
-  ``../shared/data/mot15/PETS09-S2L1/gt/gt.txt``) when the video is there.
+- **person AP@0.5** (VOC all points, :mod:`evaluation.ap`, continuous IoU, NMS 0.45)
+  on the 71 TUD-Campus frames, and on PETS09-S2L1 (every ``--pets-step``-th frame of
+  ``assets/PETS09-S2L1.avi`` against ``../shared/data/mot15/PETS09-S2L1/gt/gt.txt``)
+  when the video is there; twice from one inference pass: over the whole curve
+  (scores >= :data:`evaluation.ap.WHOLE_CURVE_FLOOR`, how the shared references were
+  made) and at the model's stated deployment threshold (the curve ended there).
 
 The public detections (SORT's Faster R-CNN ``det.txt``, ``detections-file``) are
 scored the same way as a reference row. An architecture that is not registered, a
@@ -91,8 +93,10 @@ class Row:
     size: str
     latency: float | None = None
     spread: str = ""
-    ap_tud: float | None = None
+    ap_tud: float | None = None  # at the model's stated threshold
     ap_pets: float | None = None
+    curve_tud: float | None = None  # over the whole curve
+    curve_pets: float | None = None
     reference: str = ""
     notes: list[str] = field(default_factory=list)
     detector: Any = field(default=None, repr=False)  # open until the latency rounds end
@@ -178,10 +182,18 @@ def time_interleaved(rows: list[Row], frame: np.ndarray, runs: int, warmup: int)
         row.spread = f"{p10:.1f}–{p90:.1f}"
 
 
-def person_ap(detector: Any, frames: list, gt: dict) -> float:
-    from evaluation.ap import detector_ap
+def person_ap(detector: Any, frames: list, gt: dict,
+              threshold: float | None = None) -> tuple[float, float]:
+    """``(AP over the whole curve, AP at threshold)`` from one pass of ``detector``,
+    which must have been built with a confidence at or below both."""
+    from evaluation.ap import above, average_precision, collect_detections
 
-    return float(detector_ap(detector, frames, gt)["ap"])
+    detections = collect_detections(detector, frames)
+    gt = {f: gt.get(f, np.zeros((0, 4))) for f in detections}
+    whole = float(average_precision(detections, gt)["ap"])
+    if threshold is None:
+        return whole, whole
+    return whole, float(average_precision(above(detections, threshold), gt)["ap"])
 
 
 def make_int8(model: Model, path: Path, work: Path) -> dict[str, Path | str]:
@@ -205,6 +217,7 @@ def make_int8(model: Model, path: Path, work: Path) -> dict[str, Path | str]:
 
 def bench_model(model: Model, args: argparse.Namespace, data: dict[str, Any],
                 work: Path) -> list[Row]:
+    from evaluation.ap import WHOLE_CURVE_FLOOR
     from network.registry import available, create_detector
 
     rows: list[Row] = []
@@ -229,7 +242,7 @@ def bench_model(model: Model, args: argparse.Namespace, data: dict[str, Any],
                 row = Row(model.file, variant, backend, str(size))
                 try:
                     detector = create_detector(
-                        model.arch, file, confidence=model.confidence, nms=NMS,
+                        model.arch, file, confidence=WHOLE_CURVE_FLOOR, nms=NMS,
                         input_size=size, classes=["person"], dataset="COCO",
                         backend=backend, threads=args.threads)
                 except Exception as exc:  # noqa: BLE001 - UserError or a backend's own
@@ -251,7 +264,8 @@ def bench_model(model: Model, args: argparse.Namespace, data: dict[str, Any],
                         row.notes.append(f"AP not scored: {slow:.0f} ms per frame > --max-ms "
                                          f"{args.max_ms:g}")
                     else:
-                        _score(row, detector, data)
+                        _score(row, detector, data, model.confidence)
+                    detector.confidence = model.confidence  # timed as deployed
                     row.detector = detector  # timed later, interleaved with the others
                     if variant == "fp32" and actual == native:
                         row.reference = f"{model.reference_ap:.3f}"
@@ -284,10 +298,10 @@ def _first_ms(detector: Any, frame: np.ndarray) -> float:
     return (time.perf_counter() - started) * 1000.0
 
 
-def _score(row: Row, detector: Any, data: dict[str, Any]) -> None:
-    row.ap_tud = person_ap(detector, *data["tud"])
+def _score(row: Row, detector: Any, data: dict[str, Any], threshold: float) -> None:
+    row.curve_tud, row.ap_tud = person_ap(detector, *data["tud"], threshold)
     if "pets" in data:
-        row.ap_pets = person_ap(detector, *data["pets"])
+        row.curve_pets, row.ap_pets = person_ap(detector, *data["pets"], threshold)
 
 
 def bench_public(data: dict[str, Any]) -> list[Row]:
@@ -304,11 +318,11 @@ def bench_public(data: dict[str, Any]) -> list[Row]:
         detector = create_detector("detections-file", det_file, confidence=0.0, nms=1.0,
                                    input_size=None, classes=["person"], dataset="COCO")
         frames = [(f, None) for f, _ in data[key][0]]
-        value = person_ap(detector, frames, data[key][1])
+        value, _ = person_ap(detector, frames, data[key][1])
         if key == "tud":
-            row.ap_tud = value
+            row.ap_tud = row.curve_tud = value
         else:
-            row.ap_pets = value
+            row.ap_pets = row.curve_pets = value
     row.notes.append("all rows (scores >= 0.5 in the files), no NMS; no inference")
     rows.append(row)
     return rows
@@ -321,24 +335,28 @@ def _fmt(value: float | None, digits: int = 3) -> str:
 
 def _row_text(row: Row) -> str:
     return (f"{row.model} {row.variant} {row.backend} {row.size}: "
-            f"AP TUD {_fmt(row.ap_tud)}, PETS {_fmt(row.ap_pets)}"
+            f"AP TUD {_fmt(row.curve_tud)} whole curve / {_fmt(row.ap_tud)} at threshold, "
+            f"PETS {_fmt(row.curve_pets)} / {_fmt(row.ap_pets)}"
             + (f" ({'; '.join(row.notes)})" if row.notes else ""))
 
 
 def table(rows: list[Row]) -> str:
     lines = ["| model | variant | backend | input | latency ms (median) | p10–p90 | "
-             "AP@0.5 TUD-Campus | reference | AP@0.5 PETS09-S2L1 | notes |",
-             "|---|---|---|---:|---:|---:|---:|---:|---:|---|"]
+             "AP TUD whole curve | reference | AP TUD at threshold | AP PETS whole curve | "
+             "AP PETS at threshold | notes |",
+             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for r in rows:
         lines.append(f"| {r.model} | {r.variant} | {r.backend} | {r.size} | "
-                     f"{_fmt(r.latency, 1)} | {r.spread or '—'} | {_fmt(r.ap_tud)} | "
-                     f"{r.reference or '—'} | {_fmt(r.ap_pets)} | {'; '.join(r.notes)} |")
+                     f"{_fmt(r.latency, 1)} | {r.spread or '—'} | {_fmt(r.curve_tud)} | "
+                     f"{r.reference or '—'} | {_fmt(r.ap_tud)} | {_fmt(r.curve_pets)} | "
+                     f"{_fmt(r.ap_pets)} | {'; '.join(r.notes)} |")
     return "\n".join(lines)
 
 
 def report(args: argparse.Namespace, argv: Sequence[str], rows: list[Row],
            data: dict[str, Any], elapsed: float) -> str:
     from bench.pipeline_fps import core_count, cpu_model, load_average, versions
+    from evaluation.ap import WHOLE_CURVE_FLOOR
 
     import platform
 
@@ -358,9 +376,11 @@ def report(args: argparse.Namespace, argv: Sequence[str], rows: list[Row],
         f"decode + NMS, {args.runs} runs after {args.warmup} warm-up runs, interleaved "
         f"over all rows (one run of each per round), threads {args.threads or 'default'}; "
         f"rows slower than {args.max_ms:g} ms are not scored for AP",
-        "- AP: person AP@0.5, VOC all points, continuous IoU (evaluation/ap.py), at each "
-        f"model's reference score threshold, NMS {NMS}; TUD-Campus: 71 frames against its "
-        f"gt.txt; PETS09-S2L1: {pets}",
+        "- AP: person AP@0.5, VOC all points, continuous IoU (evaluation/ap.py), NMS "
+        f"{NMS}, from one pass per row: *whole curve* = every detection scoring >= "
+        f"{WHOLE_CURVE_FLOOR} (how the shared references were made), *at threshold* = "
+        "the curve ended at the model's stated threshold (YOLOX 0.3, NanoDet 0.35, "
+        f"FastestDet 0.5); TUD-Campus: 71 frames against its gt.txt; PETS09-S2L1: {pets}",
         f"- int8: network.quantize; static calibrated on {CALIBRATION_IMAGES} evenly spaced "
         "TUD-Campus frames (activation ranges only, no labels)",
         f"- {elapsed:.0f} s in all",

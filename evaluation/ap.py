@@ -198,19 +198,42 @@ def iter_frames(source: str | Path, step: int = 1,
         capture.release()
 
 
+#: Lowest score kept when a detector is scored over its whole precision/recall curve:
+#: the usual evaluation floor (Detectron's and torchvision's default). The shared
+#: models' reference APs (../shared/README.md) are reproduced this way to 0.002;
+#: scoring only above a deployment threshold ends the curve early and lowers AP.
+WHOLE_CURVE_FLOOR = 0.05
+
+
+def collect_detections(detector: Any, frames: Iterable[tuple[int, np.ndarray]],
+                       label: str | None = "person") -> dict[int, np.ndarray]:
+    """Run ``detector`` (a :class:`network.base.Detector`) over ``frames``.
+
+    Returns ``{frame: (N, 5) [x, y, w, h, score]}`` of the detections labelled
+    ``label`` (case-insensitive; ``None``: all), every given frame present.
+    """
+    wanted = None if label is None else label.lower()
+    return {
+        index: _detection_rows([d for d in detector.detect(image, index)
+                                if wanted is None or d.label.lower() == wanted])
+        for index, image in frames
+    }
+
+
+def above(detections: Mapping[Any, np.ndarray], threshold: float) -> dict[Any, np.ndarray]:
+    """The rows scoring at least ``threshold``: what the detector returns at that
+    threshold, since NMS never lets a lower score suppress a higher one."""
+    return {f: rows[rows[:, 4] >= threshold] for f, rows in detections.items()}
+
+
 def detector_ap(detector: Any, frames: Iterable[tuple[int, np.ndarray]],
                 gt_by_frame: Mapping[int, Any], label: str | None = "person",
                 iou: float = 0.5, inclusive: bool = False) -> dict[str, Any]:
-    """Run ``detector`` (a :class:`network.base.Detector`) over ``frames`` and score it.
+    """Run ``detector`` over ``frames`` and score it (:func:`average_precision`'s dict).
 
-    Only detections labelled ``label`` (case-insensitive) count (``None``: all); only
-    the frames given are scored, so ``gt_by_frame`` may hold more. The result is
-    :func:`average_precision`'s dict.
+    Only detections labelled ``label`` count (see :func:`collect_detections`); only
+    the frames given are scored, so ``gt_by_frame`` may hold more.
     """
-    detections: dict[int, list] = {}
-    for index, image in frames:
-        found = detector.detect(image, index)
-        detections[index] = [d for d in found
-                             if label is None or d.label.lower() == label.lower()]
+    detections = collect_detections(detector, frames, label)
     gt = {f: gt_by_frame.get(f, np.zeros((0, 4))) for f in detections}
     return average_precision(detections, gt, iou, inclusive=inclusive)

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import importlib
 import math
 
 import numpy as np
 import pytest
 
-from evaluation.ap import average_precision, detector_ap, iter_frames, load_gt, voc_ap
+from evaluation.ap import (WHOLE_CURVE_FLOOR, above, average_precision, collect_detections,
+                           detector_ap, iter_frames, load_gt, voc_ap)
 from network.base import Detection
-from network.registry import available, create_detector
+from network.registry import create_detector
 from tests.conftest import shared_path
 
 # --------------------------------------------------------------------------- hand-computed
@@ -154,80 +154,79 @@ def test_load_gt_frames(tmp_path) -> None:
 
 # --------------------------------------------------------------------------- real detectors
 TUD_FRAMES = 71
-# architecture -> (model file, score threshold, reference person AP@0.5 from ../shared/README.md)
+# architecture -> (model file, stated score threshold, reference person AP@0.5), all
+# from ../shared/README.md.
 REFERENCE = {
     "yolox": ("yolox_nano.onnx", 0.3, 0.748),
     "nanodet": ("nanodet_m_320.onnx", 0.35, 0.785),
     "fastestdet": ("fastestdet_352.onnx", 0.5, 0.777),
 }
+# The reference APs are areas under the whole precision/recall curve (every detection
+# scoring >= WHOLE_CURVE_FLOOR counts). Measured that way, with continuous IoU, all
+# three models on both backends land within 0.002 of their reference (0.7476, 0.7833,
+# 0.7770); at the thresholds the README states beside them (those of its reference
+# *boxes*) the curve ends at a recall of 0.780 / 0.752 / 0.769, which caps NanoDet and
+# FastestDet below their reference.
+BACKENDS = ("onnxruntime", "opencv")
 
 
-def _tud_ap(architecture: str, **kwargs) -> dict:
-    model, threshold, _ = REFERENCE[architecture]
-    sequence = shared_path("data", "mot15", "TUD-Campus")
+def _tud_detections(architecture: str, backend: str, confidence: float) -> dict[int, np.ndarray]:
+    """Person detections ``{frame: (N, 5)}`` of a shared model over the 71 TUD-Campus frames."""
+    model, _, _ = REFERENCE[architecture]
     detector = create_detector(architecture, shared_path("models", model),
-                               confidence=threshold, nms=0.45, input_size=None,
-                               classes=["person"], dataset="COCO")
+                               confidence=confidence, nms=0.45, input_size=None,
+                               classes=["person"], dataset="COCO", backend=backend)
     try:
-        frames = list(iter_frames(sequence))
+        frames = list(iter_frames(shared_path("data", "mot15", "TUD-Campus")))
         assert [f for f, _ in frames] == list(range(1, TUD_FRAMES + 1))
-        gt = load_gt(sequence / "gt" / "gt.txt", frames=range(1, TUD_FRAMES + 1))
-        return detector_ap(detector, frames, gt, **kwargs)
+        return collect_detections(detector, frames)
     finally:
         detector.close()
 
 
-def _require(architecture: str) -> None:
-    """Skip unless ``network.<architecture>`` exists and registers ``architecture``."""
-    module = f"network.{architecture}"
-    try:
-        importlib.import_module(module)
-    except ModuleNotFoundError as exc:
-        if exc.name == module:
-            pytest.skip(f"{module} not written yet")
-        raise
-    if architecture not in available():
-        pytest.skip(f"architecture '{architecture}' is not registered")
-
-
 @pytest.fixture(scope="module")
-def yolox_tud() -> tuple[dict, dict]:
-    return _tud_ap("yolox"), _tud_ap("yolox", inclusive=True)
+def tud_gt() -> dict[int, np.ndarray]:
+    path = shared_path("data", "mot15", "TUD-Campus", "gt", "gt.txt")
+    return load_gt(path, frames=range(1, TUD_FRAMES + 1))
 
 
-def test_yolox_nano_person_ap_on_tud_campus(yolox_tud) -> None:
-    result, _ = yolox_tud
-    # Measured 0.743 (continuous IoU); reference 0.748.
+@pytest.fixture(scope="module", params=[(a, b) for a in REFERENCE for b in BACKENDS],
+                ids=lambda p: f"{p[0]}-{p[1]}")
+def whole_curve(request) -> tuple[str, str, dict[int, np.ndarray]]:
+    architecture, backend = request.param
+    return architecture, backend, _tud_detections(architecture, backend, WHOLE_CURVE_FLOOR)
+
+
+def test_person_ap_reproduces_reference_over_the_whole_curve(whole_curve, tud_gt) -> None:
+    architecture, backend, detections = whole_curve
+    result = average_precision(detections, tud_gt)
     assert result["gt"] == 359
-    assert abs(result["ap"] - REFERENCE["yolox"][2]) <= 0.02, result["ap"]
-
-
-def test_yolox_nano_ap_with_voc_pixel_convention(yolox_tud) -> None:
-    _, result = yolox_tud
-    # Counting pixels inclusively, as the VOC devkit and Padilla's tool do, gives 0.747:
-    # the reference was computed that way.
-    assert abs(result["ap"] - REFERENCE["yolox"][2]) <= 0.01, result["ap"]
-
-
-# Open in the detector-zoo issue: both models reproduce their reference boxes on
-# bus.jpg/zidane.jpg to the pixel, but on TUD-Campus their final recall (0.752, 0.769)
-# is already below the reference AP (0.785, 0.777), so the detections differ from the
-# ones the reference was made with. strict: a fix shows up as XPASS.
-_AP_GAP = "TUD-Campus AP below the shared reference (measured 0.731 / 0.754); see issue 4"
-
-
-@pytest.mark.parametrize("architecture", [
-    pytest.param("nanodet", marks=pytest.mark.xfail(strict=True, reason=_AP_GAP)),
-    pytest.param("fastestdet", marks=pytest.mark.xfail(strict=True, reason=_AP_GAP)),
-])
-def test_other_detectors_person_ap_on_tud_campus(architecture: str) -> None:
-    _require(architecture)
-    result = _tud_ap(architecture)
     reference = REFERENCE[architecture][2]
-    # AP <= final recall, so a recall below the reference AP means other detections.
-    assert abs(result["ap"] - reference) <= 0.02, (
-        f"{architecture}: AP {result['ap']:.3f}, reference {reference}; final recall "
-        f"{result['recall']:.3f} ({result['tp']} TP, {result['fp']} FP of {result['gt']} GT)")
+    assert abs(result["ap"] - reference) <= 0.005, (
+        f"{architecture} on {backend}: AP {result['ap']:.4f}, reference {reference}")
+
+
+def test_stated_threshold_only_cuts_the_curve(whole_curve, tud_gt) -> None:
+    """At the README's stated threshold the detector returns exactly the whole-curve
+    detections scoring at least that much (NMS never lets a lower score suppress a
+    higher one), so its AP is the same curve ended earlier: never above the whole
+    curve's, and at most its final recall."""
+    architecture, backend, detections = whole_curve
+    threshold = REFERENCE[architecture][1]
+    stated = _tud_detections(architecture, backend, threshold)
+    kept = above(detections, threshold)
+    for frame, rows in stated.items():
+        assert np.allclose(rows, kept[frame]), f"{architecture} frame {frame}"
+    cut, whole = average_precision(stated, tud_gt), average_precision(detections, tud_gt)
+    assert cut["ap"] <= whole["ap"] + 1e-12
+    assert cut["ap"] <= cut["recall"] < whole["recall"]
+
+
+def test_yolox_nano_meets_reference_at_its_stated_threshold(tud_gt) -> None:
+    # YOLOX's curve is nearly flat past 0.3, so the stated threshold costs it little:
+    # 0.743 against 0.748.
+    result = average_precision(_tud_detections("yolox", "onnxruntime", 0.3), tud_gt)
+    assert abs(result["ap"] - REFERENCE["yolox"][2]) <= 0.02, result["ap"]
 
 
 def test_public_detections_ap() -> None:
