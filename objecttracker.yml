@@ -16,6 +16,8 @@ Network:
   Model: assets/yolox_nano.onnx
   Backend: onnxruntime # onnxruntime | opencv (OpenCV DNN)
   Threads: 0           # onnxruntime intra-op threads; 0 = backend default
+  SpinWait: auto       # onnxruntime threads busy-wait between runs: auto (every_frame
+                       # only) | true | false
   Providers: [CPUExecutionProvider]  # onnxruntime, by preference: CUDA, TensorRT, OpenVINO,
                        # CoreML, ... (an unavailable one falls back to CPU with a warning)
   OpencvBackend: default  # Backend opencv: default | opencv | openvino | cuda | vulkan | ...
@@ -38,8 +40,12 @@ Tracker:
     BorderThreshold: 10.0  # the same in the border band (new objects enter there)
     BorderFraction: 0.1    # border band width, fraction of the frame side
     TargetFps: null    # throughput budget for spacing detections; null = none
+  Lookahead: true      # wait for the next detection and interpolate between the two
+                       # (more accurate bridging, up to one interval more delay)
   IouThreshold: 0.2    # a detection overlapping a track this much keeps its ID
   LowIouThreshold: 0.5 # the same for low-score detections (second matching pass)
+  IouBuffer: 0.5       # boxes grown by this fraction per side, for what plain IoU
+                       # leaves unmatched (buffered IoU)
   HighScore: 0.65      # detections >= this match first and start tracks
   MinHits: 2           # detections before a new track is shown
   MaxAge: 30           # frames a lost track is kept (predicted, recoverable) before removal

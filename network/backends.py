@@ -191,6 +191,11 @@ class InferenceBackend(abc.ABC):
 class OnnxRuntimeBackend(InferenceBackend):
     """onnxruntime with the configured execution providers and intra-op threads.
 
+    ``spin_wait`` lets the intra-op threads busy-wait for work between runs
+    (onnxruntime's default): the fastest when inference runs back to back, but a run
+    every few frames leaves them spinning on cores the decoder and the visual trackers
+    need (see docs/performance.md).
+
     Providers may be given by full name (``CUDAExecutionProvider``) or short name
     (``CUDA``, case-insensitive). The CPU provider is always appended as the last
     resort. A provider onnxruntime knows but this installation cannot use (not
@@ -206,6 +211,7 @@ class OnnxRuntimeBackend(InferenceBackend):
         *,
         providers: Sequence[str] = (CPU_PROVIDER,),
         threads: int = 0,
+        spin_wait: bool = True,
         input_size: int | None = None,
         fallback_size: int = DEFAULT_INPUT_SIZE,
     ) -> None:
@@ -215,6 +221,8 @@ class OnnxRuntimeBackend(InferenceBackend):
         chosen, missing = resolve_providers(providers)
         self._options = ort.SessionOptions()
         self._options.intra_op_num_threads = int(threads)
+        self._options.add_session_config_entry("session.intra_op.allow_spinning",
+                                               "1" if spin_wait else "0")
         self._options.log_severity_level = 3  # errors only: we report provider fallback
         self._providers = chosen
         self._session = self._open(str(model))
@@ -424,6 +432,7 @@ def open_backend(
     *,
     providers: Sequence[str] = (CPU_PROVIDER,),
     threads: int = 0,
+    spin_wait: bool = True,
     opencv_backend: str = "default",
     opencv_target: str = "cpu",
     input_size: int | None = None,
@@ -431,7 +440,7 @@ def open_backend(
 ) -> InferenceBackend:
     """Load ``model`` on the backend called ``name`` (``onnxruntime`` or ``opencv``).
 
-    ``providers``/``threads`` apply to onnxruntime, ``opencv_backend``/``opencv_target``
+    ``providers``/``threads``/``spin_wait`` apply to onnxruntime, ``opencv_backend``/``opencv_target``
     to OpenCV. ``input_size`` (``Network.InputSize``) runs the model at that square
     side; ``fallback_size`` is the side for a dynamic-input model when no
     ``input_size`` is given. Raises :class:`UserError` for anything the user can fix.
@@ -440,7 +449,8 @@ def open_backend(
     key = name.strip().lower()
     if key == "onnxruntime":
         return OnnxRuntimeBackend(path, providers=providers, threads=threads,
-                                  input_size=input_size, fallback_size=fallback_size)
+                                  spin_wait=spin_wait, input_size=input_size,
+                                  fallback_size=fallback_size)
     if key == "opencv":
         return OpenCVBackend(path, backend=opencv_backend, target=opencv_target,
                              input_size=input_size, fallback_size=fallback_size)

@@ -91,6 +91,7 @@ def create_detector(
     dataset: str,
     backend: str = "onnxruntime",
     threads: int = 0,
+    spin_wait: bool = True,
     providers: Sequence[str] = ("CPUExecutionProvider",),
     opencv_backend: str = "default",
     opencv_target: str = "cpu",
@@ -101,7 +102,7 @@ def create_detector(
     NMS, ``input_size`` the network side to run at (``None``: the model's own, or the
     architecture's default for a dynamic-input model), ``classes`` the class names to
     keep (empty: all) from ``dataset``'s label list. ``backend`` is ``onnxruntime``
-    (with ``providers`` and ``threads``) or ``opencv`` (with ``opencv_backend`` and
+    (with ``providers``, ``threads`` and ``spin_wait``) or ``opencv`` (with ``opencv_backend`` and
     ``opencv_target``). Raises :class:`UserError` for anything the user can fix.
     """
     from network.common import NetworkDetector
@@ -156,7 +157,7 @@ def create_detector(
     return _create_decoder(
         cls, path, backend, labels=labels,
         class_filter=class_filter, confidence=confidence, nms=nms, input_size=input_size,
-        dataset=dataset, threads=threads, providers=providers,
+        dataset=dataset, threads=threads, spin_wait=spin_wait, providers=providers,
         opencv_backend=opencv_backend, opencv_target=opencv_target)
 
 
@@ -172,6 +173,7 @@ def _create_decoder(
     input_size: int | None,
     dataset: str,
     threads: int,
+    spin_wait: bool,
     providers: Sequence[str],
     opencv_backend: str,
     opencv_target: str,
@@ -183,7 +185,8 @@ def _create_decoder(
     layout = None if cls is None else getattr(cls, "layout")
     fallback = getattr(cls, "default_input_size", DEFAULT_INPUT_SIZE)
     engine = open_backend(
-        path, backend, providers=providers, threads=threads, opencv_backend=opencv_backend,
+        path, backend, providers=providers, threads=threads, spin_wait=spin_wait,
+        opencv_backend=opencv_backend,
         opencv_target=opencv_target, input_size=input_size, fallback_size=fallback)
     try:
         match = resolve_layout(layout, engine.output_shapes, len(labels),

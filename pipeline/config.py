@@ -70,6 +70,11 @@ SCHEMA: tuple[Key, ...] = (
         lambda v: v in BACKENDS, f"one of {', '.join(BACKENDS)}"),
     Key("Network.Threads", (int,), 0,
         "inference threads (0: the backend's default)", lambda v: v >= 0, "an integer >= 0"),
+    Key("Network.SpinWait", (bool, str), "auto",
+        "onnxruntime: inference threads busy-wait between runs; auto: only with the "
+        "every_frame scheduler (elsewhere they would take the cores the other stages "
+        "need), true or false", lambda v: v in (True, False, "auto"),
+        "true, false or auto"),
     Key("Network.Providers", (list,), ["CPUExecutionProvider"],
         "onnxruntime execution providers in order of preference (CPU is always the last "
         "resort; an unavailable one is skipped with a warning)",
@@ -122,12 +127,19 @@ SCHEMA: tuple[Key, ...] = (
         "adaptive: throughput budget; detections are spaced so that the measured "
         "detect and track costs fit it (null: no budget)", _positive,
         "a positive number", nullable=True),
+    Key("Tracker.Lookahead", (bool,), True,
+        "hold the frames between two detections until the second one and interpolate "
+        "the tracks detected at both ends (adds up to one detection interval of delay)"),
     Key("Tracker.IouThreshold", (int, float), 0.2,
         "minimum IoU for a detection to continue an existing track's ID", _fraction,
         "a number in (0, 1]"),
     Key("Tracker.LowIouThreshold", (int, float), 0.5,
         "minimum IoU for a low-score detection (second pass) to continue a track",
         _fraction, "a number in (0, 1]"),
+    Key("Tracker.IouBuffer", (int, float), 0.5,
+        "association compares boxes grown by this fraction of their size on each side "
+        "(buffered IoU), for detections frames apart", lambda v: 0 <= v <= 2,
+        "a number in [0, 2]"),
     Key("Tracker.HighScore", (int, float), 0.65,
         "detections scoring at least this are matched first and may start tracks; lower "
         "ones (down to Network.Confidence) only continue confirmed tracks", _fraction,

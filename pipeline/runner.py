@@ -24,6 +24,7 @@ from pipeline.adaptive import AdaptiveScheduler, thumbnail
 from pipeline.buffer import DelayedRealTimeBuffer, FrameSlot, StageStalled
 from pipeline.config import Config
 from pipeline.errors import ConfigError, UserError
+from pipeline.lookahead import LookaheadBridge
 from pipeline.regime import Regime, RegimeController
 from logger.writers import FrameResult
 from tracker.multi import MOTION_ONLY, MultiObjectTracker, VisualFactory
@@ -33,6 +34,26 @@ ResultSink = Callable[[FrameResult], None]
 STUCK_STAGE_GRACE = 2.0  # seconds a stalled stage gets to notice the abort
 
 
+#: The key bounding each scheduler's run of frames without a detection.
+GAP_KEYS = {"interval": "Tracker.Interval", "adaptive": "Tracker.Adaptive.MaxInterval"}
+
+
+def longest_gap(config: Config) -> int:
+    """Most frames in a row the configured scheduler lets pass without a detection
+    (``buffer``: whenever the network is free, so up to the buffer's size)."""
+    scheduler = config["Tracker.Scheduler"]
+    if scheduler in GAP_KEYS:
+        return config[GAP_KEYS[scheduler]]
+    return 1 if scheduler == "every_frame" else config["Source.BufferSize"]
+
+
+def spin_wait(config: Config) -> bool:
+    """``Network.SpinWait``, with ``auto`` resolved: spin only when the detector runs on
+    every frame, back to back, and never waits for the other stages."""
+    value = config["Network.SpinWait"]
+    return config["Tracker.Scheduler"] == "every_frame" if value == "auto" else bool(value)
+
+
 def build_detector(config: Config) -> Detector:
     """The detector the config asks for (errors are :class:`UserError`)."""
     return create_detector(
@@ -40,7 +61,8 @@ def build_detector(config: Config) -> Detector:
         confidence=config["Network.Confidence"], nms=config["Network.Nms"],
         input_size=config["Network.InputSize"], classes=config["Network.Classes"],
         dataset=config["Network.Dataset"], backend=config["Network.Backend"],
-        threads=config["Network.Threads"], providers=config["Network.Providers"],
+        threads=config["Network.Threads"], spin_wait=spin_wait(config),
+        providers=config["Network.Providers"],
         opencv_backend=config["Network.OpencvBackend"],
         opencv_target=config["Network.OpencvTarget"])
 
@@ -51,7 +73,7 @@ def build_tracker(config: Config, lib: str, kind: str,
     return MultiObjectTracker(
         lib, kind, visual_factory=visual_factory, iou_threshold=config["Tracker.IouThreshold"],
         low_iou_threshold=config["Tracker.LowIouThreshold"],
-        high_score=config["Tracker.HighScore"], min_hits=config["Tracker.MinHits"],
+        iou_buffer=config["Tracker.IouBuffer"], high_score=config["Tracker.HighScore"], min_hits=config["Tracker.MinHits"],
         max_age=config["Tracker.MaxAge"], psr_threshold=config["Tracker.PsrThreshold"],
         score_decay=config["Tracker.ScoreDecay"], workers=config["Tracker.Workers"])
 
@@ -115,8 +137,7 @@ class Pipeline:
             self.close()
             raise ConfigError(f"{config.source}: 'Tracker.Regime.SlowFps' must be below "
                               f"'Tracker.Regime.FastFps'")
-        longest = {"interval": "Tracker.Interval", "adaptive": "Tracker.Adaptive.MaxInterval"}
-        gap_key = longest.get(config["Tracker.Scheduler"])
+        gap_key = GAP_KEYS.get(config["Tracker.Scheduler"])
         if gap_key and config["Tracker.MaxAge"] < config[gap_key]:
             self.close()
             raise ConfigError(f"{config.source}: 'Tracker.MaxAge' "
@@ -211,15 +232,20 @@ class Pipeline:
             config["Tracker.Regime.FastFps"], config["Tracker.Regime.SlowCount"],
             config["Tracker.Regime.SamplePeriod"]) if self.regime_enabled else None
         fps = self.source.info.fps
+        bridge = LookaheadBridge(config["Tracker.MaxAge"], longest_gap(config)) \
+            if config["Tracker.Lookahead"] else None
+        captured: dict[int, float] = {}  # frame -> capture time, until it leaves
         last_emit: float | None = None
+        regime = Regime.NORMAL
         while True:
             asked = time.monotonic()
             slot, waited, backlog = self.buffer.next_frame()
             if slot is None:
-                return
+                break
             began = asked + waited
             regime = controller.regime if controller else Regime.NORMAL
             result = self._process(mot, slot, regime, backlog)
+            captured[result.index] = slot.captured_at
             self.buffer.release(slot)
             now = time.monotonic()
             if result.source != "dropped":  # only real work measures the capacity
@@ -229,16 +255,28 @@ class Pipeline:
                     now - began, "track_lost" if mot.lost_in_last_frame else None)
                 if controller is not None:
                     regime = controller.record(now, now - began)
-            if controller is not None:
-                if regime is Regime.FAST and fps and last_emit is not None:
-                    # Fast: hold the output back so it does not run ahead of the input.
-                    delay = last_emit + 1.0 / fps - now
-                    if delay > 0:
-                        time.sleep(delay)
-            last_emit = time.monotonic()
-            result.latency_ms = (last_emit - slot.captured_at) * 1000.0
-            if not self.buffer.emit(result):
+            ready = [result] if bridge is None else bridge.push(
+                result, mot.detected if result.source == "network" else None)
+            for out in ready:
+                last_emit = self._emit(out, captured.pop(out.index), regime, fps, last_emit)
+                if last_emit is None:
+                    return
+        for out in bridge.flush() if bridge is not None else ():
+            last_emit = self._emit(out, captured.pop(out.index), regime, fps, last_emit)
+            if last_emit is None:
                 return
+
+    def _emit(self, result: FrameResult, captured_at: float, regime: Regime,
+              fps: float | None, last_emit: float | None) -> float | None:
+        """Hand one result to the consumers; the emit time, or ``None`` once aborted."""
+        if regime is Regime.FAST and fps and last_emit is not None:
+            # Fast: hold the output back so it does not run ahead of the input.
+            delay = last_emit + 1.0 / fps - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+        now = time.monotonic()
+        result.latency_ms = (now - captured_at) * 1000.0
+        return now if self.buffer.emit(result) else None
 
     def _process(self, mot: MultiObjectTracker, slot: FrameSlot, regime: Regime,
                  backlog: int) -> FrameResult:

@@ -22,6 +22,21 @@ def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.where(union > 0, inter / union, 0.0)
 
 
+def buffered(boxes: np.ndarray, buffer: float) -> np.ndarray:
+    """``[x, y, w, h]`` boxes grown by ``buffer`` times their size on every side.
+
+    Matching on the IoU of buffered boxes (C-BIoU, Yang et al., WACV 2023) pairs a
+    prediction with a detection that moved further than its own size would overlap,
+    as happens when detections are frames apart; the centres and the size ratio are
+    unchanged.
+    """
+    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    if buffer == 0:
+        return boxes
+    return np.concatenate([boxes[:, :2] - buffer * boxes[:, 2:],
+                           boxes[:, 2:] * (1.0 + 2.0 * buffer)], axis=1)
+
+
 def iou(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> float:
     """IoU of two ``[x, y, w, h]`` boxes."""
     return float(iou_matrix(np.asarray(a), np.asarray(b))[0, 0])

@@ -10,7 +10,9 @@ On a frame with detections (ByteTrack's two passes):
 
 1. detections scoring at least ``high_score`` are assigned to all tracks by optimal
    assignment (``scipy.optimize.linear_sum_assignment``) on IoU with each track's
-   current box, gated at ``iou_threshold``;
+   current box, gated at ``iou_threshold``; with ``iou_buffer`` > 0 both boxes are
+   first grown by that fraction of their size on each side (buffered IoU), so a
+   track still matches a detection several frames on;
 2. the lower-scoring detections are assigned to the confirmed tracks left over,
    gated at ``low_iou_threshold``;
 3. a matched track takes the detection's box, score and class, corrects its Kalman
@@ -43,7 +45,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from network.base import Detection
-from tracker.geometry import iou_matrix
+from tracker.geometry import buffered, iou_matrix
 from tracker.kalman import BoxKalman
 from tracker.single import TrackerUpdate, VisualTracker, create_visual_tracker
 
@@ -91,16 +93,18 @@ class _Track:
         return TrackedObject(self.id, self.box, score, self.class_id, self.label)
 
 
-def match(tracks: list[Box], detections: list[Box],
-          min_iou: float) -> tuple[list[tuple[int, int]], list[int], list[int]]:
+def match(tracks: list[Box], detections: list[Box], min_iou: float,
+          buffer: float = 0.0) -> tuple[list[tuple[int, int]], list[int], list[int]]:
     """Optimal one-to-one assignment on IoU, pairs below ``min_iou`` refused.
 
-    Returns ``(pairs of (track, detection) indices, unmatched tracks, unmatched
-    detections)``.  Either side may be empty.
+    ``buffer`` > 0 compares the boxes grown by that fraction of their size on each
+    side (:func:`tracker.geometry.buffered`). Returns ``(pairs of (track, detection)
+    indices, unmatched tracks, unmatched detections)``.  Either side may be empty.
     """
     if not tracks or not detections:
         return [], list(range(len(tracks))), list(range(len(detections)))
-    overlap = iou_matrix(np.array(tracks), np.array(detections))
+    overlap = iou_matrix(buffered(np.array(tracks), buffer),
+                         buffered(np.array(detections), buffer))
     rows, cols = linear_sum_assignment(overlap, maximize=True)
     pairs = [(int(r), int(c)) for r, c in zip(rows, cols) if overlap[r, c] >= min_iou]
     matched_t = {r for r, _ in pairs}
@@ -113,13 +117,15 @@ class MultiObjectTracker:
     """Keeps identities across frames; owned by the tracker thread alone."""
 
     def __init__(self, lib: str = "opencv", kind: str = "MEDIANFLOW", *,
-                 visual_factory: VisualFactory | None = None, iou_threshold: float = 0.3, low_iou_threshold: float = 0.5,
+                 visual_factory: VisualFactory | None = None, iou_threshold: float = 0.3,
+                 low_iou_threshold: float = 0.5, iou_buffer: float = 0.0,
                  high_score: float = 0.6, min_hits: int = 2, max_age: int = 30,
                  psr_threshold: float = 7.0, score_decay: float = 0.95,
                  workers: int = 1) -> None:
         self.lib, self.kind = lib, kind
         self._visual_factory = visual_factory or create_visual_tracker
         self.iou_threshold = iou_threshold
+        self.iou_buffer = iou_buffer
         self.low_iou_threshold = low_iou_threshold
         self.high_score = high_score
         self.min_hits = min_hits
@@ -145,6 +151,13 @@ class MultiObjectTracker:
         return [t.as_object(self.score_decay) for t in self._tracks
                 if t.state is TrackState.CONFIRMED]
 
+    @property
+    def detected(self) -> list[TrackedObject]:
+        """Every track a detection placed on the last frame, tentative ones included
+        (what a look-ahead needs to fill in a track that is shown only later)."""
+        return [t.as_object(self.score_decay) for t in self._tracks
+                if t.frames_since_detection == 0 and t.state is not TrackState.LOST]
+
     # -- detection frames ------------------------------------------------------------
     def update(self, frame: np.ndarray, detections: list[Detection]) -> list[TrackedObject]:
         """Fold a frame's detections into the tracks; return the frame's objects."""
@@ -158,6 +171,15 @@ class MultiObjectTracker:
                                  self.iou_threshold)
         matched = [(self._tracks[t], high[d]) for t, d in pairs]
         remaining = [self._tracks[i] for i in left]
+        if self.iou_buffer > 0 and remaining and new:
+            # What plain IoU left apart, buffered IoU may still pair (C-BIoU's cascade).
+            far = [high[j] for j in new]
+            pairs_far, left_far, new_far = match([t.box for t in remaining],
+                                                 [d.box for d in far],
+                                                 self.iou_threshold, self.iou_buffer)
+            matched += [(remaining[t], far[d]) for t, d in pairs_far]
+            new = [new[j] for j in new_far]
+            remaining = [remaining[i] for i in left_far]
         candidates = [t for t in remaining if t.state is TrackState.CONFIRMED]
         pairs_low, _, _ = match([t.box for t in candidates], [d.box for d in low],
                                 self.low_iou_threshold)

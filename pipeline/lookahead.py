@@ -1,0 +1,107 @@
+"""Look-ahead bridging: the frames between two detections corrected by the second one.
+
+With a detector every N-th frame, the frames between two detection frames are carried
+by the visual trackers (or the motion model) from the first detection alone, and their
+boxes drift. The tracker thread already runs behind the camera (the delayed-real-time
+buffer), so it can afford to wait for the next detection frame before it lets the
+bridged frames go: :class:`LookaheadBridge` holds each bridged result until the next
+detection frame has been folded into the tracks, then, for every track that a
+detection placed at both ends, replaces its bridged boxes by the linear interpolation
+between the two detected boxes, and adds it to the frames where it was not shown yet
+(a track confirmed by its second detection, or recovered after a short occlusion).
+Tracks not detected again keep their bridged boxes.
+
+It costs no computation, only delay: a frame leaves the tracker once the next
+detection frame has, or once ``max_held`` frames wait behind it (the scheduler's
+longest gap: ``Tracker.Interval``, ``Tracker.Adaptive.MaxInterval``; it also bounds the
+delay while detection is switched off in the GUI), uncorrected. It belongs to the
+tracker thread and is not shared.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Protocol
+
+from tracker.multi import Box, TrackedObject
+
+
+class BridgedResult(Protocol):
+    """What the bridge needs of a frame's result (:class:`logger.writers.FrameResult`)."""
+
+    index: int
+    source: str
+    objects: list[TrackedObject]
+
+
+@dataclass(frozen=True)
+class _Anchor:
+    frame: int  # the frame a detection last placed the track on
+    obj: TrackedObject
+
+
+def interpolate(first: Box, second: Box, fraction: float) -> Box:
+    """The box ``fraction`` (0..1) of the way from ``first`` to ``second``."""
+    return tuple(a + (b - a) * fraction for a, b in zip(first, second))  # type: ignore[return-value]
+
+
+class LookaheadBridge:
+    """Holds bridged results until the next detection frame corrects them.
+
+    Feed every result in frame order to :meth:`push` (with the tracks the detector
+    placed on it, for a detection frame) and emit what it returns; call :meth:`flush`
+    at the end of the stream for what is still held (left as bridged).
+    """
+
+    def __init__(self, max_age: int, max_held: int) -> None:
+        self.max_age = max_age  # anchors older than this many frames cannot come back
+        self.max_held = max_held
+        self._held: list[BridgedResult] = []
+        self._anchors: dict[int, _Anchor] = {}
+
+    def push(self, result: BridgedResult,
+             detected: list[TrackedObject] | None = None) -> list[BridgedResult]:
+        """Add one frame's result; return the results that may leave now, in order.
+
+        ``detected`` (for a detection frame) are the tracks its detections placed,
+        tentative ones included (:attr:`tracker.multi.MultiObjectTracker.detected`);
+        ``None`` means a frame without detections, which is held.
+        """
+        if detected is None:
+            if not self._anchors:  # nothing to correct towards yet
+                return [result]
+            self._held.append(result)
+            overflow = len(self._held) - self.max_held
+            if overflow <= 0:
+                return []
+            released, self._held = self._held[:overflow], self._held[overflow:]
+            return released
+        shown = {o.id for o in result.objects}
+        for later in detected:
+            anchor = self._anchors.get(later.id)
+            if anchor is not None and later.id in shown:
+                self._fill(anchor, result.index, later)
+        released, self._held = self._held + [result], []
+        for obj in detected:
+            self._anchors[obj.id] = _Anchor(result.index, obj)
+        self._anchors = {k: a for k, a in self._anchors.items()
+                         if result.index - a.frame <= self.max_age}
+        return released
+
+    def flush(self) -> list[BridgedResult]:
+        """The results still held (end of stream): their bridged boxes stand."""
+        released, self._held = self._held, []
+        return released
+
+    def _fill(self, anchor: _Anchor, frame: int, later: TrackedObject) -> None:
+        """Interpolate one track over the held frames between its two detections."""
+        span = frame - anchor.frame
+        for held in self._held:
+            if held.source == "dropped" or not anchor.frame < held.index < frame:
+                continue
+            box = interpolate(anchor.obj.box, later.box, (held.index - anchor.frame) / span)
+            objects = [o for o in held.objects if o.id != later.id]
+            bridged = next((o for o in held.objects if o.id == later.id), None)
+            template = bridged if bridged is not None else anchor.obj
+            objects.append(replace(template, box=box))
+            held.objects = sorted(objects, key=lambda o: o.id)

@@ -1,0 +1,152 @@
+"""Look-ahead bridging: held frames corrected by the next detection, unit and end to end."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+
+from pipeline.lookahead import LookaheadBridge, interpolate
+from pipeline.runner import Pipeline
+from tests.test_pipeline import assert_every_frame_once, make_config, run_collect
+from tracker.multi import TrackedObject
+
+
+@dataclass
+class Result:
+    """The fields of :class:`logger.writers.FrameResult` the bridge reads and writes."""
+
+    index: int
+    source: str = "tracker"
+    objects: list[TrackedObject] = field(default_factory=list)
+
+
+def obj(track_id: int, box: tuple[float, float, float, float], score: float = 0.9) -> TrackedObject:
+    return TrackedObject(track_id, box, score, 0, "person")
+
+
+def boxes(result: Result) -> dict[int, tuple[float, ...]]:
+    return {o.id: tuple(o.box) for o in result.objects}
+
+
+def test_track_detected_at_both_ends_is_interpolated() -> None:
+    bridge = LookaheadBridge(max_age=30, max_held=8)
+    first = Result(1, "network", [obj(1, (0, 0, 10, 20))])
+    assert bridge.push(first, first.objects) == [first]
+    # The visual tracker drifted: every bridged box sits at x = 50.
+    gap = [Result(i, objects=[obj(1, (50, 0, 10, 20), 0.9 * 0.95 ** (i - 1))])
+           for i in (2, 3, 4)]
+    for held in gap:
+        assert bridge.push(held) == []
+    second = Result(5, "network", [obj(1, (40, 8, 14, 24))])
+    released = bridge.push(second, second.objects)
+    assert [r.index for r in released] == [2, 3, 4, 5]
+    for held in gap:
+        fraction = (held.index - 1) / 4
+        expected = (40 * fraction, 8 * fraction, 10 + 4 * fraction, 20 + 4 * fraction)
+        assert boxes(held)[1] == pytest.approx(expected)
+        assert held.objects[0].score == pytest.approx(0.9 * 0.95 ** (held.index - 1))
+    assert boxes(second)[1] == (40, 8, 14, 24)  # the detection frame itself is untouched
+
+
+def test_track_confirmed_by_its_second_detection_is_filled_in() -> None:
+    bridge = LookaheadBridge(max_age=30, max_held=8)
+    # Track 2 is tentative on frame 1 (detected, not shown); the gap shows only track 1.
+    first = Result(1, "network", [obj(1, (0, 0, 10, 10))])
+    bridge.push(first, [*first.objects, obj(2, (100, 0, 10, 10), 0.7)])
+    gap = [Result(i, objects=[obj(1, (0, 0, 10, 10))]) for i in (2, 3)]
+    for held in gap:
+        bridge.push(held)
+    second = Result(4, "network", [obj(1, (0, 0, 10, 10)), obj(2, (130, 0, 10, 10))])
+    bridge.push(second, second.objects)
+    assert [boxes(r)[2] for r in gap] == [pytest.approx((110, 0, 10, 10)),
+                                          pytest.approx((120, 0, 10, 10))]
+    assert [o.id for o in gap[0].objects] == [1, 2]
+    assert gap[0].objects[1].score == pytest.approx(0.7)  # its detection's score
+
+
+def test_track_not_detected_again_keeps_its_bridged_boxes() -> None:
+    bridge = LookaheadBridge(max_age=30, max_held=8)
+    first = Result(1, "network", [obj(1, (0, 0, 10, 10)), obj(2, (50, 0, 10, 10))])
+    bridge.push(first, first.objects)
+    held = Result(2, objects=[obj(1, (3, 0, 10, 10)), obj(2, (57, 1, 10, 10))])
+    bridge.push(held)
+    second = Result(3, "network", [obj(1, (4, 0, 10, 10))])  # track 2 lost here
+    bridge.push(second, second.objects)
+    assert boxes(held) == {1: pytest.approx((2, 0, 10, 10)), 2: (57, 1, 10, 10)}
+
+
+def test_dropped_frames_stay_dropped_and_order_is_kept() -> None:
+    bridge = LookaheadBridge(max_age=30, max_held=8)
+    first = Result(1, "network", [obj(1, (0, 0, 10, 10))])
+    bridge.push(first, first.objects)
+    dropped = Result(2, "dropped")
+    kept = Result(3, objects=[obj(1, (0, 0, 10, 10))])
+    bridge.push(dropped)
+    bridge.push(kept)
+    second = Result(4, "network", [obj(1, (9, 0, 10, 10))])
+    assert bridge.push(second, second.objects) == [dropped, kept, second]
+    assert dropped.objects == []
+    assert boxes(kept)[1] == pytest.approx((6, 0, 10, 10))
+
+
+def test_frames_before_any_detection_pass_straight_through() -> None:
+    bridge = LookaheadBridge(max_age=30, max_held=8)
+    early = Result(1)
+    assert bridge.push(early) == [early]
+
+
+def test_hold_is_bounded_and_flush_releases_the_rest() -> None:
+    # Detection switched off (GUI): frames leave uncorrected once max_held wait.
+    bridge = LookaheadBridge(max_age=30, max_held=3)
+    first = Result(1, "network", [obj(1, (0, 0, 10, 10))])
+    bridge.push(first, first.objects)
+    out = [r.index for i in range(2, 8) for r in bridge.push(Result(i))]
+    assert out == [2, 3, 4]
+    assert [r.index for r in bridge.flush()] == [5, 6, 7]
+    assert bridge.flush() == []
+
+
+def test_anchor_older_than_max_age_is_forgotten() -> None:
+    bridge = LookaheadBridge(max_age=2, max_held=8)
+    bridge.push(Result(1, "network", [obj(1, (0, 0, 10, 10))]), [obj(1, (0, 0, 10, 10))])
+    bridge.push(Result(2, "network"), [])
+    # Frame 1's anchor is 4 frames old on frame 5; track 2's is fresh.
+    bridge.push(Result(5, "network"), [obj(2, (50, 0, 10, 10))])
+    held = Result(6)
+    assert bridge.push(held) == []
+    later = Result(7, "network", [obj(1, (70, 0, 10, 10))])
+    assert bridge.push(later, later.objects) == [held, later]
+    assert held.objects == []  # not filled in from the stale anchor
+
+
+def test_interpolate_endpoints() -> None:
+    assert interpolate((0, 0, 2, 2), (10, 20, 4, 6), 0.0) == (0, 0, 2, 2)
+    assert interpolate((0, 0, 2, 2), (10, 20, 4, 6), 1.0) == (10, 20, 4, 6)
+
+
+def test_pipeline_with_lookahead_on_real_frames(tud_campus, yolox_model) -> None:
+    """Every frame once, in order; a track detected on frames k and k+4 lies on the
+    straight line between its two detected boxes on the three frames in between."""
+    config = make_config(tud_campus, yolox_model, **{
+        "Tracker.Scheduler": "interval", "Tracker.Interval": 4, "Tracker.Lookahead": True})
+    results, summary = run_collect(Pipeline(config))
+    assert_every_frame_once(results, summary, 71)
+    by_index = {r.index: {o.id: np.array(o.box) for o in r.objects} for r in results}
+    key_frames = [r.index for r in results if r.source == "network"]
+    assert key_frames[:3] == [1, 5, 9]
+    checked = 0
+    for first, second in zip(key_frames, key_frames[1:]):
+        for track_id in by_index[first].keys() & by_index[second].keys():
+            for i in range(first + 1, second):
+                fraction = (i - first) / (second - first)
+                expected = by_index[first][track_id] + fraction * (
+                    by_index[second][track_id] - by_index[first][track_id])
+                assert np.allclose(by_index[i][track_id], expected), (track_id, i)
+                checked += 1
+    assert checked > 100
+    # Without the look-ahead the bridged boxes are the visual trackers' own.
+    plain, _ = run_collect(Pipeline(config.with_overrides({"Tracker.Lookahead": False})))
+    assert any(not np.allclose(o.box, by_index[r.index].get(o.id, -1))
+               for r in plain if r.source == "tracker" for o in r.objects)
