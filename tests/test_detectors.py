@@ -445,3 +445,24 @@ def test_pipeline_runs_each_architecture(arch: str, backend: str, yolov5_model: 
     assert summary_["detections_run"] == 8 and summary_["detection_errors"] == 0
     if arch in MODELS:  # TUD-Campus has people in every frame
         assert sum(bool(r.objects) for r in results) >= 6
+
+
+@pytest.mark.parametrize("scheduler, setting, expected", [
+    ("every_frame", "auto", True), ("interval", "auto", False), ("adaptive", "auto", False),
+    ("interval", True, True), ("every_frame", False, False)])
+def test_spin_wait_reaches_the_onnxruntime_session(yolox_model: Path, scheduler: str,
+                                                   setting, expected: bool) -> None:
+    from pipeline.runner import build_detector, spin_wait
+
+    config = load_config(None).with_overrides({
+        "Network.Model": str(yolox_model), "Tracker.Scheduler": scheduler,
+        "Network.SpinWait": setting})
+    assert spin_wait(config) is expected
+    detector = build_detector(config)
+    try:
+        entry = detector.backend._options.get_session_config_entry(
+            "session.intra_op.allow_spinning")
+        assert entry == ("1" if expected else "0")
+        assert detector.detect(cv2.imread(str(shared_path("images", "bus.jpg"))))  # still runs
+    finally:
+        detector.close()

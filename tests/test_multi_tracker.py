@@ -266,6 +266,23 @@ def test_match_gates_and_is_optimal() -> None:
     assert sorted(pairs) == [(0, 1), (1, 0)] and left == [] and new == []
 
 
+def test_match_with_buffer_pairs_boxes_apart() -> None:
+    # 2 px apart: no plain overlap. Grown by half their size on each side they span
+    # x -5..15 and 7..27 (and the same rows): IoU 8*20 / (2*400 - 160) = 0.25.
+    assert match([(0, 0, 10, 10)], [(12, 0, 10, 10)], 0.2) == ([], [0], [0])
+    assert match([(0, 0, 10, 10)], [(12, 0, 10, 10)], 0.2, buffer=0.5)[0] == [(0, 0)]
+    assert match([(0, 0, 10, 10)], [(12, 0, 10, 10)], 0.3, buffer=0.5)[0] == []
+
+
+@pytest.mark.parametrize("iou_buffer, expected_ids", [(0.0, [2]), (0.5, [1])])
+def test_buffered_second_pass_keeps_id_of_an_object_that_jumped(iou_buffer, expected_ids) -> None:
+    # 60 px between two detection frames, more than the 48 px box is wide: plain IoU 0.
+    scene = Scene([Obj(100, 100, 60, 0)])
+    mot = motion(min_hits=1, iou_threshold=0.2, iou_buffer=iou_buffer)
+    assert ids(mot.update(scene.frame(0), scene.detections(0))) == [1]
+    assert ids(mot.update(scene.frame(1), scene.detections(1))) == expected_ids
+
+
 def test_update_without_detections_loses_tracks_and_recovers() -> None:
     scene = Scene([Obj(100, 100, 2, 1), Obj(400, 200, -2, 1)])
     mot = motion(max_age=10)
