@@ -15,7 +15,8 @@ Network:
                        # | yolov5 | yolov8 | detections-file
   Model: assets/yolox_nano.onnx
   Backend: onnxruntime # onnxruntime | opencv (OpenCV DNN)
-  Threads: 0           # onnxruntime intra-op threads; 0 = backend default
+  Threads: 0           # onnxruntime intra-op threads; 0 = auto (every core for
+                       # every_frame, else one core fewer: the others need one)
   SpinWait: auto       # onnxruntime threads busy-wait between runs: auto (every_frame
                        # only) | true | false
   Providers: [CPUExecutionProvider]  # onnxruntime, by preference: CUDA, TensorRT, OpenVINO,

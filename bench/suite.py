@@ -1,6 +1,6 @@
 """The speed benchmark suite: every scheduler and visual tracker against the peer pipeline.
 
-    python -m bench.suite [--sequences PETS09-S2L1 TUD-Campus] [--quick]
+    python -m bench.suite [--sequences PETS09-S2L1 TUD-Campus] [--quick] [--repeat N]
                           [--max-frames N] [--no-heavy] [--no-overlap]
                           [--plot docs/img/speed_accuracy.png] [--json PATH]
 
@@ -10,8 +10,9 @@ For each sequence it runs, each in its own child process (``python -m bench.suit
 * the peer pipeline (:mod:`bench.peer`: OpenCV decode → the same YOLOX-nano detector →
   roboflow ``trackers`` ByteTrack, every frame, one loop), first and last; its FPS is
   the mean of both runs and every FPS is also given as a ratio to it;
-* ``every_frame``; ``interval`` 2/4/8 × MOSSE, MEDIANFLOW, KCF; the ``buffer``
-  scheduler (MEDIANFLOW); ``adaptive`` (MEDIANFLOW and MOSSE);
+* ``every_frame``; ``interval`` 2/4/8 × MOSSE, MEDIANFLOW, KCF; interval 4 with the
+  motion model alone (``NONE``) and MOSSE/MEDIANFLOW without ``Tracker.Lookahead``; the
+  ``buffer`` scheduler (MEDIANFLOW); ``adaptive`` (MEDIANFLOW and MOSSE);
 
 and measures end-to-end FPS, per-stage mean time (decode: the camera thread's
 ``read()``; detect: the network thread's busy time per detection; track: the tracker's
@@ -23,8 +24,9 @@ delivered when a result reaches the consumer), peak RSS and MOTA/IDF1
 Then, on the first sequence: the heavy-detector regime (``--realtime`` at
 ``Source.Fps`` 30, the detector slowed down by sleeping 4× its measured time after each
 detection, i.e. ~5× its wall-clock cost without using more CPU) with the buffer and the
-adaptive scheduler, and the overlap settings (``Network.Threads`` 1/2 ×
-``Tracker.Workers`` 1/2, interval 4 MEDIANFLOW).
+adaptive scheduler, and the overlap settings (``Network.Threads`` = every core with and
+without spin-waiting, and one core fewer, on every_frame and interval 4 MOSSE;
+``Tracker.Workers`` 1/2 on interval 4 MEDIANFLOW).
 
 Prints a Markdown report on stdout (progress on stderr) and writes the speed–accuracy
 plot.  ``--quick``: PETS09-S2L1 only, 100 frames, a few configurations (smoke check).
@@ -80,6 +82,9 @@ def spec(label: str, sequence: str, scheduler: str | None = None, tracker: str =
             else "pipeline", "overrides": overrides, **extra}
 
 
+NO_LOOKAHEAD = {"Tracker.Lookahead": False}
+
+
 def main_configs(sequence: str, quick: bool) -> list[dict[str, Any]]:
     if quick:
         return [spec("peer ByteTrack", sequence),
@@ -92,7 +97,12 @@ def main_configs(sequence: str, quick: bool) -> list[dict[str, Any]]:
         for tracker in ("MOSSE", "MEDIANFLOW", "KCF"):
             configs.append(spec(f"interval {interval} {tracker}", sequence, "interval",
                                 tracker, interval))
-    configs += [spec("buffer MEDIANFLOW", sequence, "buffer"),
+    configs += [spec("interval 4 NONE (motion only)", sequence, "interval", "NONE", 4),
+                spec("interval 4 MOSSE, no look-ahead", sequence, "interval", "MOSSE", 4,
+                     overrides=NO_LOOKAHEAD),
+                spec("interval 4 MEDIANFLOW, no look-ahead", sequence, "interval",
+                     "MEDIANFLOW", 4, overrides=NO_LOOKAHEAD),
+                spec("buffer MEDIANFLOW", sequence, "buffer"),
                 spec("adaptive MEDIANFLOW", sequence, "adaptive"),
                 spec("adaptive MOSSE", sequence, "adaptive", "MOSSE"),
                 spec("peer ByteTrack (again)", sequence)]
@@ -108,9 +118,25 @@ def heavy_configs(sequence: str) -> list[dict[str, Any]]:
 
 
 def overlap_configs(sequence: str) -> list[dict[str, Any]]:
-    return [spec(f"threads {threads} workers {workers}", sequence, "interval", "MEDIANFLOW", 4,
-                 overrides={"Network.Threads": threads, "Tracker.Workers": workers})
-            for threads in (1, 2) for workers in (1, 2)]
+    """onnxruntime threads and spin-waiting against the other stages, on the two kinds
+    of load: the detector back to back (every_frame) and a detection every 4th frame;
+    then the tracker pool."""
+    from pipeline.runner import usable_cores
+
+    cores = usable_cores()
+    threads = [(f"threads {cores}, spin", {"Network.Threads": cores, "Network.SpinWait": True}),
+               (f"threads {cores}, no spin", {"Network.Threads": cores,
+                                               "Network.SpinWait": False})]
+    if cores > 1:
+        threads.append((f"threads {cores - 1}", {"Network.Threads": cores - 1}))
+    configs = [spec(f"every_frame, {name}", sequence, "every_frame", overrides=extra)
+               for name, extra in threads]
+    configs += [spec(f"interval 4 MOSSE, {name}", sequence, "interval", "MOSSE", 4,
+                     overrides=extra) for name, extra in threads]
+    configs += [spec(f"interval 4 MEDIANFLOW, workers {workers}", sequence, "interval",
+                     "MEDIANFLOW", 4, overrides={"Tracker.Workers": workers})
+                for workers in (1, 2)]
+    return configs
 
 
 # ----------------------------------------------------------------------- one run (child)
@@ -370,6 +396,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-heavy", action="store_true")
     parser.add_argument("--no-overlap", action="store_true")
     parser.add_argument("--plot", default=str(DEFAULT_PLOT))
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="runs per configuration; the one with the median FPS is "
+                             "reported (default 1)")
     parser.add_argument("--json", default=None, help="also write every raw result here")
     parser.add_argument("--one", metavar="CONFIG_JSON", default=None, help=argparse.SUPPRESS)
     return parser
@@ -381,6 +410,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.one is not None:
         print(json.dumps(run_one(json.loads(args.one))), flush=True)
         return 0
+    if args.repeat < 1:
+        print(f"{PROG}: error: --repeat must be at least 1", file=sys.stderr)
+        return 2
     sequences = ["PETS09-S2L1"] if args.quick else args.sequences
     max_frames = args.max_frames or (100 if args.quick else None)
     for seq in sequences:
@@ -405,7 +437,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             cfg["max_frames"] = max_frames
         t0 = time.monotonic()
         try:
-            out = {**cfg, **run_child(cfg)}
+            runs = sorted((run_child(cfg) for _ in range(args.repeat)), key=lambda r: r["fps"])
+            out = {**cfg, **runs[len(runs) // 2], "fps_runs": [r["fps"] for r in runs]}
         except RuntimeError as exc:  # one failed configuration does not sink the suite
             reason = [line for line in str(exc).splitlines() if line.strip()][-1]
             failed.append(f"{cfg['sequence']} {cfg['label']}: {reason}")
@@ -439,7 +472,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"- machine: {cpu_model()}, {core_count()} cores, {platform.system()} {platform.release()}",
         "- versions: " + ", ".join(f"{k} {v}" for k, v in lib.items()),
         f"- frames: {max_frames or 'all'} per sequence; each configuration in its own process, "
-        f"one run each; {time.monotonic() - started:.0f} s in all",
+        + ("one run each" if args.repeat == 1 else
+           f"{args.repeat} runs each, the one with the median FPS reported")
+        + f"; {time.monotonic() - started:.0f} s in all",
         f"- load average (1 min): {load_before} before, {min(loads):.1f}–{max(loads):.1f} during, "
         f"{load_average()} after (on {os.cpu_count()} cores; other processes count too)", ""]
     for seq, rows in by_seq.items():
@@ -453,7 +488,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     overlap = [r for g, r in results if g == "overlap"]
     if overlap:
         peer_fps = peers[overlap[0]["sequence"]]
-        lines += [f"### Overlap ({overlap[0]['sequence']}, interval 4 MEDIANFLOW)", "",
+        lines += [f"### Overlap ({overlap[0]['sequence']}; the defaults, Network.Threads 0 and "
+                  "SpinWait auto, are every core with spin for every_frame, one core fewer "
+                  "otherwise)", "",
                   main_table(overlap, peer_fps), ""]
     if failed:
         lines += ["### Failed configurations (not in the tables)", ""] + \

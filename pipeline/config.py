@@ -69,7 +69,8 @@ SCHEMA: tuple[Key, ...] = (
     Key("Network.Backend", (str,), "onnxruntime", "inference backend",
         lambda v: v in BACKENDS, f"one of {', '.join(BACKENDS)}"),
     Key("Network.Threads", (int,), 0,
-        "inference threads (0: the backend's default)", lambda v: v >= 0, "an integer >= 0"),
+        "onnxruntime inference threads; 0: auto (every core with the every_frame "
+        "scheduler, one core fewer otherwise)", lambda v: v >= 0, "an integer >= 0"),
     Key("Network.SpinWait", (bool, str), "auto",
         "onnxruntime: inference threads busy-wait between runs; auto: only with the "
         "every_frame scheduler (elsewhere they would take the cores the other stages "

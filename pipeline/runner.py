@@ -11,6 +11,7 @@ already made were delivered.
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 import traceback
@@ -47,6 +48,29 @@ def longest_gap(config: Config) -> int:
     return 1 if scheduler == "every_frame" else config["Source.BufferSize"]
 
 
+def usable_cores() -> int:
+    """CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def inference_threads(config: Config) -> int:
+    """``Network.Threads``, with 0 (auto) resolved.
+
+    With ``every_frame`` the detector is the bottleneck, so it gets the backend's
+    default (every core); with a detection every few frames it gets one core fewer
+    than the process has, so the camera and the visual trackers keep one while it
+    runs (on 2 cores interval 4 MOSSE: 1.4x faster than with both, see
+    docs/performance.md).
+    """
+    threads = config["Network.Threads"]
+    if threads or config["Tracker.Scheduler"] == "every_frame":
+        return threads
+    return max(1, usable_cores() - 1)
+
+
 def spin_wait(config: Config) -> bool:
     """``Network.SpinWait``, with ``auto`` resolved: spin only when the detector runs on
     every frame, back to back, and never waits for the other stages."""
@@ -61,7 +85,7 @@ def build_detector(config: Config) -> Detector:
         confidence=config["Network.Confidence"], nms=config["Network.Nms"],
         input_size=config["Network.InputSize"], classes=config["Network.Classes"],
         dataset=config["Network.Dataset"], backend=config["Network.Backend"],
-        threads=config["Network.Threads"], spin_wait=spin_wait(config),
+        threads=inference_threads(config), spin_wait=spin_wait(config),
         providers=config["Network.Providers"],
         opencv_backend=config["Network.OpencvBackend"],
         opencv_target=config["Network.OpencvTarget"])

@@ -466,3 +466,15 @@ def test_spin_wait_reaches_the_onnxruntime_session(yolox_model: Path, scheduler:
         assert detector.detect(cv2.imread(str(shared_path("images", "bus.jpg"))))  # still runs
     finally:
         detector.close()
+
+
+def test_auto_inference_threads_leave_a_core_unless_detecting_every_frame() -> None:
+    from pipeline.runner import inference_threads, usable_cores
+
+    base = load_config(None)
+    every = base.with_overrides({"Tracker.Scheduler": "every_frame"})
+    assert inference_threads(every) == 0  # the backend's default: every core
+    for scheduler in ("interval", "adaptive", "buffer"):
+        config = base.with_overrides({"Tracker.Scheduler": scheduler})
+        assert inference_threads(config) == max(1, usable_cores() - 1)
+    assert inference_threads(base.with_overrides({"Network.Threads": 3})) == 3
