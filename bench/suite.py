@@ -328,12 +328,12 @@ def goals(by_seq: dict[str, list[dict[str, Any]]], peers: dict[str, float]) -> l
                 r = get[name]
                 ok = r["fps"] >= 2.5 * peer_fps and r["mota"] >= peer_mota
                 out.append(f"- {seq}, {name} ≥ 2.5× peer FPS at ≥ its MOTA: "
-                           f"**{'met' if ok else 'not met'}** ({r['fps'] / peer_fps:.2f}×, "
+                           f"**{'met' if ok else 'not met'}** ({r['fps'] / peer_fps:.3f}×, "
                            f"MOTA {100 * r['mota']:.1f} vs peer {100 * peer_mota:.1f})")
         if "every_frame" in get:
             ratio = get["every_frame"]["fps"] / peer_fps
             out.append(f"- {seq}, every_frame ≥ 1.15× peer: **{'met' if ratio >= 1.15 else 'not met'}**"
-                       f" ({ratio:.2f}×)")
+                       f" ({ratio:.3f}×)")
         fixed = [r for r in rows if r["label"].startswith("interval")]
         adaptive = [r for r in rows if r["label"].startswith("adaptive")]
         for a in adaptive:

@@ -259,8 +259,7 @@ class Pipeline:
         bridge = LookaheadBridge(config["Tracker.MaxAge"], longest_gap(config)) \
             if config["Tracker.Lookahead"] else None
         captured: dict[int, float] = {}  # frame -> capture time, until it leaves
-        last_emit: float | None = None
-        regime = Regime.NORMAL
+        last_paced: float | None = None
         while True:
             asked = time.monotonic()
             slot, waited, backlog = self.buffer.next_frame()
@@ -279,28 +278,26 @@ class Pipeline:
                     now - began, "track_lost" if mot.lost_in_last_frame else None)
                 if controller is not None:
                     regime = controller.record(now, now - began)
+            if regime is Regime.FAST and fps and last_paced is not None:
+                # Fast: take frames no faster than the input rate, so the output does
+                # not run ahead of it (the look-ahead's bursts are not spread out).
+                delay = last_paced + 1.0 / fps - now
+                if delay > 0:
+                    time.sleep(delay)
+            last_paced = time.monotonic()
             ready = [result] if bridge is None else bridge.push(
                 result, mot.detected if result.source == "network" else None)
             for out in ready:
-                last_emit = self._emit(out, captured.pop(out.index), regime, fps, last_emit)
-                if last_emit is None:
+                if not self._emit(out, captured.pop(out.index)):
                     return
         for out in bridge.flush() if bridge is not None else ():
-            last_emit = self._emit(out, captured.pop(out.index), regime, fps, last_emit)
-            if last_emit is None:
+            if not self._emit(out, captured.pop(out.index)):
                 return
 
-    def _emit(self, result: FrameResult, captured_at: float, regime: Regime,
-              fps: float | None, last_emit: float | None) -> float | None:
-        """Hand one result to the consumers; the emit time, or ``None`` once aborted."""
-        if regime is Regime.FAST and fps and last_emit is not None:
-            # Fast: hold the output back so it does not run ahead of the input.
-            delay = last_emit + 1.0 / fps - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-        now = time.monotonic()
-        result.latency_ms = (now - captured_at) * 1000.0
-        return now if self.buffer.emit(result) else None
+    def _emit(self, result: FrameResult, captured_at: float) -> bool:
+        """Hand one result to the consumers; ``False`` once the run is aborted."""
+        result.latency_ms = (time.monotonic() - captured_at) * 1000.0
+        return self.buffer.emit(result)
 
     def _process(self, mot: MultiObjectTracker, slot: FrameSlot, regime: Regime,
                  backlog: int) -> FrameResult:

@@ -122,6 +122,20 @@ def test_fast_pipeline_reaches_fast_regime_and_paces_output(tud_campus, yolox_mo
     assert summary["frames_dropped"] == 0
 
 
+def test_fast_regime_paces_frames_not_the_lookahead_bursts(tud_campus, yolox_model):
+    # The look-ahead releases 8 results at once after each key frame. Pacing them one
+    # by one at the input rate would stall the tracker for 8 frame periods while the
+    # camera fills the 6-frame buffer; pacing the frames it takes drops nothing.
+    config = make_config(tud_campus, yolox_model, **{
+        "Tracker.Type": "MOSSE", "Tracker.Interval": 8, "Tracker.Lookahead": True,
+        "Source.BufferSize": 6, "Tracker.Regime.SamplePeriod": 0.1,
+        "Tracker.Regime.FastFps": 20})
+    results, summary = run_collect(Pipeline(config, realtime=True))
+    assert_every_frame_once(results, summary, TUD_FRAMES)
+    assert sum(r.regime == "fast" for r in results) > TUD_FRAMES // 2
+    assert summary["frames_dropped"] == 0
+
+
 def test_regime_can_be_enabled_for_batch_runs(tud_campus, yolox_model):
     config = make_config(tud_campus, yolox_model, **{"Tracker.Regime.Enabled": True})
     assert Pipeline(config).regime_enabled
