@@ -22,9 +22,8 @@ delivered when a result reaches the consumer), peak RSS and MOTA/IDF1
 (:func:`evaluation.metrics.clear_metrics`).
 
 Then, on the first sequence: the heavy-detector regime (``--realtime`` at
-``Source.Fps`` 30, the detector slowed down by sleeping 4× its measured time after each
-detection, i.e. ~5× its wall-clock cost without using more CPU) with the buffer and the
-adaptive scheduler, and the overlap settings (``Network.Threads`` = every core with and
+``Source.Fps`` 30, YOLOX-nano at ``Network.InputSize`` 960, ~5-7× the cost of its own
+416) with the buffer and the adaptive scheduler, and the overlap settings (``Network.Threads`` = every core with and
 without spin-waiting, and one core fewer, on every_frame and interval 4 MOSSE;
 ``Tracker.Workers`` 1/2 on interval 4 MEDIANFLOW).
 
@@ -56,7 +55,7 @@ MOT15 = REPO_ROOT.parent / "shared" / "data" / "mot15"
 DEFAULT_MODEL = REPO_ROOT / "assets" / "yolox_nano.onnx"
 DEFAULT_PLOT = REPO_ROOT / "docs" / "img" / "speed_accuracy.png"
 PROG = "bench.suite"
-HEAVY_FACTOR = 4.0  # extra sleep per detection, as a multiple of its measured time
+HEAVY_INPUT_SIZE = 960  # YOLOX-nano's input for the heavy-detector regime (its own: 416)
 REALTIME_FPS = 30
 
 
@@ -111,8 +110,9 @@ def main_configs(sequence: str, quick: bool) -> list[dict[str, Any]]:
 
 def heavy_configs(sequence: str) -> list[dict[str, Any]]:
     # adaptive gets the input rate as its throughput budget (Tracker.Adaptive.TargetFps)
-    return [spec(f"heavy {name}", sequence, name, heavy=HEAVY_FACTOR, realtime=True,
-                 overrides={"Source.Fps": REALTIME_FPS, **extra})
+    return [spec(f"heavy {name}", sequence, name, realtime=True,
+                 overrides={"Source.Fps": REALTIME_FPS,
+                            "Network.InputSize": HEAVY_INPUT_SIZE, **extra})
             for name, extra in (("buffer", {}),
                                 ("adaptive", {"Tracker.Adaptive.TargetFps": REALTIME_FPS}))]
 
@@ -160,23 +160,6 @@ class TimedSource:
         self.inner.close()
 
 
-def heavy_detector(inner, factor: float):
-    """``inner``, slowed down: after each detection it sleeps ``factor`` × its time."""
-    from network.base import Detector
-
-    class Heavy(Detector):
-        def detect(self, frame, frame_index=None):
-            started = time.perf_counter()
-            found = inner.detect(frame, frame_index)
-            time.sleep(factor * (time.perf_counter() - started))
-            return found
-
-        def close(self) -> None:
-            inner.close()
-
-    return Heavy()
-
-
 def run_pipeline_config(cfg: dict[str, Any], model: str) -> dict[str, Any]:
     from camera.sources import open_source
     from logger.writers import mot_rows
@@ -192,8 +175,6 @@ def run_pipeline_config(cfg: dict[str, Any], model: str) -> dict[str, Any]:
     config = load_config(None).with_overrides(values, origin=PROG)
     source = TimedSource(open_source(config["Source.Path"], fps=config["Source.Fps"]))
     detector = build_detector(config)
-    if cfg.get("heavy"):
-        detector = heavy_detector(detector, cfg["heavy"])
     track_time = [0.0, 0]
 
     class Timed(Pipeline):
@@ -301,7 +282,7 @@ def main_table(rows: list[dict[str, Any]], peer_fps: float) -> str:
 
 
 def heavy_table(rows: list[dict[str, Any]]) -> str:
-    lines = ["| config | FPS out | detect ms (incl. sleep) | detections | dropped (why) | "
+    lines = ["| config | FPS out | detect ms | detections | dropped (why) | "
              "delay p95/max frames | delay p95/max ms | latency p95/max ms | BufferSize | "
              "MOTA | IDF1 |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
@@ -483,7 +464,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     heavy = [r for g, r in results if g == "heavy"]
     if heavy:
         lines += [f"### Heavy-detector regime ({heavy[0]['sequence']}, --realtime at "
-                  f"{REALTIME_FPS} FPS input, detector + {HEAVY_FACTOR:g}× its time as sleep)",
+                  f"{REALTIME_FPS} FPS input, YOLOX-nano at input {HEAVY_INPUT_SIZE})",
                   "", heavy_table(heavy), ""]
     overlap = [r for g, r in results if g == "overlap"]
     if overlap:
