@@ -62,7 +62,7 @@ def inference_threads(config: Config) -> int:
     With ``every_frame`` the detector is the bottleneck, so it gets the backend's
     default (every core); with a detection every few frames it gets one core fewer
     than the process has, so the camera and the visual trackers keep one while it
-    runs (on 2 cores interval 4 MOSSE: 1.4x faster than with both, see
+    runs (on 2 cores interval 4 MOSSE ran 1.2-1.4x faster than with both, see
     docs/performance.md).
     """
     threads = config["Network.Threads"]
