@@ -3,6 +3,13 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+SHARED = REPO_ROOT.parent / "shared"
+DEFAULT_SOURCE = REPO_ROOT / "assets" / "PETS09-S2L1.avi"  # from scripts/setup.sh
+DEFAULT_MODEL = REPO_ROOT / "assets" / "yolox_nano.onnx"
+EXIT_OK, EXIT_BAD_INPUT = 0, 2
 
 
 class BenchError(Exception):

@@ -50,18 +50,15 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
-from bench.common import BenchError
+from bench.common import DEFAULT_SOURCE, EXIT_BAD_INPUT, EXIT_OK, REPO_ROOT, SHARED, BenchError
 
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-SHARED = REPO_ROOT.parent / "shared"
 MODELS_DIR = SHARED / "models"
 TUD = SHARED / "data" / "mot15" / "TUD-Campus"
 PETS_GT = SHARED / "data" / "mot15" / "PETS09-S2L1" / "gt" / "gt.txt"
-PETS_VIDEO = REPO_ROOT / "assets" / "PETS09-S2L1.avi"
+PETS_VIDEO = DEFAULT_SOURCE
 PROG = "bench.detectors"
-EXIT_OK, EXIT_BAD_INPUT = 0, 2
 NMS = 0.45
 CALIBRATION_IMAGES = 8
 

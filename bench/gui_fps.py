@@ -33,15 +33,12 @@ import tempfile
 import time
 from pathlib import Path
 from typing import Any, Sequence
-from bench.common import BenchError, positive_int
+from bench.common import (DEFAULT_MODEL, DEFAULT_SOURCE, EXIT_BAD_INPUT, EXIT_OK, BenchError,
+                          positive_int)
 
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_SOURCE = REPO_ROOT / "assets" / "PETS09-S2L1.avi"
-DEFAULT_MODEL = REPO_ROOT / "assets" / "yolox_nano.onnx"
 WARMUP_FRAMES = 16
-EXIT_OK, EXIT_BAD_INPUT = 0, 2
 PROG = "bench.gui_fps"
 
 

@@ -41,14 +41,12 @@ import numpy as np  # noqa: E402
 
 from bench.pipeline_fps import core_count, cpu_model, load_average, versions  # noqa: E402
 from camera.sources import FrameSource, SourceInfo, open_source  # noqa: E402
-from bench.common import positive_int
+from bench.common import (DEFAULT_MODEL, DEFAULT_SOURCE, EXIT_BAD_INPUT, EXIT_OK, REPO_ROOT,
+                          positive_int)
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_SOURCE = REPO_ROOT / "assets" / "PETS09-S2L1.avi"
-DEFAULT_MODEL = REPO_ROOT / "assets" / "yolox_nano.onnx"
 DEFAULT_PLOT = REPO_ROOT / "docs" / "img" / "long_run.png"
 TOLERANCE = 0.05  # ±5 % of the reference RSS
-EXIT_OK, EXIT_DRIFT, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_DRIFT = 1
 PROG = "bench.long_run"
 PAGE = os.sysconf("SC_PAGE_SIZE")
 

@@ -36,13 +36,12 @@ os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
+from bench.common import DEFAULT_SOURCE, SHARED  # noqa: E402
 from network.base import Detection  # noqa: E402
 from tracker.multi import MultiObjectTracker  # noqa: E402
 from tracker.single import TRACKER_TYPES, create_visual_tracker  # noqa: E402
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-SHARED = REPO_ROOT.parent / "shared"
-DEFAULT_VIDEO = REPO_ROOT / "assets" / "PETS09-S2L1.avi"
+DEFAULT_VIDEO = DEFAULT_SOURCE
 FALLBACK_IMAGES = SHARED / "data" / "mot15" / "TUD-Campus" / "img1"
 PETS_GT = SHARED / "data" / "mot15" / "PETS09-S2L1" / "gt" / "gt.txt"
 TUD_GT = SHARED / "data" / "mot15" / "TUD-Campus" / "gt" / "gt.txt"
@@ -155,8 +154,9 @@ def cpu_model() -> str:
 
 
 def machine_info() -> list[str]:
-    total = os.cpu_count() or 0
-    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else total
+    from pipeline.runner import usable_cores
+
+    total, usable = os.cpu_count() or 0, usable_cores()
     try:
         load = " ".join(f"{v:.2f}" for v in os.getloadavg())
     except OSError:

@@ -30,11 +30,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from bench.common import DEFAULT_MODEL, DEFAULT_SOURCE
+
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_SOURCE = REPO_ROOT / "assets" / "PETS09-S2L1.avi"
-DEFAULT_MODEL = REPO_ROOT / "assets" / "yolox_nano.onnx"
 PEER_SCORE = 0.6
 
 

@@ -36,15 +36,12 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
-from bench.common import BenchError, positive_int
+from bench.common import (DEFAULT_MODEL, DEFAULT_SOURCE, EXIT_BAD_INPUT, EXIT_OK, BenchError,
+                          positive_int)
 
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")  # keep OpenCV's own warnings off stderr
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_SOURCE = REPO_ROOT / "assets" / "PETS09-S2L1.avi"
-DEFAULT_MODEL = REPO_ROOT / "assets" / "yolox_nano.onnx"
 WARMUP_FRAMES = 8
-EXIT_OK, EXIT_BAD_INPUT = 0, 2
 PROG = "bench.pipeline_fps"
 
 
@@ -128,11 +125,9 @@ def cpu_model() -> str:
 
 
 def core_count() -> str:
-    total = os.cpu_count() or 0
-    try:
-        usable = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        usable = total
+    from pipeline.runner import usable_cores
+
+    total, usable = os.cpu_count() or 0, usable_cores()
     return f"{total}" if usable == total else f"{total} ({usable} usable by this process)"
 
 

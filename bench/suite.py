@@ -47,12 +47,11 @@ from typing import Any, Sequence
 
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 
+from bench.common import DEFAULT_MODEL, DEFAULT_SOURCE, REPO_ROOT, SHARED  # noqa: E402
 from bench.peer import percentile, peak_rss_mib, run_peer, truncated_gt  # noqa: E402
 from bench.pipeline_fps import core_count, cpu_model, load_average, versions  # noqa: E402
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-MOT15 = REPO_ROOT.parent / "shared" / "data" / "mot15"
-DEFAULT_MODEL = REPO_ROOT / "assets" / "yolox_nano.onnx"
+MOT15 = SHARED / "data" / "mot15"
 DEFAULT_PLOT = REPO_ROOT / "docs" / "img" / "speed_accuracy.png"
 PROG = "bench.suite"
 HEAVY_INPUT_SIZE = 960  # YOLOX-nano's input for the heavy-detector regime (its own: 416)
@@ -62,7 +61,7 @@ REALTIME_FPS = 30
 def sequence_paths(name: str) -> tuple[str, str]:
     """``(source, gt)`` for a sequence name (or a MOTChallenge sequence folder)."""
     if name == "PETS09-S2L1":
-        return (str(REPO_ROOT / "assets" / "PETS09-S2L1.avi"),
+        return (str(DEFAULT_SOURCE),
                 str(MOT15 / "PETS09-S2L1" / "gt" / "gt.txt"))
     folder = Path(name) if Path(name).is_dir() else MOT15 / name
     return str(folder), str(folder / "gt" / "gt.txt")
