@@ -45,6 +45,16 @@ def _pyplot() -> Any:
     return plt
 
 
+def _save(plt: Any, fig: Any, path: str | Path) -> Path:
+    """Lay ``fig`` out, write it to ``path`` (creating its folder), close it."""
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def _value(row: Mapping[str, Any], key: str) -> float:
     value = row.get(key)
     return 100.0 * float(value) if value is not None and math.isfinite(float(value)) \
@@ -83,12 +93,7 @@ def sequence_bars(offline: Mapping[str, Mapping[str, Any]], path: str | Path,
     ax.set_title(title)
     ax.legend(fontsize=8, ncol=len(runs), loc="upper right")
     ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def accuracy_vs_fps(points: list[Mapping[str, Any]], path: str | Path,
@@ -117,12 +122,7 @@ def accuracy_vs_fps(points: list[Mapping[str, Any]], path: str | Path,
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle(title)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def curve_points(ranked: list[Mapping[str, Any]]) -> list[dict[str, Any]]:
