@@ -21,7 +21,6 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,7 +32,8 @@ import pytest
 
 from network.base import Detection, Detector
 from tests.conftest import REPO_ROOT, shared_path
-from tests.test_cli import SCRIPT, assert_bad_input, cli_env, model_args, read_yaml, run_cli
+from tests.test_cli import (assert_bad_input, model_args, read_yaml, run_cli,
+                            signal_after_frames)
 
 TUD_FRAMES = 71
 
@@ -734,25 +734,10 @@ def test_signal_during_realtime_run(case_id: str, signum: int, status: int, reas
     case_ids(case_id)
     out = tmp_path / "out"
     frames_dir = out / "frames"
-    proc = subprocess.Popen(
-        [sys.executable, SCRIPT, "--no-gui", "--realtime", "--source", str(tud_campus),
-         "--output", str(out), *model_args(), "--set", "Tracker.Type=MOSSE"],
-        cwd=REPO_ROOT, env=cli_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and proc.poll() is None:
-            if frames_dir.is_dir() and len(list(frames_dir.glob("*.yml"))) >= 3:
-                break
-            time.sleep(0.02)
-        assert proc.poll() is None, f"run ended before the signal: {proc.communicate()[1]}"
-        proc.send_signal(signum)
-        _, stderr = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
+    returncode, stderr = signal_after_frames(
+        ["--realtime", "--source", str(tud_campus), "--set", "Tracker.Type=MOSSE"], out, signum)
     lines = [line for line in stderr.splitlines() if line.strip()]
-    assert proc.returncode == status, stderr
+    assert returncode == status, stderr
     assert len(lines) == 1 and "Traceback" not in stderr, stderr
     assert f"end: {reason}" in lines[0], lines[0]
     summary = read_yaml(out / "summary.yml")

@@ -218,6 +218,31 @@ def test_rerun_into_same_output_replaces_results(tmp_path: Path, tud_campus: Pat
 
 # -- interrupts --------------------------------------------------------------------------------
 
+def signal_after_frames(args: list[str], out: Path, signum: int,
+                        frames: int = 3) -> tuple[int, str]:
+    """Run ``objecttracker.py --no-gui --output OUT ARGS`` and send it ``signum`` once it
+    has written ``frames`` frame files; return its exit status and stderr."""
+    frames_dir = out / "frames"
+    proc = subprocess.Popen(
+        [sys.executable, SCRIPT, "--no-gui", "--output", str(out), *model_args(), *args],
+        cwd=REPO_ROOT, env=cli_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and proc.poll() is None:
+            if frames_dir.is_dir() and len(list(frames_dir.glob("*.yml"))) >= frames:
+                break
+            time.sleep(0.02)
+        assert proc.poll() is None, f"run ended before the signal: {proc.communicate()[1]}"
+        assert len(list(frames_dir.glob("*.yml"))) >= frames, "no frames written within 30 s"
+        proc.send_signal(signum)
+        _, stderr = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    return proc.returncode, stderr
+
+
 @pytest.mark.parametrize("signum, status, reason", [
     (signal.SIGINT, 130, "interrupted"),
     (signal.SIGTERM, 143, "terminated"),
@@ -226,25 +251,10 @@ def test_signal_mid_run(tmp_path: Path, tud_campus: Path, signum: int, status: i
                         reason: str) -> None:
     out = tmp_path / "out"
     frames_dir = out / "frames"
-    proc = subprocess.Popen(
-        [sys.executable, SCRIPT, "--no-gui", "--source", str(tud_campus), "--output", str(out),
-         *model_args(), "--set", "Tracker.Type=CSRT", "--set", "Tracker.Scheduler=every_frame"],
-        cwd=REPO_ROOT, env=cli_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and proc.poll() is None:
-            if frames_dir.is_dir() and len(list(frames_dir.glob("*.yml"))) >= 3:
-                break
-            time.sleep(0.05)
-        assert proc.poll() is None, f"run ended before the signal: {proc.communicate()[1]}"
-        assert len(list(frames_dir.glob("*.yml"))) >= 3, "no frames written within 30 s"
-        proc.send_signal(signum)
-        _, stderr = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    assert proc.returncode == status, stderr
+    returncode, stderr = signal_after_frames(
+        ["--source", str(tud_campus), "--set", "Tracker.Type=CSRT",
+         "--set", "Tracker.Scheduler=every_frame"], out, signum)
+    assert returncode == status, stderr
     assert "Traceback" not in stderr
 
     summary = read_yaml(out / "summary.yml")
