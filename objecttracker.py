@@ -168,9 +168,8 @@ def run(args: argparse.Namespace) -> int:
         summary = pipeline.run(sinks)
     except KeyboardInterrupt:
         status, summary = EXIT_SIGINT, pipeline.summary()
-    except StageStalled as exc:
-        status, summary = EXIT_INTERNAL, pipeline.summary()
-        print(f"objecttracker: error: {exc}", file=sys.stderr)
+    except StageStalled:
+        status, summary = EXIT_INTERNAL, pipeline.summary()  # reported below, one line
     except Terminated:
         status, summary = EXIT_SIGTERM, pipeline.summary()
         summary["end_reason"] = "terminated"
@@ -193,6 +192,10 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"cannot write output in {config['Logger.Path']}: "
                             f"{exc.strerror or exc}") from None
     reason = summary["end_reason"]
+    if status == EXIT_INTERNAL:  # the watchdog: its reason names the stage and frame
+        print(f"objecttracker: error: {reason}; {summary['frames_out']} frames written"
+              + (f" to {config['Logger.Path']}" if writer else ""), file=sys.stderr)
+        return status
     if status == EXIT_OK and reason.startswith("source_error"):
         # The source broke mid-stream (corrupt image, truncated video): the frames before
         # it are written, complete; say so in one line and fail the command.

@@ -8,7 +8,7 @@ Source:
   Path: assets/PETS09-S2L1.avi
   Fps: null            # frame rate override; null = what the source says
   MaxFrames: null      # stop after N frames; null = the whole source
-  BufferSize: 32       # most frames held between camera and output (memory, delay)
+  BufferSize: 32       # most frames held between camera and tracker (memory, delay), 2..256
 
 Network:
   Architecture: auto   # auto (from the model's output shapes) | yolox | nanodet | fastestdet
@@ -55,10 +55,14 @@ Tracker:
   Regime:
     Enabled: auto      # auto: on for live sources and --realtime; true | false
     FpsBuffer: 3       # FPS samples averaged (thesis: 3)
-    SlowFps: 10        # average below this -> slow regime: drop frames
-    FastFps: 25        # average above this -> fast regime: pace the output
+    SlowFps: 10        # average below this -> slow regime: drop frames while newer ones wait
+    FastFps: 25        # average above this -> fast regime: spare capacity, more detections (live)
     SlowCount: 3       # consecutive slow samples before slowing down
     SamplePeriod: 0.5  # seconds per FPS sample
+
+Live:                  # a camera, a stream, or --realtime
+  MaxLatency: 50       # ms from capture to result that waiting may add (look-ahead);
+                       # spare capacity buys more detections instead
 
 Logger:
   Status: true         # write output files

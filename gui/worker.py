@@ -269,7 +269,8 @@ def open_run(config: Config, *, realtime: bool = False,
         source.close()
         raise
     try:
-        pipeline = Pipeline(config, realtime=realtime, detector=recorder, source=source)
+        pipeline = Pipeline(config, realtime=realtime, detector=recorder, source=source,
+                            keep_images=True)
     except BaseException:
         source.close()
         recorder.close()

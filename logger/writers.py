@@ -33,7 +33,9 @@ class FrameResult:
     drop_reason: str | None = None
     error: str | None = None
     schedule: str = ""  # the scheduler's reason to detect on this frame, or not to
+    decisions: list[dict[str, Any]] = field(default_factory=list)  # policy inputs + outputs
     image: Any = field(default=None, repr=False)  # the frame, for display sinks; not logged
+    captured_at: float = field(default=0.0, repr=False)  # monotonic capture time; not logged
 
     def as_dict(self) -> dict[str, Any]:
         record: dict[str, Any] = {
@@ -52,6 +54,8 @@ class FrameResult:
         if self.schedule:
             record["schedule"] = {"detect": self.source == "network" or bool(
                 self.error), "reason": self.schedule}
+            if self.decisions:
+                record["schedule"]["decisions"] = self.decisions
         if self.drop_reason:
             record["drop_reason"] = self.drop_reason
         if self.error:

@@ -1,26 +1,28 @@
 """The delayed-real-time frame buffer: the one place where the pipeline's threads meet.
 
 Thesis Figure 4.2, made safe.  The Camera thread appends frames; the Network thread
-detects on *key frames* chosen by the scheduler; the Tracker thread takes every frame
-in order, waiting at each key frame for its detections, and carries the objects
-through the frames in between.  While the network works on one key frame, the camera
-keeps filling the buffer, so the output runs one buffer behind the input and every
-input frame leaves the buffer exactly once (processed or marked dropped).
+detects on *key frames*; the Tracker thread takes every frame in order, waiting at each
+key frame for its detections, and carries the objects through the frames in between.
+While the network works on one key frame, the camera keeps filling the buffer, so the
+output runs behind the input and every input frame leaves the buffer exactly once
+(processed or marked dropped).
 
-All shared state lives in :class:`DelayedRealTimeBuffer` behind one lock and one
-condition variable; the threads never share anything else that changes.  Nothing
-polls: every wait is on the condition and is woken by the change it waits for.
+This module owns the frames, the lock and every wait; nothing else in the pipeline is
+shared between threads.  Which frames are key frames is not decided here: the buffer
+builds an :class:`~pipeline.policies.Observation` under its lock and asks the
+scheduling policy (:mod:`pipeline.policies`, pure, no locks), then records the
+observation and the decision on the frame.
 
-Key-frame choice (``Tracker.Scheduler``):
+Back-pressure: a batch source blocks in :meth:`DelayedRealTimeBuffer.put` while
+``capacity`` frames with an image are held; a live source never blocks, and a frame
+that finds the buffer full is dropped on arrival.  It is not held: consecutive drops
+are one :class:`DropRun` record (first and last index), so the buffer never holds more
+than ``capacity`` images and ``capacity + 1`` records, however long the tracker is
+blocked, and the tracker still hands out one dropped result per frame.
 
-* ``interval`` N / ``every_frame`` (N = 1): decided when a frame arrives, from the
-  last key frame's index, so a batch run is deterministic whatever the timing.
-* ``buffer``: the thesis' rule: whenever the network is free it takes the newest
-  frame that the tracker has not reached yet.
-
-Back-pressure: a batch source blocks in :meth:`put` while ``capacity`` frames wait;
-a live source never blocks, and a frame that finds the buffer full is kept as a
-*dropped* placeholder (no image), so it is still accounted for.
+The watchdog (:meth:`DelayedRealTimeBuffer.next_result` with a limit) knows what each
+stage is working on: it fires only when one stage has been on one frame longer than
+the limit, and names that stage and the frame.
 """
 
 from __future__ import annotations
@@ -28,13 +30,16 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from network.base import Detection
-from pipeline.adaptive import AdaptiveScheduler
+from pipeline.policies import (ARRIVAL, NETWORK_FREE, RUN_NOW, TRACKER_ALARM, Decision,
+                               IntervalPolicy, Observation, SchedulingPolicy)
+
+COST_SMOOTHING = 0.2  # weight of a new cost measurement in the running means
 
 
 @dataclass
@@ -51,46 +56,87 @@ class FrameSlot:
     detection_error: str | None = None
     detection_done: bool = False
     detection_seconds: float = 0.0
-    schedule_reason: str = ""  # why the scheduler did or did not pick it for detection
-    thumb: np.ndarray | None = None  # for the adaptive scheduler's change measure
+    decisions: list[dict[str, Any]] = field(default_factory=list)  # observation + decision
+    thumb: np.ndarray | None = None  # for policies that measure scene change
+
+    @property
+    def schedule_reason(self) -> str:
+        """Why the policy did or did not pick this frame (its last decision)."""
+        return self.decisions[-1]["reason"] if self.decisions else ""
+
+
+@dataclass
+class DropRun:
+    """Consecutive frames dropped on arrival (live, buffer full): a record, not a slot."""
+
+    first: int
+    last: int
+    reason: str
+    first_timestamp: float
+    last_timestamp: float
+    first_captured: float
+    last_captured: float
+
+    def take_first(self) -> FrameSlot:
+        """The run's first frame as a dropped slot; the run then starts one later."""
+        span = self.last - self.first
+        fraction = 0.0 if span == 0 else 1.0 / span
+        slot = FrameSlot(self.first, self.first_timestamp, self.first_captured, None,
+                         self.reason)
+        self.first_timestamp += (self.last_timestamp - self.first_timestamp) * fraction
+        self.first_captured += (self.last_captured - self.first_captured) * fraction
+        self.first += 1
+        return slot
 
 
 class StageStalled(RuntimeError):
-    """The watchdog saw no output for too long; the message names the stuck stage."""
+    """The watchdog saw a stage stuck on one frame; the message names it, in one line."""
+
+
+def _ms(seconds: float | None) -> float | None:
+    return None if seconds is None else round(seconds * 1000.0, 3)
 
 
 class DelayedRealTimeBuffer:
     """Thread-safe buffer joining the Camera, Network and Tracker threads.
 
-    ``interval`` is the scheduler's N (1 for ``every_frame``) or ``None`` for the
-    ``buffer`` scheduler.  ``live`` selects dropping instead of blocking when full.
+    ``policy`` decides the key frames (default: every frame); ``live`` selects dropping
+    instead of blocking when full.  ``read_slack`` is how long, beyond the watchdog
+    limit, one source read may take (a live source's frame period).
     """
 
-    def __init__(self, capacity: int, interval: int | None, live: bool,
-                 adaptive: AdaptiveScheduler | None = None) -> None:
+    def __init__(self, capacity: int, policy: SchedulingPolicy | None = None, *,
+                 live: bool = False, read_slack: float = 0.0) -> None:
         if capacity < 2:
             raise ValueError("capacity must be at least 2")
         self._capacity = capacity
-        self._interval = None if adaptive is not None else interval
-        self._adaptive = adaptive
+        self._policy = policy if policy is not None else IntervalPolicy(1, "every_frame")
         self._live = live
+        self._read_slack = read_slack
         self._cond = threading.Condition()
-        self._slots: deque[FrameSlot] = deque()  # arrived, not yet taken by the tracker
+        self._slots: deque[FrameSlot | DropRun] = deque()  # not yet taken by the tracker
         self._held = 0  # frames with an image not yet released by the tracker
+        self._dropped_on_arrival = 0
         self._pending: deque[FrameSlot] = deque()  # key frames waiting for the network
+        self._detecting: FrameSlot | None = None
         self._last_key_index: int | None = None
-        # The thesis' buffer scheduler: no fixed interval and no adaptive rules.
-        self._thesis_rule = interval is None and adaptive is None
-        self._network_idle = self._thesis_rule  # buffer scheduler: the network starts free
+        self._key_thumb: np.ndarray | None = None
+        self._alarm: str | None = None  # a tracker alarm no key frame has answered yet
+        self._requested = False  # Run now with no frame to put it on yet
+        self._paused = False
+        self._regime = "normal"
+        self._detect_seconds: float | None = None
+        self._track_seconds: float | None = None
         self._ended = False
         self._end_reason = "end_of_stream"
         self._aborted: str | None = None
-        self._detect_requested = False
-        self._detection_enabled = True
         self._results: deque[Any] = deque()  # tracker output, in frame order
         self._results_closed = False
-        now = time.monotonic()
-        self._progress = {"camera": now, "network": now, "tracker": now}  # last step of each
+        # What each stage is working on, for the watchdog: (frame, since).
+        self._reading: tuple[int, float] | None = None
+        self._detecting_since = 0.0
+        self._tracking: tuple[int, float] | None = None
+        self._awaiting: tuple[FrameSlot, float] | None = None  # tracker at a key frame
 
     # -- state shared with observers -------------------------------------------------
     @property
@@ -104,78 +150,114 @@ class DelayedRealTimeBuffer:
         with self._cond:
             return self._aborted or self._end_reason
 
-    def __len__(self) -> int:
-        """Frames waiting for the tracker (the thesis' buffer length)."""
+    @property
+    def dropped_on_arrival(self) -> int:
+        """Frames dropped because the buffer was full when they arrived (live)."""
+        with self._cond:
+            return self._dropped_on_arrival
+
+    @property
+    def records(self) -> int:
+        """Records waiting for the tracker: frames, and runs of frames dropped on arrival
+        (at most ``2 * capacity + 1``: runs of drops lie between held frames)."""
         with self._cond:
             return len(self._slots)
 
+    def __len__(self) -> int:
+        """Frames waiting for the tracker (the thesis' buffer length)."""
+        with self._cond:
+            return sum(s.last - s.first + 1 if isinstance(s, DropRun) else 1
+                       for s in self._slots)
+
     # -- camera side -----------------------------------------------------------------
+    def reading(self, index: int | None) -> None:
+        """The camera starts reading frame ``index`` from the source, or (``None``) has
+        it; the watchdog watches only the time spent inside the read."""
+        with self._cond:
+            self._reading = None if index is None else (index, time.monotonic())
+
     def put(self, index: int, timestamp: float, image: np.ndarray,
             thumb: np.ndarray | None = None) -> bool:
         """Append a frame.  Blocks while full (batch); returns ``False`` once aborted.
 
-        ``thumb`` (:func:`pipeline.adaptive.thumbnail`) feeds the adaptive scheduler.
+        ``thumb`` (:func:`pipeline.policies.thumbnail`) feeds policies that measure
+        scene change.
         """
         with self._cond:
+            self._reading = None
             if not self._live:
                 while self._held >= self._capacity and self._aborted is None:
                     self._cond.wait()
             if self._aborted is not None:
                 return False
-            slot = FrameSlot(index, timestamp, time.monotonic(), image, thumb=thumb)
+            now = time.monotonic()
             if self._held >= self._capacity:
-                slot.image = None
-                slot.drop_reason = "buffer_full"
+                self._drop_on_arrival(index, timestamp, now, "buffer_full")
             else:
+                slot = FrameSlot(index, timestamp, now, image, thumb=thumb)
                 self._held += 1
-                self._schedule_on_arrival(slot)
-            self._slots.append(slot)
-            self._progress["camera"] = time.monotonic()
+                self._slots.append(slot)
+                self._decide(slot, ARRIVAL)
             self._cond.notify_all()
             return True
 
-    def put_dropped(self, index: int, timestamp: float, reason: str) -> None:
-        """Account for a frame that the source skipped (kept as a dropped placeholder)."""
-        with self._cond:
-            self._slots.append(FrameSlot(index, timestamp, time.monotonic(), None, reason))
-            self._cond.notify_all()
+    def _drop_on_arrival(self, index: int, timestamp: float, now: float, reason: str) -> None:
+        self._dropped_on_arrival += 1
+        last = self._slots[-1] if self._slots else None
+        if isinstance(last, DropRun) and last.reason == reason and last.last == index - 1:
+            last.last, last.last_timestamp, last.last_captured = index, timestamp, now
+        else:
+            self._slots.append(DropRun(index, index, reason, timestamp, timestamp, now, now))
 
     def finish(self, reason: str = "end_of_stream") -> None:
         """The source has no more frames; ``reason`` goes into the run's summary."""
         with self._cond:
+            self._reading = None
             self._ended = True
             self._end_reason = reason
             self._cond.notify_all()
 
-    def _schedule_on_arrival(self, slot: FrameSlot) -> None:
+    # -- scheduling (under the lock) -----------------------------------------------------
+    def _observe(self, slot: FrameSlot, event: str, requested: bool = False,
+                 alarm: str | None = None) -> Observation:
         since = None if self._last_key_index is None else slot.index - self._last_key_index
-        if not self._detection_enabled:
-            due, reason = False, "paused"
-        elif self._adaptive is not None:
-            due, reason = self._adaptive.decide(since, slot.thumb)
-        elif self._interval is not None:
-            due = since is None or since >= self._interval
-            reason = "interval" if due else "between_detections"
-        else:  # buffer scheduler: a free network takes the frame that just came
-            due, reason = self._network_idle, "network_free" if self._network_idle \
-                else "network_busy"
-        if self._detect_requested:
-            due, reason = True, "requested"
-        slot.schedule_reason = reason
-        if due:
-            self._mark_key(slot)
+        change = border = None
+        if self._policy.needs_change and slot.thumb is not None and self._key_thumb is not None:
+            change, border = (round(v, 3) for v in
+                              self._policy.measure_change(slot.thumb, self._key_thumb))
+        return Observation(
+            frame=slot.index, event=event, since_key=since,
+            network_busy=self._detecting is not None or bool(self._pending),
+            backlog=len(self._slots), regime=self._regime,
+            detect_ms=_ms(self._detect_seconds), track_ms=_ms(self._track_seconds),
+            paused=self._paused, requested=requested or self._requested,
+            alarm=alarm or self._alarm, change=change, border_change=border)
 
-    def _mark_key(self, slot: FrameSlot, reason: str | None = None) -> None:
+    def _decide(self, slot: FrameSlot, event: str, **observed: Any) -> Decision:
+        """Ask the policy about ``slot`` at ``event``; record both; mark a key frame."""
+        obs = self._observe(slot, event, **observed)
+        decision = self._policy.decide(obs)
+        slot.decisions.append({**obs.as_record(), "detect": decision.detect,
+                               "reason": decision.reason})
+        if decision.detect and not slot.key:
+            self._mark_key(slot)
+        return decision
+
+    def _mark_key(self, slot: FrameSlot) -> None:
         slot.key = True
-        if reason is not None:
-            slot.schedule_reason = reason
-        self._network_idle = False
         if self._last_key_index is None or slot.index >= self._last_key_index:
             self._last_key_index = slot.index
-            if self._adaptive is not None:
-                self._adaptive.key_frame(slot.thumb)
-        self._detect_requested = False
+            if slot.thumb is not None:
+                self._key_thumb = slot.thumb
+        self._alarm = None
+        self._requested = False
         self._pending.append(slot)
+
+    def _untracked(self) -> list[FrameSlot]:
+        """Frames with an image the tracker has not reached and the network will not
+        detect on, newest first."""
+        return [s for s in reversed(self._slots) if isinstance(s, FrameSlot)
+                and s.image is not None and not s.key]
 
     # -- network side ----------------------------------------------------------------
     def next_detection_job(self) -> FrameSlot | None:
@@ -185,7 +267,9 @@ class DelayedRealTimeBuffer:
                 if self._aborted is not None:
                     return None
                 if self._pending:
-                    return self._pending.popleft()
+                    self._detecting = self._pending.popleft()
+                    self._detecting_since = time.monotonic()
+                    return self._detecting
                 if self._ended and not self._slots:
                     # Only once the tracker has taken every frame: until then a tracker
                     # alarm or Run now may still make one of them a key frame.
@@ -194,80 +278,57 @@ class DelayedRealTimeBuffer:
 
     def post_detections(self, slot: FrameSlot, detections: list[Detection] | None,
                         error: str | None = None, seconds: float = 0.0) -> None:
-        """Publish the detections (or the error) for a key frame and wake the tracker."""
+        """Publish the detections (or the error) for a key frame and wake the tracker.
+
+        The network is then free: a policy that acts on ``network_free`` decides, in the
+        same critical section, about the newest frame the tracker has not reached, so
+        the tracker cannot run past that frame first.
+        """
         with self._cond:
             slot.detections = detections
             slot.detection_error = error
             slot.detection_seconds = seconds
             slot.detection_done = True
-            self._progress["network"] = time.monotonic()
-            if self._adaptive is not None and error is None:
-                self._adaptive.observe_detection(seconds)
-            if self._thesis_rule:
-                self._claim_newest()
+            if self._detecting is slot:
+                self._detecting = None
+            if error is None:
+                self._detect_seconds = self._smooth(self._detect_seconds, seconds)
+            if NETWORK_FREE in self._policy.events and not self._pending:
+                newest = next((s for s in self._untracked()
+                               if self._last_key_index is None
+                               or s.index > self._last_key_index), None)
+                if newest is not None:
+                    self._decide(newest, NETWORK_FREE)
             self._cond.notify_all()
 
-    def _claim_newest(self) -> None:
-        """Thesis rule: the network, now free, takes the newest frame not yet tracked.
+    @staticmethod
+    def _smooth(mean: float | None, value: float) -> float:
+        return value if mean is None else mean + COST_SMOOTHING * (value - mean)
 
-        Done in the same critical section that publishes the detections, so the
-        tracker cannot run past that frame before it is claimed; with no such frame,
-        the next arrival is claimed (see :meth:`_schedule_on_arrival`).
-        """
-        after = self._last_key_index or 0
-        newest = None
-        if self._detection_enabled:
-            newest = next((s for s in reversed(self._slots)
-                           if s.image is not None and s.index > after), None)
-        if newest is not None:
-            self._mark_key(newest, "network_free")
-        self._network_idle = newest is None
-
+    # -- commands (GUI) --------------------------------------------------------------
     def request_detection(self) -> None:
-        """One detection now (GUI *Run now*), even while detection is disabled.
+        """One detection now (GUI *Run now*), even while detection is paused.
 
         It goes to the newest frame the tracker has not reached, so the tracks are
         re-seeded from there on; with no such frame, to the next one that arrives.
         """
         with self._cond:
-            newest = next((s for s in reversed(self._slots)
-                           if s.image is not None and not s.key), None)
+            newest = next(iter(self._untracked()), None)
             if newest is not None:
-                self._mark_key(newest, "requested")
+                self._decide(newest, RUN_NOW, requested=True)
             else:
-                self._detect_requested = True
-            self._cond.notify_all()
-
-    def report_tracking(self, seconds: float, alarm: str | None = None) -> None:
-        """The tracker's cost for one frame, and an alarm (``track_lost``) if any.
-
-        Used by the adaptive scheduler only: an alarm makes the next frame the tracker
-        will take a key frame, when the budget allows, else the next frame to arrive.
-        """
-        if self._adaptive is None:
-            return
-        with self._cond:
-            self._adaptive.observe_tracking(seconds)
-            if alarm is None or not self._detection_enabled:
-                return
-            following = self._slots[0] if self._slots else None
-            since = None if following is None or self._last_key_index is None \
-                else following.index - self._last_key_index
-            if following is not None and following.image is not None and not following.key \
-                    and (since is None or since >= self._adaptive.min_interval):
-                self._mark_key(following, alarm)
-            else:
-                self._adaptive.alarm(alarm)
+                self._requested = True
             self._cond.notify_all()
 
     def set_detection_enabled(self, enabled: bool) -> None:
         """Turn scheduled detection on or off (GUI *Run continuous*).
 
-        Off: no new key frames are scheduled, the network idles and the tracker keeps
-        tracking every frame; :meth:`request_detection` still works.
+        Off: every observation says ``paused``, so no policy schedules a key frame, the
+        network idles and the tracker keeps tracking every frame;
+        :meth:`request_detection` still works.
         """
         with self._cond:
-            self._detection_enabled = enabled
+            self._paused = not enabled
             self._cond.notify_all()
 
     # -- tracker side ----------------------------------------------------------------
@@ -281,14 +342,24 @@ class DelayedRealTimeBuffer:
         """
         waited_for_input = 0.0
         with self._cond:
+            self._tracking = None
             while True:
                 if self._aborted is not None:
                     return None, waited_for_input, 0
                 if self._slots:
-                    slot = self._slots[0]
-                    if not slot.key or slot.detection_done:
-                        self._slots.popleft()
+                    head = self._slots[0]
+                    if isinstance(head, DropRun):
+                        slot = head.take_first()
+                        if head.first > head.last:
+                            self._slots.popleft()
                         return slot, waited_for_input, len(self._slots)
+                    if not head.key or head.detection_done:
+                        self._slots.popleft()
+                        self._awaiting = None
+                        self._tracking = (head.index, time.monotonic())
+                        return head, waited_for_input, len(self._slots)
+                    if self._awaiting is None or self._awaiting[0] is not head:
+                        self._awaiting = (head, time.monotonic())
                     self._cond.wait()
                     continue
                 if self._ended:
@@ -298,10 +369,33 @@ class DelayedRealTimeBuffer:
                 waited_for_input += time.monotonic() - started
 
     def release(self, slot: FrameSlot) -> None:
-        """The tracker is done with ``slot``: free its place for the camera."""
+        """The tracker is done with ``slot``: free its place (and its image)."""
         with self._cond:
             if slot.image is not None:
                 self._held -= 1
+            slot.image = None
+            slot.thumb = None
+            self._tracking = None
+            self._cond.notify_all()
+
+    def report_tracking(self, seconds: float, regime: str, alarm: str | None = None) -> None:
+        """The tracker's cost for one frame, its regime, and an alarm (``track_lost``).
+
+        A policy that acts on ``tracker_alarm`` re-decides the next frame the tracker
+        will take; if that does not answer the alarm, it stays pending for later
+        observations until a key frame is scheduled.
+        """
+        with self._cond:
+            self._track_seconds = self._smooth(self._track_seconds, seconds)
+            self._regime = regime
+            if alarm is None or TRACKER_ALARM not in self._policy.events:
+                return
+            following = self._slots[0] if self._slots else None
+            if isinstance(following, FrameSlot) and following.image is not None \
+                    and not following.key:
+                self._decide(following, TRACKER_ALARM, alarm=alarm)
+            if not (isinstance(following, FrameSlot) and following.key):
+                self._alarm = alarm
             self._cond.notify_all()
 
     # -- output side (tracker -> writers/GUI) ------------------------------------------
@@ -316,47 +410,65 @@ class DelayedRealTimeBuffer:
             if self._aborted is not None:
                 return False
             self._results.append(result)
-            self._progress["tracker"] = time.monotonic()
             self._cond.notify_all()
             return True
 
     def close_output(self) -> None:
         """The tracker has emitted its last result."""
         with self._cond:
+            self._tracking = None
             self._results_closed = True
             self._cond.notify_all()
 
-    def next_result(self, timeout: float | None = None) -> Any | None:
+    def next_result(self, watchdog: float | None = None) -> Any | None:
         """The next result in frame order; ``None`` when the tracker has finished.
 
         After an abort the results already queued are still handed out.  With a
-        ``timeout``, raises :class:`StageStalled` when no result came for that long.
+        ``watchdog`` limit (seconds), raises :class:`StageStalled` once a stage has
+        been working on one frame for longer than that; waiting for input, output
+        held on purpose (the look-ahead) or a slow source never count.
         """
         with self._cond:
-            deadline = None if timeout is None else time.monotonic() + timeout
             while not self._results:
                 if self._results_closed:
                     return None
-                left = None if deadline is None else deadline - time.monotonic()
-                if left is not None and left <= 0:
-                    raise StageStalled(self._stall_report(timeout))
-                self._cond.wait(left)
+                if watchdog is None:
+                    self._cond.wait()
+                    continue
+                stalled, deadline = self._stall(time.monotonic(), watchdog)
+                if stalled is not None:
+                    raise StageStalled(stalled)
+                self._cond.wait(max(deadline - time.monotonic(), 0.001))
             result = self._results.popleft()
             self._cond.notify_all()
             return result
 
-    def _stall_report(self, timeout: float | None) -> str:
-        now = time.monotonic()
-        ages = {stage: now - t for stage, t in self._progress.items()}
-        waiting_for_network = bool(self._slots) and self._slots[0].key \
-            and not self._slots[0].detection_done
-        if waiting_for_network:
-            culprit = "network"  # the tracker waits on a detection that never comes
-        else:
-            culprit = max(ages, key=ages.get)
-        detail = ", ".join(f"{stage} {age:.1f} s ago" for stage, age in ages.items())
-        return (f"pipeline stalled: no output for {timeout:.0f} s, the {culprit} stage is "
-                f"not progressing (last progress: {detail})")
+    def _stall(self, now: float, limit: float) -> tuple[str | None, float]:
+        """The stuck stage's one-line report, or ``None`` and when to look again."""
+        watched: list[tuple[float, float, str]] = []  # (since, allowed seconds, what)
+        if self._detecting is not None:
+            waiter = " (the tracker waits for it)" if self._slots and \
+                self._slots[0] is self._detecting else ""
+            watched.append((self._detecting_since, limit, "the network stage has been "
+                            f"detecting frame {self._detecting.index} for {{age:.1f}} s{waiter}"))
+        if self._tracking is not None:
+            frame, since = self._tracking
+            watched.append((since, limit, f"the tracker stage has been tracking frame {frame} "
+                            "for {age:.1f} s"))
+        if self._reading is not None:
+            frame, since = self._reading
+            watched.append((since, limit + self._read_slack, "the camera stage has been "
+                            f"waiting {{age:.1f}} s for frame {frame} from the source"))
+        if self._awaiting is not None and self._awaiting[0] is not self._detecting \
+                and all(job is not self._awaiting[0] for job in self._pending):
+            slot, since = self._awaiting  # a key frame no stage will ever detect: a bug
+            watched.append((since, limit, f"the tracker has waited {{age:.1f}} s for the "
+                            f"detections of frame {slot.index}, which no stage is working on"))
+        for since, allowed, what in watched:
+            if now - since >= allowed:
+                return (f"pipeline stalled: {what.format(age=now - since)} "
+                        f"(Watchdog.Seconds: {limit:g})"), now
+        return None, min((since + allowed for since, allowed, _ in watched), default=now + limit)
 
     # -- everyone --------------------------------------------------------------------
     def abort(self, reason: str) -> None:
@@ -366,8 +478,3 @@ class DelayedRealTimeBuffer:
                 self._aborted = reason
             self._cond.notify_all()
 
-    def wait_for_change(self, timeout: float) -> None:
-        """Sleep until something in the buffer changes or ``timeout`` passes (pacing)."""
-        with self._cond:
-            if self._aborted is None:
-                self._cond.wait(timeout)

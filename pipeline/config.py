@@ -24,6 +24,7 @@ from network.backends import BACKENDS, OPENCV_BACKENDS, OPENCV_TARGETS
 from pipeline.errors import ConfigError
 
 TRACKER_LIBS = ("opencv", "dlib")
+MAX_BUFFER_SIZE = 256  # frames: 256 1080p frames are 1.6 GB
 SCHEDULERS = ("buffer", "interval", "every_frame", "adaptive")
 
 
@@ -60,8 +61,9 @@ SCHEMA: tuple[Key, ...] = (
         "stop after this many frames (null: the whole source)", lambda v: v >= 1,
         "an integer >= 1", nullable=True),
     Key("Source.BufferSize", (int,), 32,
-        "most frames held between the camera and the output (bounds memory and delay)",
-        lambda v: v >= 2, "an integer >= 2"),
+        "most frames held between the camera and the tracker; the look-ahead and the "
+        "result queue hold at most as many (bounds memory and delay)",
+        lambda v: 2 <= v <= MAX_BUFFER_SIZE, f"an integer from 2 to {MAX_BUFFER_SIZE}"),
     Key("Network.Architecture", (str,), "auto",
         "detector decoder by registry name (yolox, nanodet, fastestdet, yolov5, yolov8, "
         "detections-file), or auto: chosen from the model's output shapes"),
@@ -173,6 +175,11 @@ SCHEMA: tuple[Key, ...] = (
         "an integer >= 1"),
     Key("Tracker.Regime.SamplePeriod", (int, float), 0.5,
         "seconds between FPS samples", _positive, "a positive number"),
+    Key("Live.MaxLatency", (int, float), 50,
+        "live runs (camera, stream, --realtime): milliseconds from capture to result that "
+        "waiting may add up to; spare capacity goes to more detections, and the "
+        "look-ahead holds a frame only while it stays within this", _positive,
+        "a positive number of milliseconds"),
     Key("Logger.Status", (bool,), True, "write the output files"),
     Key("Logger.Path", (str,), "out", "output folder", path=True),
     Key("Logger.FrameFiles", (bool,), True, "write one YAML file per frame (frames/000001.yml)"),
@@ -199,6 +206,11 @@ def _flatten(tree: Mapping[str, Any], prefix: str = "") -> Iterable[tuple[str, A
             yield from _flatten(value, dotted + ".")
         else:
             yield dotted, value
+
+
+def flat_keys(tree: Mapping[str, Any]) -> dict[str, Any]:
+    """The nested form (``Config.as_dict``, a config file) as dotted keys."""
+    return dict(_flatten(tree))
 
 
 def _nest(flat: Mapping[str, Any]) -> dict[str, Any]:

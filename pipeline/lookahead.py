@@ -13,9 +13,11 @@ Tracks not detected again keep their bridged boxes.
 
 It costs no computation, only delay: a frame leaves the tracker once the next
 detection frame has, or once ``max_held`` frames wait behind it (the scheduler's
-longest gap: ``Tracker.Interval``, ``Tracker.Adaptive.MaxInterval``; it also bounds the
-delay while detection is switched off in the GUI), uncorrected. It belongs to the
-tracker thread and is not shared.
+longest gap, capped at ``Source.BufferSize``: :func:`pipeline.runner.lookahead_horizon`;
+it also bounds the delay while detection is switched off in the GUI), uncorrected.
+In a live run ``max_wait`` (``Live.MaxLatency``) bounds the delay in time as well: a
+result leaves, uncorrected, as soon as holding it for one more frame period would take
+it past that age. It belongs to the tracker thread and is not shared.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ class BridgedResult(Protocol):
     index: int
     source: str
     objects: list[TrackedObject]
+    captured_at: float  # time.monotonic() when the camera delivered the frame
 
 
 @dataclass(frozen=True)
@@ -53,25 +56,29 @@ class LookaheadBridge:
     at the end of the stream for what is still held (left as bridged).
     """
 
-    def __init__(self, max_age: int, max_held: int) -> None:
+    def __init__(self, max_age: int, max_held: int, max_wait: float | None = None,
+                 frame_period: float = 0.0) -> None:
         self.max_age = max_age  # anchors older than this many frames cannot come back
         self.max_held = max_held
+        self.max_wait = max_wait  # seconds a result may wait since its capture (live)
+        self.frame_period = frame_period  # seconds until the next frame can release it
         self._held: list[BridgedResult] = []
         self._anchors: dict[int, _Anchor] = {}
 
-    def push(self, result: BridgedResult,
-             detected: list[TrackedObject] | None = None) -> list[BridgedResult]:
+    def push(self, result: BridgedResult, detected: list[TrackedObject] | None = None,
+             now: float | None = None) -> list[BridgedResult]:
         """Add one frame's result; return the results that may leave now, in order.
 
         ``detected`` (for a detection frame) are the tracks its detections placed,
         tentative ones included (:attr:`tracker.multi.MultiObjectTracker.detected`);
-        ``None`` means a frame without detections, which is held.
+        ``None`` means a frame without detections, which is held. ``now`` (monotonic
+        seconds) is needed with ``max_wait``.
         """
         if detected is None:
             if not self._anchors:  # nothing to correct towards yet
                 return [result]
             self._held.append(result)
-            overflow = len(self._held) - self.max_held
+            overflow = max(len(self._held) - self.max_held, self._overdue(now))
             if overflow <= 0:
                 return []
             released, self._held = self._held[:overflow], self._held[overflow:]
@@ -87,6 +94,13 @@ class LookaheadBridge:
         self._anchors = {k: a for k, a in self._anchors.items()
                          if result.index - a.frame <= self.max_age}
         return released
+
+    def _overdue(self, now: float | None) -> int:
+        """Held results (from the oldest) that cannot wait one more frame period."""
+        if self.max_wait is None or now is None:
+            return 0
+        limit = now + self.frame_period - self.max_wait
+        return sum(1 for held in self._held if held.captured_at <= limit)
 
     def flush(self) -> list[BridgedResult]:
         """The results still held (end of stream): their bridged boxes stand."""

@@ -21,11 +21,11 @@ from typing import Any, Callable
 from camera.sources import FrameSource, SourceReadError, open_source
 from network.base import Detector, sanitize_detections
 from network.registry import create_detector
-from pipeline.adaptive import AdaptiveScheduler, thumbnail
 from pipeline.buffer import DelayedRealTimeBuffer, FrameSlot, StageStalled
 from pipeline.config import Config
 from pipeline.errors import ConfigError, UserError
 from pipeline.lookahead import LookaheadBridge
+from pipeline.policies import make_policy, thumbnail
 from pipeline.regime import Regime, RegimeController
 from logger.writers import FrameResult
 from tracker.multi import MOTION_ONLY, MultiObjectTracker, VisualFactory
@@ -46,6 +46,12 @@ def longest_gap(config: Config) -> int:
     if scheduler in GAP_KEYS:
         return config[GAP_KEYS[scheduler]]
     return 1 if scheduler == "every_frame" else config["Source.BufferSize"]
+
+
+def lookahead_horizon(config: Config) -> int:
+    """Most results the look-ahead holds: the longest gap, capped at ``Source.BufferSize``
+    so that the frames it holds stay within the documented memory bound."""
+    return min(longest_gap(config), config["Source.BufferSize"])
 
 
 def usable_cores() -> int:
@@ -135,13 +141,17 @@ class Pipeline:
 
     ``realtime`` replays a file at its frame rate as a live camera would deliver it.
     ``detector`` replaces the configured one (tests wrap the real detector this way).
+    ``keep_images``: results carry their frame (``FrameResult.image``) for display
+    sinks; without it a frame's image is released as soon as the tracker is done.
     """
 
     def __init__(self, config: Config, *, realtime: bool = False,
                  detector: Detector | None = None, source: FrameSource | None = None,
-                 visual_factory: VisualFactory | None = None) -> None:
+                 visual_factory: VisualFactory | None = None,
+                 keep_images: bool = False) -> None:
         self.config = config
         self.visual_factory = visual_factory
+        self.keep_images = keep_images
         if config["Tracker.Type"].upper() == MOTION_ONLY:
             self.tracker_lib, self.tracker_type = config["Tracker.Lib"].lower(), MOTION_ONLY
         else:
@@ -170,16 +180,11 @@ class Pipeline:
                               "track is removed before the next detection")
         enabled = config["Tracker.Regime.Enabled"]
         self.regime_enabled = self.live if enabled == "auto" else bool(enabled)
-        scheduler = config["Tracker.Scheduler"]
-        interval = {"buffer": None, "every_frame": 1}.get(scheduler, config["Tracker.Interval"])
-        self.adaptive = AdaptiveScheduler(
-            max_interval=config["Tracker.Adaptive.MaxInterval"],
-            change_threshold=config["Tracker.Adaptive.ChangeThreshold"],
-            border_threshold=config["Tracker.Adaptive.BorderThreshold"],
-            border_fraction=config["Tracker.Adaptive.BorderFraction"],
-            target_fps=config["Tracker.Adaptive.TargetFps"]) if scheduler == "adaptive" else None
-        self.buffer = DelayedRealTimeBuffer(config["Source.BufferSize"], interval, self.live,
-                                            self.adaptive)
+        self.policy = make_policy(config, live=self.live, source_fps=info.fps)
+        # A live source may take up to a frame period per read on top of the watchdog.
+        read_slack = 1.0 / info.fps if self.live and info.fps else 0.0
+        self.buffer = DelayedRealTimeBuffer(config["Source.BufferSize"], self.policy,
+                                            live=self.live, read_slack=read_slack)
         self.max_frames: int | None = config["Source.MaxFrames"]
         self._camera = _Counters()
         self._network = _Counters()
@@ -204,6 +209,7 @@ class Pipeline:
         index = 0
         reason = "end_of_stream"
         while self.max_frames is None or index < self.max_frames:
+            self.buffer.reading(index + 1)
             try:
                 frame = self.source.read()
             except Exception as exc:  # noqa: BLE001 - a broken source ends the run, with why
@@ -214,13 +220,14 @@ class Pipeline:
             if frame is None:
                 break
             index += 1
+            self.buffer.reading(None)  # pacing below is waiting on purpose, not a stall
             if self.pace_source and fps:
                 delay = start + (index - 1) / fps - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
             timestamp = (index - 1) / fps if fps and not self.source.info.is_live \
                 else time.monotonic() - start
-            thumb = thumbnail(frame) if self.adaptive is not None else None
+            thumb = thumbnail(frame) if self.policy.needs_change else None
             if not self.buffer.put(index, timestamp, frame, thumb):
                 break  # aborted
         self._camera.frames = index
@@ -255,11 +262,7 @@ class Pipeline:
             config["Tracker.Regime.FpsBuffer"], config["Tracker.Regime.SlowFps"],
             config["Tracker.Regime.FastFps"], config["Tracker.Regime.SlowCount"],
             config["Tracker.Regime.SamplePeriod"]) if self.regime_enabled else None
-        fps = self.source.info.fps
-        bridge = LookaheadBridge(config["Tracker.MaxAge"], longest_gap(config)) \
-            if config["Tracker.Lookahead"] else None
-        captured: dict[int, float] = {}  # frame -> capture time, until it leaves
-        last_paced: float | None = None
+        bridge = self._lookahead_bridge()
         while True:
             asked = time.monotonic()
             slot, waited, backlog = self.buffer.next_frame()
@@ -267,43 +270,51 @@ class Pipeline:
                 break
             began = asked + waited
             regime = controller.regime if controller else Regime.NORMAL
+            work_started = time.monotonic()
             result = self._process(mot, slot, regime, backlog)
-            captured[result.index] = slot.captured_at
             self.buffer.release(slot)
             now = time.monotonic()
             if result.source != "dropped":  # only real work measures the capacity
                 self._tracker.frames += 1
                 self._tracker.busy_seconds += now - began
-                self.buffer.report_tracking(
-                    now - began, "track_lost" if mot.lost_in_last_frame else None)
                 if controller is not None:
                     regime = controller.record(now, now - began)
-            if regime is Regime.FAST and fps and last_paced is not None:
-                # Fast: take frames no faster than the input rate, so the output does
-                # not run ahead of it (the look-ahead's bursts are not spread out).
-                delay = last_paced + 1.0 / fps - now
-                if delay > 0:
-                    time.sleep(delay)
-            last_paced = time.monotonic()
+                self.buffer.report_tracking(
+                    now - work_started, regime.value,
+                    "track_lost" if mot.lost_in_last_frame else None)
             ready = [result] if bridge is None else bridge.push(
-                result, mot.detected if result.source == "network" else None)
+                result, mot.detected if result.source == "network" else None, now)
             for out in ready:
-                if not self._emit(out, captured.pop(out.index)):
+                if not self._emit(out):
                     return
         for out in bridge.flush() if bridge is not None else ():
-            if not self._emit(out, captured.pop(out.index)):
+            if not self._emit(out):
                 return
 
-    def _emit(self, result: FrameResult, captured_at: float) -> bool:
+    def _lookahead_bridge(self) -> LookaheadBridge | None:
+        """The look-ahead for this run: batch runs hold up to the horizon; live runs
+        only as long as ``Live.MaxLatency`` allows."""
+        config = self.config
+        if not config["Tracker.Lookahead"]:
+            return None
+        fps = self.source.info.fps
+        if not self.live:
+            return LookaheadBridge(config["Tracker.MaxAge"], lookahead_horizon(config))
+        return LookaheadBridge(config["Tracker.MaxAge"], lookahead_horizon(config),
+                               max_wait=config["Live.MaxLatency"] / 1000.0,
+                               frame_period=1.0 / fps if fps else 0.0)
+
+    def _emit(self, result: FrameResult) -> bool:
         """Hand one result to the consumers; ``False`` once the run is aborted."""
-        result.latency_ms = (time.monotonic() - captured_at) * 1000.0
+        result.latency_ms = (time.monotonic() - result.captured_at) * 1000.0
         return self.buffer.emit(result)
 
     def _process(self, mot: MultiObjectTracker, slot: FrameSlot, regime: Regime,
                  backlog: int) -> FrameResult:
         """Turn one frame into its result: detections folded in, tracked, or dropped."""
         result = FrameResult(slot.index, slot.timestamp, "tracker", regime.value,
-                             backlog, 0.0, schedule=slot.schedule_reason)
+                             backlog, 0.0, schedule=slot.schedule_reason,
+                             decisions=slot.decisions, captured_at=slot.captured_at)
         if slot.image is None:
             result.source, result.drop_reason = "dropped", slot.drop_reason
         elif slot.key and slot.detections is not None:
@@ -319,7 +330,8 @@ class Pipeline:
             self._dropped += 1
         if slot.detection_error:
             self._detection_errors += 1
-        result.image = slot.image
+        if self.keep_images:
+            result.image = slot.image
         return result
 
     # -- running -------------------------------------------------------------------
@@ -404,6 +416,8 @@ class Pipeline:
             "wall_seconds": round(self._wall, 3),
             "end_reason": self.buffer.end_reason,
             "live": self.live,
+            "source_fps": self.source.info.fps,
+            "policy": self.policy.name + (" (latency first)" if self.live else ""),
             "regime_enabled": self.regime_enabled,
             "source": self.source.info.description,
             "config": self.config.as_dict(),

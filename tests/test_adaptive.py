@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import threading
+
 import cv2
 import numpy as np
 import yaml
 
 from logger.writers import FrameResult, RunWriter
-from pipeline.adaptive import AdaptiveScheduler, thumbnail
 from pipeline.buffer import DelayedRealTimeBuffer
+from pipeline.policies import (ARRIVAL, TRACKER_ALARM, AdaptivePolicy, Decision, Observation,
+                               thumbnail)
 from pipeline.runner import Pipeline
 from tests.test_pipeline import assert_every_frame_once, make_config
 
@@ -24,21 +27,35 @@ def scene(block_x: int | None = None) -> np.ndarray:
     return frame
 
 
-def decisions(scheduler: AdaptiveScheduler, frames: list[np.ndarray]) -> list[tuple[bool, str]]:
-    """Feed frames as the buffer does: key frames reported back to the scheduler."""
-    out, last_key = [], None
+def decisions(policy: AdaptivePolicy, frames: list[np.ndarray]) -> list[tuple[bool, str]]:
+    """The buffer's arrival decisions for ``frames`` (key frames detected at once)."""
+    buffer = DelayedRealTimeBuffer(len(frames) + 1, policy)
     for index, frame in enumerate(frames, start=1):
-        thumb = thumbnail(frame)
-        detect, reason = scheduler.decide(None if last_key is None else index - last_key, thumb)
-        if detect:
-            scheduler.key_frame(thumb)
-            last_key = index
-        out.append((detect, reason))
-    return out
+        buffer.put(index, index / 25, frame, thumbnail(frame))
+    buffer.finish()
+
+    def network() -> None:
+        while (job := buffer.next_detection_job()) is not None:
+            buffer.post_detections(job, [])
+
+    worker = threading.Thread(target=network)
+    worker.start()
+    slots = []
+    while (slot := buffer.next_frame()[0]) is not None:
+        slots.append((slot.key, slot.schedule_reason))
+        buffer.release(slot)
+    worker.join(5)
+    return slots
+
+
+def observation(**values) -> Observation:
+    defaults = dict(frame=10, event=ARRIVAL, since_key=3, network_busy=False, backlog=0,
+                    regime="normal", detect_ms=None, track_ms=None)
+    return Observation(**{**defaults, **values})
 
 
 def test_static_scene_grows_the_interval_to_the_maximum():
-    made = decisions(AdaptiveScheduler(max_interval=8), [scene()] * 20)
+    made = decisions(AdaptivePolicy(max_interval=8), [scene()] * 20)
     assert [i for i, (detect, _) in enumerate(made, 1) if detect] == [1, 9, 17]
     assert made[0][1] == "first_frame" and made[8][1] == "max_interval"
     assert {reason for detect, reason in made if not detect} == {"static"}
@@ -46,48 +63,44 @@ def test_static_scene_grows_the_interval_to_the_maximum():
 
 def test_object_entering_at_the_border_triggers_a_detection_on_that_frame():
     frames = [scene()] * 5 + [scene(block_x=0)]
-    made = decisions(AdaptiveScheduler(max_interval=30), frames)
+    made = decisions(AdaptivePolicy(max_interval=30), frames)
     assert made[5] == (True, "border_change")
     assert not any(detect for detect, _ in made[1:5])
 
 
 def test_change_in_the_middle_is_a_scene_change_not_a_border_change():
     frames = [scene()] * 3 + [scene(block_x=140)]
-    made = decisions(AdaptiveScheduler(max_interval=30, change_threshold=2.0), frames)
+    made = decisions(AdaptivePolicy(max_interval=30, change_threshold=2.0), frames)
     assert made[3] == (True, "scene_change")
 
 
 def test_a_lost_track_asks_for_a_detection_on_the_next_frame():
-    scheduler = AdaptiveScheduler(max_interval=30)
-    decisions(scheduler, [scene()] * 3)
-    scheduler.alarm("track_lost")
-    assert scheduler.decide(3, thumbnail(scene())) == (True, "track_lost")
-    scheduler.key_frame(thumbnail(scene()))
-    assert scheduler.decide(1, thumbnail(scene())) == (False, "static")
+    policy = AdaptivePolicy(max_interval=30)
+    assert policy.decide(observation(alarm="track_lost")) == Decision(True, "track_lost")
+    assert policy.decide(observation(change=0.5, border_change=0.5)) == Decision(False, "static")
 
 
 def test_budget_spaces_detections_by_measured_costs():
-    scheduler = AdaptiveScheduler(max_interval=8, target_fps=20)
-    scheduler.key_frame(thumbnail(scene()))
-    scheduler.observe_detection(0.100)
-    scheduler.observe_tracking(0.010)
-    assert scheduler.min_interval == 3  # ceil((0.1 - 0.01) / (0.05 - 0.01)) = ceil(2.25)
-    assert scheduler.decide(2, thumbnail(scene(block_x=0))) == (False, "budget")
-    scheduler.observe_tracking(0.2)  # tracking alone is over budget
-    assert scheduler.min_interval == 8
+    policy = AdaptivePolicy(max_interval=8, target_fps=20)
+    costs = observation(detect_ms=100.0, track_ms=10.0)
+    assert policy.min_interval(costs) == 3  # ceil((0.1 - 0.01) / (0.05 - 0.01)) = ceil(2.25)
+    assert policy.decide(observation(since_key=2, detect_ms=100.0, track_ms=10.0,
+                                     border_change=50.0)) == Decision(False, "budget")
+    assert policy.min_interval(observation(detect_ms=100.0, track_ms=200.0)) == 8
 
 
 def test_buffer_turns_a_tracker_alarm_into_the_next_key_frame():
-    buffer = DelayedRealTimeBuffer(16, None, live=False, adaptive=AdaptiveScheduler(30))
+    buffer = DelayedRealTimeBuffer(16, AdaptivePolicy(30))
     for index in range(1, 6):
         buffer.put(index, 0.0, scene(), thumbnail(scene()))
     buffer.post_detections(buffer.next_detection_job(), [])
     first, _, _ = buffer.next_frame()
     second, _, _ = buffer.next_frame()
     assert (first.index, first.key, second.key) == (1, True, False)
-    buffer.report_tracking(0.01, "track_lost")  # lost while tracking frame 2
+    buffer.report_tracking(0.01, "normal", "track_lost")  # lost while tracking frame 2
     job = buffer.next_detection_job()  # the network is handed frame 3 at once
     assert job.index == 3 and job.schedule_reason == "track_lost"
+    assert [d["event"] for d in job.decisions] == [ARRIVAL, TRACKER_ALARM]
 
 
 def test_pipeline_logs_every_decision(tmp_path, yolox_model):
@@ -108,15 +121,16 @@ def test_pipeline_logs_every_decision(tmp_path, yolox_model):
     assert keys[1] == "first_frame" and keys[11] == "max_interval" and keys[21] == "max_interval"
     assert 25 in keys and keys[25] == "border_change"  # the block's first frame
     logged = yaml.safe_load((tmp_path / "out" / "frames" / "000012.yml").read_text())
-    assert logged["schedule"] == {"detect": False, "reason": "static"}
+    assert (logged["schedule"]["detect"], logged["schedule"]["reason"]) == (False, "static")
+    decision = logged["schedule"]["decisions"][0]
+    assert decision["event"] == ARRIVAL and decision["since_key"] == 1
+    assert decision["change"] < config["Tracker.Adaptive.ChangeThreshold"]
     assert all(r.schedule for r in results)
 
 
 def test_network_stays_for_an_alarm_raised_after_the_stream_ended():
     """A key frame marked after end of stream (tracker alarm) still gets detected."""
-    import threading
-
-    buffer = DelayedRealTimeBuffer(16, None, live=False, adaptive=AdaptiveScheduler(30))
+    buffer = DelayedRealTimeBuffer(16, AdaptivePolicy(30))
     for index in range(1, 4):
         buffer.put(index, 0.0, scene(), thumbnail(scene()))
     buffer.finish()
@@ -126,6 +140,6 @@ def test_network_stays_for_an_alarm_raised_after_the_stream_ended():
     network.start()
     first, _, _ = buffer.next_frame()
     buffer.release(first)
-    buffer.report_tracking(0.01, "track_lost")
+    buffer.report_tracking(0.01, "normal", "track_lost")
     network.join(5)
     assert not network.is_alive() and jobs[0] is not None and jobs[0].index == 2

@@ -7,7 +7,8 @@ import threading
 import numpy as np
 import pytest
 
-from pipeline.buffer import DelayedRealTimeBuffer
+from pipeline.buffer import DelayedRealTimeBuffer, StageStalled
+from pipeline.policies import IntervalPolicy, NetworkFreePolicy
 from pipeline.regime import Regime, RegimeController
 
 FRAME = np.zeros((4, 4, 3), np.uint8)
@@ -19,7 +20,7 @@ def fill(buffer: DelayedRealTimeBuffer, first: int, last: int) -> None:
 
 
 def test_interval_marks_key_frames_on_arrival():
-    buffer = DelayedRealTimeBuffer(capacity=20, interval=3, live=False)
+    buffer = DelayedRealTimeBuffer(capacity=20, policy=IntervalPolicy(3))
     fill(buffer, 1, 10)
     buffer.finish()
     jobs = []
@@ -34,7 +35,7 @@ def test_interval_marks_key_frames_on_arrival():
 
 
 def test_tracker_waits_at_a_key_frame_until_its_detections_arrive():
-    buffer = DelayedRealTimeBuffer(capacity=20, interval=2, live=False)
+    buffer = DelayedRealTimeBuffer(capacity=20, policy=IntervalPolicy(2))
     fill(buffer, 1, 3)
     job = buffer.next_detection_job()
     assert job.index == 1
@@ -56,7 +57,7 @@ def test_tracker_waits_at_a_key_frame_until_its_detections_arrive():
 
 
 def test_batch_put_blocks_at_capacity_until_the_tracker_releases():
-    buffer = DelayedRealTimeBuffer(capacity=2, interval=5, live=False)
+    buffer = DelayedRealTimeBuffer(capacity=2, policy=IntervalPolicy(5))
     fill(buffer, 1, 2)
     blocked = threading.Thread(target=buffer.put, args=(3, 0.3, FRAME))
     blocked.start()
@@ -70,7 +71,7 @@ def test_batch_put_blocks_at_capacity_until_the_tracker_releases():
 
 
 def test_live_put_never_blocks_and_marks_overflow_dropped():
-    buffer = DelayedRealTimeBuffer(capacity=2, interval=5, live=True)
+    buffer = DelayedRealTimeBuffer(capacity=2, policy=IntervalPolicy(5), live=True)
     fill(buffer, 1, 4)
     buffer.finish()
     buffer.post_detections(buffer.next_detection_job(), [])
@@ -83,8 +84,25 @@ def test_live_put_never_blocks_and_marks_overflow_dropped():
     assert slots[2].image is None
 
 
+def test_live_drops_are_counted_records_not_held_slots():
+    """A blocked tracker: 1000 arrivals into a buffer of 3 keep 3 images and at most 4
+    records (three frames and one run of drops), yet every frame still comes out."""
+    buffer = DelayedRealTimeBuffer(capacity=3, policy=IntervalPolicy(4), live=True)
+    fill(buffer, 1, 1000)
+    buffer.finish()
+    assert buffer.records <= 4 and buffer.dropped_on_arrival == 997 and len(buffer) == 1000
+    buffer.post_detections(buffer.next_detection_job(), [])
+    slots = []
+    while (slot := buffer.next_frame()[0]) is not None:
+        slots.append((slot.index, slot.drop_reason, slot.timestamp))
+        buffer.release(slot)
+    assert [s[0] for s in slots] == list(range(1, 1001))
+    assert all(reason == "buffer_full" for _, reason, _ in slots[3:])
+    assert [ts for _, _, ts in slots] == pytest.approx([i / 10 for i in range(1, 1001)])
+
+
 def test_buffer_scheduler_gives_the_network_the_newest_frame_when_it_is_free():
-    buffer = DelayedRealTimeBuffer(capacity=20, interval=None, live=False)
+    buffer = DelayedRealTimeBuffer(capacity=20, policy=NetworkFreePolicy())
     fill(buffer, 1, 1)
     first = buffer.next_detection_job()
     assert first.index == 1  # the free network takes the first frame
@@ -101,7 +119,7 @@ def test_buffer_scheduler_gives_the_network_the_newest_frame_when_it_is_free():
 
 
 def test_abort_wakes_every_waiting_stage():
-    buffer = DelayedRealTimeBuffer(capacity=2, interval=1, live=False)
+    buffer = DelayedRealTimeBuffer(capacity=2)
     outcomes: dict[str, object] = {}
     waiters = [
         threading.Thread(target=lambda: outcomes.update(job=buffer.next_detection_job())),
@@ -121,12 +139,37 @@ def test_abort_wakes_every_waiting_stage():
 
 
 def test_results_come_out_in_order_and_survive_an_abort():
-    buffer = DelayedRealTimeBuffer(capacity=4, interval=1, live=False)
+    buffer = DelayedRealTimeBuffer(capacity=4)
     assert buffer.emit("a") and buffer.emit("b")
     buffer.abort("interrupted")
     assert buffer.emit("c") is False
     buffer.close_output()
     assert [buffer.next_result(), buffer.next_result(), buffer.next_result()] == ["a", "b", None]
+
+
+def test_watchdog_names_a_key_frame_no_stage_will_detect():
+    """A scheduling bug (a key frame lost between the stages) is reported as such, not
+    blamed on an idle network."""
+    buffer = DelayedRealTimeBuffer(capacity=4, policy=IntervalPolicy(4))
+    fill(buffer, 1, 2)
+    buffer._pending.clear()  # the bug: frame 1's job vanishes before the network takes it
+    tracker = threading.Thread(target=buffer.next_frame, daemon=True)
+    tracker.start()
+    with pytest.raises(StageStalled, match=r"the tracker has waited 0\.\d s for the "
+                       r"detections of frame 1, which no stage is working on"):
+        buffer.next_result(watchdog=0.2)
+    buffer.abort("stalled")
+    tracker.join(5)
+
+
+def test_watchdog_stays_quiet_while_stages_only_wait():
+    """Nobody works on a frame (the camera is between frames): no stall, however long."""
+    buffer = DelayedRealTimeBuffer(capacity=4, policy=IntervalPolicy(4))
+    fill(buffer, 1, 1)
+    buffer.post_detections(buffer.next_detection_job(), [])
+    buffer.release(buffer.next_frame()[0])  # tracker done with frame 1, waits for frame 2
+    stalled, deadline = buffer._stall(now=1e9, limit=0.1)
+    assert stalled is None
 
 
 def feed(controller: RegimeController, fps: float, seconds: float, start: float = 0.0) -> float:

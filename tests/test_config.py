@@ -327,6 +327,8 @@ def test_with_overrides_validates_and_copies() -> None:
     ("Network.Confidence=1.5", "Network.Confidence"),
     ("Tracker.Scheduler=sometimes", "Tracker.Scheduler"),
     ("Source.BufferSize=1", "Source.BufferSize"),
+    ("Source.BufferSize=257", "Source.BufferSize"),  # the memory bound's cap
+    ("Live.MaxLatency=-5", "Live.MaxLatency"),
 ])
 def test_bad_override_is_config_error(text: str, fragment: str) -> None:
     with pytest.raises(ConfigError) as info:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import errno
+import re
 import subprocess
 import sys
 import threading
@@ -69,18 +70,67 @@ def test_writer_error_stops_the_run_without_partial_files(tud_campus, yolox_mode
     assert not [t for t in threading.enumerate() if t.name in STAGE_NAMES and t.is_alive()]
 
 
-def test_stalled_detector_is_reported_by_the_watchdog(tud_campus, yolox_model):
-    config = make_config(tud_campus, yolox_model, **{"Watchdog.Seconds": 1})
-    stall = Fault("stall", calls=[3], seconds=6)
-    pipeline = Pipeline(config, detector=FaultyDetector(build_detector(config), stall))
+def assert_stall_names(pipeline: Pipeline, pattern: str) -> None:
+    """The run stops with one line naming the stuck stage and frame, before the stall ends."""
     started = time.monotonic()
-    with pytest.raises(StageStalled, match="network stage"):
+    with pytest.raises(StageStalled) as stalled:
         run(pipeline)
-    assert time.monotonic() - started < 6  # reported before the stalled call returns
-    assert "stalled" in pipeline.summary()["end_reason"]
+    assert time.monotonic() - started < STALL_S  # reported before the stalled call returns
+    message = str(stalled.value)
+    assert re.fullmatch(pattern, message), message
+    assert "\n" not in message and message == pipeline.summary()["end_reason"]
     for thread in threading.enumerate():  # let the stuck stage finish, for later tests
         if thread.name in STAGE_NAMES:
             thread.join(30)
+
+
+STALL_S = 5.0
+
+
+def test_stalled_detector_is_reported_by_the_watchdog(tud_campus, yolox_model):
+    config = make_config(tud_campus, yolox_model, **{"Watchdog.Seconds": 1})
+    stall = Fault("stall", calls=[3], seconds=STALL_S)  # the third key frame: frame 9
+    pipeline = Pipeline(config, detector=FaultyDetector(build_detector(config), stall))
+    assert_stall_names(pipeline, r"pipeline stalled: the network stage has been detecting "
+                       r"frame 9 for 1\.\d s \(the tracker waits for it\) "
+                       r"\(Watchdog.Seconds: 1\)")
+
+
+def test_stalled_visual_tracker_is_blamed_on_the_tracker(tud_campus, yolox_model):
+    config = make_config(tud_campus, yolox_model, **{"Watchdog.Seconds": 1})
+    stall = Fault("stall", calls=[20], seconds=STALL_S)
+    pipeline = Pipeline(config, visual_factory=faulty_visual_factory(stall))
+    assert_stall_names(pipeline, r"pipeline stalled: the tracker stage has been tracking "
+                       r"frame \d+ for 1\.\d s \(Watchdog.Seconds: 1\)")
+
+
+def test_stalled_source_read_is_blamed_on_the_camera(tud_campus, yolox_model):
+    config = make_config(tud_campus, yolox_model, **{"Watchdog.Seconds": 1})
+    source = FaultySource(open_source(str(tud_campus)), Fault("stall", calls=[6],
+                                                              seconds=STALL_S))
+    pipeline = Pipeline(config, source=source)
+    assert_stall_names(pipeline, r"pipeline stalled: the camera stage has been waiting "
+                       r"1\.\d s for frame \d+ from the source \(Watchdog.Seconds: 1\)")
+
+
+def test_a_slow_paced_source_never_trips_the_watchdog(tud_campus, yolox_model):
+    """A 1 fps camera with a 0.3 s watchdog: seconds without output, and no stall."""
+    config = make_config(tud_campus, yolox_model, **{
+        "Watchdog.Seconds": 0.3, "Source.Fps": 1.0, "Source.MaxFrames": 4})
+    results, summary = run(Pipeline(config, realtime=True))
+    assert_every_frame_once(results, summary, 4)
+    assert summary["end_reason"] == "end_of_stream"
+
+
+def test_output_held_by_the_look_ahead_never_trips_the_watchdog(tud_campus, yolox_model):
+    """Live, one detection only, a look-ahead allowed to hold 10 s: 32 frames (1.3 s of
+    the 25 fps source) are held back on purpose, far beyond the 0.3 s watchdog."""
+    config = make_config(tud_campus, yolox_model, **{
+        "Watchdog.Seconds": 0.3, "Tracker.Interval": 1000, "Tracker.MaxAge": 1000,
+        "Live.MaxLatency": 10000, "Tracker.Regime.Enabled": False})
+    results, summary = run(Pipeline(config, realtime=True))
+    assert_every_frame_once(results, summary, TUD_FRAMES)
+    assert summary["detections_run"] == 1 and summary["end_reason"] == "end_of_stream"
 
 
 def test_cli_reports_a_stall_in_one_line(tmp_path, tud_campus, yolox_model):
@@ -100,4 +150,5 @@ def test_cli_reports_a_stall_in_one_line(tmp_path, tud_campus, yolox_model):
     lines = [line for line in proc.stderr.splitlines() if "error" in line]
     assert proc.returncode == 1, proc.stderr
     assert len(lines) == 1 and "network stage" in lines[0] and "Traceback" not in proc.stderr
+    assert proc.stderr.strip() == lines[0]  # nothing else: no second summary line
     assert "stalled" in (tmp_path / "out" / "summary.yml").read_text()

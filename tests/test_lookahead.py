@@ -20,6 +20,7 @@ class Result:
     index: int
     source: str = "tracker"
     objects: list[TrackedObject] = field(default_factory=list)
+    captured_at: float = 0.0
 
 
 def obj(track_id: int, box: tuple[float, float, float, float], score: float = 0.9) -> TrackedObject:
@@ -48,6 +49,24 @@ def test_track_detected_at_both_ends_is_interpolated() -> None:
         assert boxes(held)[1] == pytest.approx(expected)
         assert held.objects[0].score == pytest.approx(0.9 * 0.95 ** (held.index - 1))
     assert boxes(second)[1] == (40, 8, 14, 24)  # the detection frame itself is untouched
+
+
+def test_live_hold_ends_when_one_more_frame_would_pass_the_latency_budget() -> None:
+    """Fake clock: frames every 40 ms, a 100 ms budget; a held result leaves (as bridged)
+    at the first frame after which it could no longer leave in time."""
+    bridge = LookaheadBridge(max_age=30, max_held=32, max_wait=0.100, frame_period=0.040)
+    first = Result(1, "network", [obj(1, (0, 0, 10, 10))], captured_at=0.0)
+    assert bridge.push(first, first.objects, now=0.010) == [first]
+    left = {}
+    for index in range(2, 8):
+        captured = (index - 1) * 0.040
+        for out in bridge.push(Result(index, captured_at=captured), now=captured + 0.010):
+            left[out.index] = index
+    # Frame 2 (captured at 40 ms) can wait until 140 ms: still held when frame 3 is
+    # processed at 90 ms (90 + 40 <= 140), released with frame 4 (130 + 40 > 140).
+    assert left == {2: 4, 3: 5, 4: 6, 5: 7}
+    assert LookaheadBridge(30, 32, max_wait=0.030, frame_period=0.040).push(
+        Result(2, captured_at=0.0), now=0.001) == [Result(2, captured_at=0.0)]  # no anchor
 
 
 def test_track_confirmed_by_its_second_detection_is_filled_in() -> None:

@@ -12,7 +12,8 @@ import pytest
 from logger.writers import FrameResult
 from network.base import Detection, Detector
 from pipeline.config import Config, load_config
-from pipeline.runner import Pipeline, build_detector
+from pipeline.faults import Fault, faulty_visual_factory
+from pipeline.runner import Pipeline, build_detector, lookahead_horizon
 
 STAGE_NAMES = {"camera", "network", "tracker"}
 TUD_FRAMES = 71
@@ -87,8 +88,11 @@ def test_interval_run_is_deterministic(tud_campus, yolox_model):
 
 
 @pytest.mark.parametrize("scheduler", ["interval", "buffer", "every_frame"])
-def test_slowed_detector_forces_slow_regime_without_losing_frames(
+def test_slowed_detector_widens_the_interval_without_losing_frames(
         tud_campus, yolox_model, scheduler):
+    """Live, a network slower than the camera: detections never queue behind each
+    other (a due one waits for the network: ``network_busy``), and what the camera
+    delivers meanwhile beyond the buffer is dropped, counted, every frame accounted for."""
     config = make_config(tud_campus, yolox_model, **{
         "Tracker.Scheduler": scheduler, "Tracker.Interval": 2,
         "Tracker.Regime.SamplePeriod": 0.1, "Source.BufferSize": 8})
@@ -99,41 +103,59 @@ def test_slowed_detector_forces_slow_regime_without_losing_frames(
     assert_every_frame_once(results, summary, TUD_FRAMES)
     assert summary["frames_dropped"] > 0
     reasons = {r.drop_reason for r in results if r.source == "dropped"}
-    assert reasons <= {"slow_regime", "buffer_full"}
-    if scheduler == "buffer":
-        # The thesis scheduler adapts by itself: the network takes the newest frame,
-        # so key frames spread out and the tracker keeps up; the camera's overflow
-        # while the network works is what gets dropped.
-        assert "buffer_full" in reasons
-    else:
-        assert any(r.regime == "slow" for r in results)
-    if scheduler == "interval":  # every_frame has no non-key frames to skip
-        assert "slow_regime" in reasons
+    assert reasons <= {"slow_regime", "buffer_full"} and "buffer_full" in reasons
+    decided = [d for r in results for d in r.decisions]
+    assert any(d["reason"] == "network_busy" and d.get("network_busy") for d in decided)
+    # At most one detection in flight: no decision chose a frame while one was queued.
+    assert not any(d["detect"] and d.get("network_busy") for d in decided
+                   if d["event"] == "arrival" and d.get("since_key") is not None)
 
 
-def test_fast_pipeline_reaches_fast_regime_and_paces_output(tud_campus, yolox_model):
+def test_slow_tracking_enters_the_slow_regime_and_drops_frames(tud_campus, yolox_model):
+    """Tracking alone slower than the camera: the slow regime drops non-key frames
+    while newer ones wait (``slow_regime``); key frames are never dropped."""
     config = make_config(tud_campus, yolox_model, **{
-        "Tracker.Type": "MOSSE", "Tracker.Interval": 8,
-        "Tracker.Regime.SamplePeriod": 0.1, "Tracker.Regime.FastFps": 20})
-    pipeline = Pipeline(config, realtime=True)
+        "Tracker.Interval": 4, "Tracker.Type": "MOSSE", "Tracker.Regime.SamplePeriod": 0.1,
+        "Tracker.Regime.FpsBuffer": 2, "Tracker.Regime.SlowCount": 1,
+        "Source.BufferSize": 64})
+    slow = Fault("slow", probability=1.0, seconds=0.03)  # per visual tracker update
+    pipeline = Pipeline(config, realtime=True, visual_factory=faulty_visual_factory(slow))
     results, summary = run_collect(pipeline)
     assert_every_frame_once(results, summary, TUD_FRAMES)
-    assert any(r.regime == "fast" for r in results)
-    assert summary["frames_dropped"] == 0
+    dropped = [r for r in results if r.source == "dropped"]
+    assert any(r.regime == "slow" for r in results)
+    assert any(r.drop_reason == "slow_regime" for r in dropped)
+    assert not any(r.schedule and any(d["detect"] for d in r.decisions) for r in dropped
+                   if r.drop_reason == "slow_regime")
 
 
-def test_fast_regime_paces_frames_not_the_lookahead_bursts(tud_campus, yolox_model):
-    # The look-ahead releases 8 results at once after each key frame. Pacing them one
-    # by one at the input rate would stall the tracker for 8 frame periods while the
-    # camera fills the 6-frame buffer; pacing the frames it takes drops nothing.
+def test_fast_regime_spends_spare_capacity_on_detections(tud_campus, yolox_model):
+    """Live with a network that keeps up: once fast, every frame the network is free
+    for is detected (``spare_capacity``), and no frame waits behind another."""
     config = make_config(tud_campus, yolox_model, **{
-        "Tracker.Type": "MOSSE", "Tracker.Interval": 8, "Tracker.Lookahead": True,
-        "Source.BufferSize": 6, "Tracker.Regime.SamplePeriod": 0.1,
-        "Tracker.Regime.FastFps": 20})
+        "Tracker.Type": "MOSSE", "Tracker.Interval": 8, "Source.Fps": 5.0,
+        "Source.MaxFrames": 30, "Tracker.Regime.SamplePeriod": 0.1,
+        "Tracker.Regime.FpsBuffer": 1, "Tracker.Regime.SlowFps": 0.5,
+        "Tracker.Regime.FastFps": 1, "Live.MaxLatency": 1000})
     results, summary = run_collect(Pipeline(config, realtime=True))
-    assert_every_frame_once(results, summary, TUD_FRAMES)
-    assert sum(r.regime == "fast" for r in results) > TUD_FRAMES // 2
+    assert_every_frame_once(results, summary, 30)
     assert summary["frames_dropped"] == 0
+    fast = [r for r in results if r.regime == "fast"]
+    assert len(fast) > 20
+    # Once the regime is fast (seen by the frame after), every frame is a key frame.
+    later = results[results.index(fast[0]) + 1:]
+    assert all(r.source == "network" for r in later)
+    assert "spare_capacity" in {r.schedule for r in later}
+    assert all(r.buffer_len == 0 for r in later)
+
+
+def test_batch_runs_keep_the_configured_schedule(tud_campus, yolox_model):
+    """Latency-first is for live runs only: a batch run detects exactly every N-th frame."""
+    config = make_config(tud_campus, yolox_model, **{
+        "Tracker.Regime.Enabled": True, "Tracker.Regime.FastFps": 1,
+        "Tracker.Regime.SlowFps": 0.5})
+    results, summary = run_collect(Pipeline(config))
+    assert [r.index for r in results if r.source == "network"] == list(range(1, 72, 4))
 
 
 def test_regime_can_be_enabled_for_batch_runs(tud_campus, yolox_model):
@@ -214,3 +236,22 @@ def test_detection_can_be_paused_and_requested(tud_campus, yolox_model):
     assert len(keys) == 1 and keys[0] > 10
     assert not any(r.objects for r in results[:keys[0] - 1])  # nothing before the detection
     assert results[keys[0]].objects  # the next tracker frame carries its boxes
+
+
+def test_headless_results_release_their_images(tud_campus, yolox_model):
+    """Only display sinks keep frames: a headless run's results hold no image, so the
+    frames in memory are the buffer's (docs/architecture.md, memory bound)."""
+    config = make_config(tud_campus, yolox_model, **{"Source.MaxFrames": 12})
+    results, _ = run_collect(Pipeline(config))
+    assert all(r.image is None for r in results)
+    shown, _ = run_collect(Pipeline(config, keep_images=True))
+    assert all(r.image is not None and r.image.shape == (480, 640, 3) for r in shown)
+
+
+def test_lookahead_horizon_is_capped_at_the_buffer_size(tud_campus, yolox_model):
+    config = make_config(tud_campus, yolox_model, **{
+        "Tracker.Interval": 100000, "Tracker.MaxAge": 100000, "Source.BufferSize": 16})
+    assert lookahead_horizon(config) == 16
+    results, summary = run_collect(Pipeline(config))
+    assert_every_frame_once(results, summary, TUD_FRAMES)
+    assert summary["detections_run"] == 1

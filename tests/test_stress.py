@@ -1,4 +1,5 @@
-"""Randomised stress: many short runs on real frames with random faults, schedulers,
+"""Randomised stress: many short runs on real frames with random faults, schedulers
+(adaptive included), GUI commands (Run now, Run continuous off and on),
 trackers and modes, each checked for the pipeline's invariant.
 
 Every run draws its scenario from ``random.Random(SEED + run)``, so a failing run is
@@ -20,7 +21,7 @@ from __future__ import annotations
 import os
 import random
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +39,8 @@ RUNS = int(os.environ.get("OBJECTTRACKER_STRESS_RUNS", DEFAULT_RUNS))
 SEED = int(os.environ.get("OBJECTTRACKER_STRESS_SEED", 20240607))
 RUN_BOUND_S = 60.0  # a normal run here takes well under 5 s, even on a busy machine
 FAULTS = ("none", "detector_raise", "detector_slow", "tracker_raise", "source_raise")
-SCHEDULERS = ("buffer", "interval", "every_frame")
+SCHEDULERS = ("buffer", "interval", "every_frame", "adaptive")
+COMMANDS = ("run_now", "continuous_off", "continuous_on")  # the GUI's buttons
 TRACKERS = ("MOSSE", "KCF", "MEDIANFLOW", "NONE")
 
 
@@ -66,15 +68,22 @@ class Scenario:
     tracker: str
     realtime: bool
     workers: int
+    commands: tuple[tuple[str, int], ...]  # (GUI command, after this many results)
 
     @classmethod
     def draw(cls, run: int) -> Scenario:
         rng = random.Random(SEED + run)
         frames = rng.randint(12, 20)
-        return cls(run=run, frames=frames, fault=rng.choice(FAULTS),
-                   fault_at=rng.randint(2, frames), scheduler=rng.choice(SCHEDULERS),
-                   interval=rng.randint(1, 5), tracker=rng.choice(TRACKERS),
-                   realtime=rng.random() < 0.4, workers=rng.choice((1, 1, 2)))
+        scenario = cls(run=run, frames=frames, fault=rng.choice(FAULTS),
+                       fault_at=rng.randint(2, frames), scheduler=rng.choice(SCHEDULERS),
+                       interval=rng.randint(1, 5), tracker=rng.choice(TRACKERS),
+                       realtime=rng.random() < 0.4, workers=rng.choice((1, 1, 2)),
+                       commands=())
+        if rng.random() < 0.5:
+            commands = tuple(sorted(((rng.choice(COMMANDS), rng.randint(1, frames - 1))
+                                     for _ in range(rng.randint(1, 3))), key=lambda c: c[1]))
+            scenario = replace(scenario, commands=commands)
+        return scenario
 
     @property
     def expected_frames(self) -> int:
@@ -83,8 +92,10 @@ class Scenario:
     def __str__(self) -> str:
         fault = f"{self.fault}@{self.fault_at}" if self.fault == "source_raise" else self.fault
         sched = f"interval{self.interval}" if self.scheduler == "interval" else self.scheduler
+        gui = "".join(f"-{name}@{at}" for name, at in self.commands)
         return (f"run{self.run:03d}-{fault}-{sched}-{self.tracker}-"
-                f"{'realtime' if self.realtime else 'batch'}-{self.frames}f-w{self.workers}")
+                f"{'realtime' if self.realtime else 'batch'}-{self.frames}f-w{self.workers}"
+                f"{gui}")
 
 
 SCENARIOS = [Scenario.draw(run) for run in range(RUNS)]
@@ -138,14 +149,32 @@ def build_pipeline(s: Scenario, source_path: Path, model: Path,
     return pipeline, fault
 
 
-def run_bounded(pipeline: Pipeline, bound: float) -> tuple[list[FrameResult], dict]:
+def gui_commands(pipeline: Pipeline, commands: tuple[tuple[str, int], ...]):
+    """A sink that presses the GUI's buttons as the results come in."""
+    pending = list(commands)
+    seen = [0]
+
+    def sink(result: FrameResult) -> None:
+        seen[0] += 1
+        while pending and pending[0][1] <= seen[0]:
+            name, _ = pending.pop(0)
+            if name == "run_now":
+                pipeline.request_detection()
+            else:
+                pipeline.set_detection_enabled(name == "continuous_on")
+    return sink
+
+
+def run_bounded(pipeline: Pipeline, bound: float,
+                commands: tuple[tuple[str, int], ...] = ()) -> tuple[list[FrameResult], dict]:
     """``pipeline.run`` in a thread joined with ``bound``; fails on a hang or an error."""
     results: list[FrameResult] = []
     outcome: dict = {}
 
     def target() -> None:
         try:
-            outcome["summary"] = pipeline.run([results.append])
+            outcome["summary"] = pipeline.run([results.append,
+                                               gui_commands(pipeline, commands)])
         except BaseException as exc:  # noqa: BLE001 - reported below
             outcome["error"] = exc
 
@@ -169,7 +198,7 @@ def test_random_run_keeps_the_invariant(scenario: Scenario, tud_campus_path: Pat
     before = {t for t in threading.enumerate() if t.name in STAGE_NAMES}
     pipeline, fault = build_pipeline(scenario, tud_campus_path, yolox_model_path,
                                      shared_detector)
-    results, summary = run_bounded(pipeline, RUN_BOUND_S)
+    results, summary = run_bounded(pipeline, RUN_BOUND_S, scenario.commands)
     expected = scenario.expected_frames
 
     # Every frame exactly once, in order; the counters agree with the results.
@@ -185,8 +214,14 @@ def test_random_run_keeps_the_invariant(scenario: Scenario, tud_campus_path: Pat
     assert summary["detection_errors"] == len(failed)
     if not scenario.realtime:
         assert not dropped  # a batch run over a file never drops
-    if scenario.scheduler == "every_frame" and not scenario.realtime:
+    if scenario.scheduler == "every_frame" and not scenario.realtime \
+            and not scenario.commands:
         assert summary["detections_run"] == expected
+    # While Run continuous is off, only Run now makes key frames.
+    for result in results:
+        chosen = [d for d in result.decisions if d["detect"]]
+        if chosen and chosen[0].get("paused"):
+            assert chosen[0]["reason"] == "requested", (result.index, chosen)
 
     # The fault had its documented effect.
     if scenario.fault == "source_raise":

@@ -1,0 +1,117 @@
+"""Scheduling policies: their rules as pure functions, and replay of recorded real runs.
+
+The replay tests run the real pipeline on TUD-Campus with each policy, in batch and
+``--realtime`` runs, write the frame files, and then feed every recorded observation
+to a fresh policy built from the run's ``summary.yml`` — no frames, threads or clock
+in the replay — which must reproduce every decision.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from logger.writers import RunWriter
+from pipeline.policies import (ARRIVAL, NETWORK_FREE, AdaptivePolicy, Decision,
+                               IntervalPolicy, LatencyFirstPolicy, NetworkFreePolicy,
+                               Observation)
+from pipeline.replay import load_frames, replay_run
+from pipeline.runner import Pipeline
+from tests.test_pipeline import assert_every_frame_once, make_config
+
+TUD_FRAMES = 40
+
+
+def observation(**values) -> Observation:
+    defaults = dict(frame=10, event=ARRIVAL, since_key=2, network_busy=False, backlog=1,
+                    regime="normal", detect_ms=15.0, track_ms=4.0)
+    return Observation(**{**defaults, **values})
+
+
+def test_interval_detects_every_nth_frame_from_the_last_key():
+    policy = IntervalPolicy(4)
+    assert policy.decide(observation(since_key=None)) == Decision(True, "interval")
+    assert [policy.decide(observation(since_key=k)).detect for k in range(1, 6)] == \
+        [False, False, False, True, True]
+
+
+def test_gui_commands_come_before_any_rule():
+    for policy in (IntervalPolicy(4), NetworkFreePolicy(), AdaptivePolicy(8)):
+        assert policy.decide(observation(requested=True, paused=True)) == \
+            Decision(True, "requested")
+        assert policy.decide(observation(since_key=100, paused=True)) == \
+            Decision(False, "paused")
+
+
+def test_thesis_rule_takes_a_frame_only_when_the_network_is_free():
+    policy = NetworkFreePolicy()
+    assert policy.decide(observation(network_busy=True)) == Decision(False, "network_busy")
+    assert policy.decide(observation(event=NETWORK_FREE)) == Decision(True, "network_free")
+
+
+def test_latency_first_spends_spare_capacity_on_detections():
+    policy = LatencyFirstPolicy(IntervalPolicy(4), max_latency_ms=50, frame_period_ms=40)
+    assert policy.decide(observation(regime="fast")) == Decision(True, "spare_capacity")
+    # Not in the normal or slow regime, not while the network works, and not when one
+    # detection and one tracked frame exceed the budget or a detection the frame period.
+    assert policy.decide(observation(regime="normal")) == Decision(False, "between_detections")
+    assert policy.decide(observation(regime="slow")).detect is False
+    assert policy.decide(observation(regime="fast", network_busy=True)).detect is False
+    assert policy.decide(observation(regime="fast", detect_ms=48.0)).detect is False
+    assert LatencyFirstPolicy(IntervalPolicy(4), 500, 40).decide(
+        observation(regime="fast", detect_ms=45.0)).detect is False
+    assert policy.decide(observation(regime="fast", detect_ms=None)).detect is False
+
+
+def test_latency_first_defers_a_due_detection_while_the_network_is_busy():
+    policy = LatencyFirstPolicy(IntervalPolicy(4), max_latency_ms=50, frame_period_ms=33)
+    assert policy.decide(observation(since_key=4, network_busy=True)) == \
+        Decision(False, "network_busy")
+    assert policy.decide(observation(since_key=5)) == Decision(True, "interval")
+    assert policy.decide(observation(since_key=None, network_busy=True)).detect is True
+
+
+def test_observation_survives_its_frame_file_record():
+    obs = observation(alarm="track_lost", change=3.25, paused=True)
+    assert Observation.from_record({**obs.as_record(), "detect": True, "reason": "x"}) == obs
+
+
+SCHEDULES = [
+    ("interval", {}), ("every_frame", {}), ("buffer", {}),
+    ("adaptive", {"Tracker.Adaptive.MaxInterval": 6}),
+    ("adaptive", {"Tracker.Adaptive.TargetFps": 40, "Tracker.Type": "MOSSE"}),
+]
+
+
+@pytest.mark.parametrize("realtime", [False, True], ids=["batch", "realtime"])
+@pytest.mark.parametrize("scheduler,extra", SCHEDULES,
+                         ids=[f"{s}{'-' + '-'.join(map(str, e.values())) if e else ''}"
+                              for s, e in SCHEDULES])
+def test_replay_reproduces_every_recorded_decision(tmp_path, tud_campus, yolox_model,
+                                                   scheduler, extra, realtime):
+    config = make_config(tud_campus, yolox_model, **{
+        "Tracker.Scheduler": scheduler, "Source.MaxFrames": TUD_FRAMES,
+        "Tracker.Regime.SamplePeriod": 0.1, **extra})
+    writer = RunWriter(tmp_path)
+    results = []
+    summary = Pipeline(config, realtime=realtime).run([writer.write_frame, results.append])
+    writer.close(summary)
+    assert_every_frame_once(results, summary, TUD_FRAMES)
+    frames = load_frames(tmp_path)
+    recorded = [d for f in frames for d in f["schedule"]["decisions"]]
+    # Every frame was decided about at least once, and the key frames are the
+    # frames some decision chose.
+    assert {d["frame"] for d in recorded} == set(range(1, TUD_FRAMES + 1))
+    chosen = {d["frame"] for d in recorded if d["detect"]}
+    assert chosen == {f["frame"] for f in frames if f["source"] == "network"}
+    report = replay_run(tmp_path)
+    assert report.decisions == len(recorded) and report.mismatches == []
+
+
+def test_replay_tells_a_different_policy_apart(tmp_path, tud_campus, yolox_model):
+    """The replay can fail: the same observations under another interval disagree."""
+    config = make_config(tud_campus, yolox_model, **{"Source.MaxFrames": 20})
+    writer = RunWriter(tmp_path)
+    writer.close(Pipeline(config).run([writer.write_frame]))
+    assert replay_run(tmp_path).mismatches == []
+    changed = replay_run(tmp_path, {"Tracker.Interval": 3}).mismatches
+    assert [frame for frame, _, _ in changed] == [4, 8, 12, 16, 20]  # since_key 3
