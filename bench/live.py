@@ -1,0 +1,210 @@
+"""Live mode: latency, drops, accuracy and memory of live runs with the default config.
+
+    python -m bench.live [--cases pets7,tud25,pets25,heavy960,mem1080] [--frames N]
+
+Each case runs the real pipeline (default configuration, YOLOX-nano, MEDIANFLOW,
+interval 4, look-ahead on, ``Live.MaxLatency`` 50 ms) in a process of its own, so its
+peak RSS is its own:
+
+* ``pets7``: PETS09-S2L1 replayed as a 7 fps camera (``--realtime --set Source.Fps=7``);
+* ``tud25``: TUD-Campus replayed at its 25 fps;
+* ``pets25``: PETS09-S2L1 replayed as a 25 fps camera;
+* ``heavy960``: the first 600 frames of PETS09-S2L1 as a 30 fps camera with
+  ``Network.InputSize`` 960 (a detector slower than the frame period);
+* ``mem1080``: a batch run over a folder of 1080p frames (PETS09-S2L1 upscaled, made in
+  a temporary folder) with ``Tracker.Interval`` and ``Tracker.MaxAge`` 100000, the
+  look-ahead's worst case.
+
+The offline default runs (``pets_offline``, ``tud_offline``) are scored beside them.
+Printed: capture→result latency p50/p95/max over the processed frames, drops by
+reason, detections, the detector's own mean latency, MOTA/IDF1 (devkit GT convention,
+``evaluation.mot``), peak RSS and RSS at the first and last quarter of the run, and the
+documented memory bound (``docs/architecture.md#memory-bound``) where it applies.
+Needs ``../shared`` (MOT15 ground truth) and the set-up assets.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from bench.common import (DEFAULT_MODEL, DEFAULT_SOURCE, EXIT_BAD_INPUT, EXIT_OK, REPO_ROOT,
+                          SHARED, BenchError, positive_int)
+
+PROG = "bench.live"
+MOT15 = SHARED / "data" / "mot15"
+PAGE = os.sysconf("SC_PAGE_SIZE")
+RSS_EVERY = 25  # frames between RSS samples
+#: case -> (sequence, realtime, overrides)
+CASES: dict[str, tuple[str, bool, dict[str, Any]]] = {
+    "pets_offline": ("PETS09-S2L1", False, {}),
+    "pets7": ("PETS09-S2L1", True, {"Source.Fps": 7.0}),
+    "pets25": ("PETS09-S2L1", True, {"Source.Fps": 25.0}),
+    "heavy960": ("PETS09-S2L1", True, {"Source.Fps": 30.0, "Network.InputSize": 960,
+                                       "Source.MaxFrames": 600}),
+    "tud_offline": ("TUD-Campus", False, {}),
+    "tud25": ("TUD-Campus", True, {}),
+    "mem1080": ("1080p", False, {"Tracker.Interval": 100000, "Tracker.MaxAge": 100000}),
+}
+DEFAULT_CASES = ("pets_offline", "pets7", "tud_offline", "tud25", "pets25", "heavy960",
+                 "mem1080")
+FRAMES_1080P = 300
+
+
+def rss_mib() -> float:
+    with open("/proc/self/statm", encoding="ascii") as handle:
+        return int(handle.read().split()[1]) * PAGE / 2**20
+
+
+def make_1080p_folder(folder: Path, frames: int) -> Path:
+    """PETS09-S2L1's first ``frames`` frames upscaled to 1920x1080, as JPEG files."""
+    import cv2
+
+    capture = cv2.VideoCapture(str(DEFAULT_SOURCE))
+    try:
+        for index in range(1, frames + 1):
+            ok, frame = capture.read()
+            if not ok:
+                raise BenchError(f"cannot read frame {index} of {DEFAULT_SOURCE}")
+            big = cv2.resize(frame, (1920, 1080), interpolation=cv2.INTER_LINEAR)
+            cv2.imwrite(str(folder / f"{index:06d}.jpg"), big, [cv2.IMWRITE_JPEG_QUALITY, 90])
+    finally:
+        capture.release()
+    return folder
+
+
+def run_case(name: str, frames: int | None) -> dict[str, Any]:
+    """Run one case in this process; the figures as a JSON-able mapping."""
+    from evaluation.datasets import load_sequence
+    from evaluation.mot import evaluate_sequence
+    from pipeline.config import load_config
+    from pipeline.runner import Pipeline
+
+    sequence, realtime, overrides = CASES[name]
+    values: dict[str, Any] = {"Network.Model": str(DEFAULT_MODEL), "Logger.Status": False,
+                              "GUI.Enabled": False, **overrides}
+    seq = None
+    with tempfile.TemporaryDirectory() as tmp:
+        if sequence == "1080p":
+            values["Source.Path"] = str(make_1080p_folder(Path(tmp), frames or FRAMES_1080P))
+        else:
+            seq = load_sequence(MOT15 / sequence, video_dir=DEFAULT_SOURCE.parent)
+            values["Source.Path"] = str(seq.require_source())
+            values.setdefault("Source.Fps", float(seq.fps))
+        if frames:
+            values["Source.MaxFrames"] = min(frames, values.get("Source.MaxFrames") or frames)
+        config = load_config(None).with_overrides(values, origin=PROG)
+        pipeline = Pipeline(config, realtime=realtime)
+        latencies: list[float] = []
+        drops: dict[str, int] = {}
+        hyp: dict[int, np.ndarray] = {}
+        rss: list[float] = []
+
+        def sink(result) -> None:
+            hyp[result.index] = np.array([[o.id, *o.box, o.score] for o in result.objects],
+                                         dtype=float).reshape(-1, 6)
+            if result.source == "dropped":
+                drops[result.drop_reason] = drops.get(result.drop_reason, 0) + 1
+            else:
+                latencies.append(result.latency_ms)
+            if result.index % RSS_EVERY == 0:
+                rss.append(rss_mib())
+
+        width, height = pipeline.source.info.size or (0, 0)
+        started = time.monotonic()
+        summary = pipeline.run([sink])
+        wall = time.monotonic() - started
+    figures: dict[str, Any] = {
+        "case": name, "frames": summary["frames_in"], "wall_s": round(wall, 1),
+        "detections": summary["detections_run"], "drops": drops,
+        "latency_ms": [round(float(v), 1) for v in np.percentile(latencies, [50, 95, 100])]
+        if latencies else None,
+        "detector_ms": round(1000.0 / summary["fps_network"], 1) if summary["fps_network"] else None,
+        "frame_period_ms": round(1000.0 / values["Source.Fps"], 1)
+        if realtime and values.get("Source.Fps") else None,
+        "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        "rss_quarters_mib": [round(rss[len(rss) // 4], 1), round(rss[-1], 1)] if len(rss) >= 4
+        else None,
+        "frame_mib": round(width * height * 3 / 2**20, 2),
+        "buffer_size": config["Source.BufferSize"],
+    }
+    if seq is not None:
+        score = evaluate_sequence(seq, hyp, last_frame=summary["frames_in"])
+        figures["mota"] = round(100 * score.metrics["mota"], 1)
+        figures["idf1"] = round(100 * score.metrics["idf1"], 1)
+    return figures
+
+
+def table(rows: list[dict[str, Any]]) -> str:
+    header = ["case", "frames", "detections", "drops", "latency p50/p95/max ms",
+              "detector ms", "frame period ms", "MOTA", "IDF1", "peak RSS MiB",
+              "RSS 1st quarter → end MiB"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for row in rows:
+        latency = "/".join(f"{v:.0f}" for v in row["latency_ms"]) if row["latency_ms"] else "-"
+        quarters = " → ".join(f"{v:.0f}" for v in row["rss_quarters_mib"]) \
+            if row["rss_quarters_mib"] else "-"
+        drops = ", ".join(f"{n} {why}" for why, n in row["drops"].items()) or "0"
+        lines.append("| " + " | ".join(str(v) for v in [
+            row["case"], row["frames"], row["detections"], drops, latency,
+            row["detector_ms"] or "-", row["frame_period_ms"] or "-", row.get("mota", "-"),
+            row.get("idf1", "-"), row["peak_rss_mib"], quarters]) + " |")
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=f"python -m {PROG}", description=__doc__.split("\n")[0])
+    parser.add_argument("--cases", default=",".join(DEFAULT_CASES),
+                        help=f"comma-separated, from {', '.join(CASES)}")
+    parser.add_argument("--frames", type=positive_int, default=None,
+                        help="stop every case after N frames (default: whole sequences)")
+    parser.add_argument("--one", help=argparse.SUPPRESS)  # a child process: one case, JSON out
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.one:
+            print(json.dumps(run_case(args.one, args.frames)))
+            return EXIT_OK
+        cases = [c.strip() for c in args.cases.split(",") if c.strip()]
+        unknown = [c for c in cases if c not in CASES]
+        if unknown:
+            raise BenchError(f"unknown case {unknown[0]!r} (one of {', '.join(CASES)})")
+        for needed in (MOT15, DEFAULT_SOURCE, DEFAULT_MODEL):
+            if not needed.exists():
+                raise BenchError(f"missing {needed} (run scripts/setup.sh; ../shared is needed)")
+    except BenchError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    rows = []
+    for case in cases:
+        print(f"{PROG}: {case} ...", file=sys.stderr, flush=True)
+        command = [sys.executable, "-m", PROG, "--one", case]
+        if args.frames:
+            command += ["--frames", str(args.frames)]
+        done = subprocess.run(command, cwd=REPO_ROOT, capture_output=True, text=True)
+        if done.returncode != 0:
+            print(f"{PROG}: {case} failed:\n{done.stderr}", file=sys.stderr)
+            return 1
+        rows.append(json.loads(done.stdout.strip().splitlines()[-1]))
+        print(f"{PROG}: {json.dumps(rows[-1])}", file=sys.stderr, flush=True)
+    print(f"`{' '.join(['python -m', PROG, *(argv or sys.argv[1:])])}`, "
+          f"{time.strftime('%Y-%m-%d')}, {os.cpu_count()} cores\n")
+    print(table(rows))
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())
