@@ -38,12 +38,12 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from bench.long_run import rss_mib
 from bench.common import (DEFAULT_MODEL, DEFAULT_SOURCE, EXIT_BAD_INPUT, EXIT_OK, REPO_ROOT,
                           SHARED, BenchError, positive_int)
 
 PROG = "bench.live"
 MOT15 = SHARED / "data" / "mot15"
-PAGE = os.sysconf("SC_PAGE_SIZE")
 RSS_EVERY = 25  # frames between RSS samples
 #: case -> (sequence, realtime, overrides)
 CASES: dict[str, tuple[str, bool, dict[str, Any]]] = {
@@ -59,11 +59,6 @@ CASES: dict[str, tuple[str, bool, dict[str, Any]]] = {
 DEFAULT_CASES = ("pets_offline", "pets7", "tud_offline", "tud25", "pets25", "heavy960",
                  "mem1080")
 FRAMES_1080P = 300
-
-
-def rss_mib() -> float:
-    with open("/proc/self/statm", encoding="ascii") as handle:
-        return int(handle.read().split()[1]) * PAGE / 2**20
 
 
 def make_1080p_folder(folder: Path, frames: int) -> Path:

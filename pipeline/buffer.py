@@ -17,7 +17,7 @@ Back-pressure: a batch source blocks in :meth:`DelayedRealTimeBuffer.put` while
 ``capacity`` frames with an image are held; a live source never blocks, and a frame
 that finds the buffer full is dropped on arrival.  It is not held: consecutive drops
 are one :class:`DropRun` record (first and last index), so the buffer never holds more
-than ``capacity`` images and ``capacity + 1`` records, however long the tracker is
+than ``capacity`` images and ``2 * capacity + 1`` records, however long the tracker is
 blocked, and the tracker still hands out one dropped result per frame.
 
 The watchdog (:meth:`DelayedRealTimeBuffer.next_result` with a limit) knows what each
@@ -31,7 +31,7 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
@@ -253,11 +253,10 @@ class DelayedRealTimeBuffer:
         self._requested = False
         self._pending.append(slot)
 
-    def _untracked(self) -> list[FrameSlot]:
-        """Frames with an image the tracker has not reached and the network will not
-        detect on, newest first."""
-        return [s for s in reversed(self._slots) if isinstance(s, FrameSlot)
-                and s.image is not None and not s.key]
+    def _untracked(self) -> Iterator[FrameSlot]:
+        """Frames the tracker has not reached and the network will not detect on, newest
+        first (a frame in the buffer keeps its image until the tracker releases it)."""
+        return (s for s in reversed(self._slots) if isinstance(s, FrameSlot) and not s.key)
 
     # -- network side ----------------------------------------------------------------
     def next_detection_job(self) -> FrameSlot | None:
@@ -313,7 +312,7 @@ class DelayedRealTimeBuffer:
         re-seeded from there on; with no such frame, to the next one that arrives.
         """
         with self._cond:
-            newest = next(iter(self._untracked()), None)
+            newest = next(self._untracked(), None)
             if newest is not None:
                 self._decide(newest, RUN_NOW, requested=True)
             else:
@@ -391,11 +390,10 @@ class DelayedRealTimeBuffer:
             if alarm is None or TRACKER_ALARM not in self._policy.events:
                 return
             following = self._slots[0] if self._slots else None
-            if isinstance(following, FrameSlot) and following.image is not None \
-                    and not following.key:
+            if isinstance(following, FrameSlot) and not following.key:
                 self._decide(following, TRACKER_ALARM, alarm=alarm)
             if not (isinstance(following, FrameSlot) and following.key):
-                self._alarm = alarm
+                self._alarm = alarm  # unanswered: pending for the next observations
             self._cond.notify_all()
 
     # -- output side (tracker -> writers/GUI) ------------------------------------------

@@ -181,10 +181,11 @@ class Pipeline:
         enabled = config["Tracker.Regime.Enabled"]
         self.regime_enabled = self.live if enabled == "auto" else bool(enabled)
         self.policy = make_policy(config, live=self.live, source_fps=info.fps)
-        # A live source may take up to a frame period per read on top of the watchdog.
-        read_slack = 1.0 / info.fps if self.live and info.fps else 0.0
+        # Seconds between a live source's frames (0 when unknown): a read may take that
+        # long on top of the watchdog, and the look-ahead releases a frame one period on.
+        self.frame_period = 1.0 / info.fps if self.live and info.fps else 0.0
         self.buffer = DelayedRealTimeBuffer(config["Source.BufferSize"], self.policy,
-                                            live=self.live, read_slack=read_slack)
+                                            live=self.live, read_slack=self.frame_period)
         self.max_frames: int | None = config["Source.MaxFrames"]
         self._camera = _Counters()
         self._network = _Counters()
@@ -297,12 +298,10 @@ class Pipeline:
         config = self.config
         if not config["Tracker.Lookahead"]:
             return None
-        fps = self.source.info.fps
-        if not self.live:
-            return LookaheadBridge(config["Tracker.MaxAge"], lookahead_horizon(config))
-        return LookaheadBridge(config["Tracker.MaxAge"], lookahead_horizon(config),
-                               max_wait=config["Live.MaxLatency"] / 1000.0,
-                               frame_period=1.0 / fps if fps else 0.0)
+        return LookaheadBridge(
+            config["Tracker.MaxAge"], lookahead_horizon(config),
+            max_wait=config["Live.MaxLatency"] / 1000.0 if self.live else None,
+            frame_period=self.frame_period)
 
     def _emit(self, result: FrameResult) -> bool:
         """Hand one result to the consumers; ``False`` once the run is aborted."""

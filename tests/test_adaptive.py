@@ -10,10 +10,10 @@ import yaml
 
 from logger.writers import FrameResult, RunWriter
 from pipeline.buffer import DelayedRealTimeBuffer
-from pipeline.policies import (ARRIVAL, TRACKER_ALARM, AdaptivePolicy, Decision, Observation,
-                               thumbnail)
+from pipeline.policies import ARRIVAL, TRACKER_ALARM, AdaptivePolicy, Decision, thumbnail
 from pipeline.runner import Pipeline
 from tests.test_pipeline import assert_every_frame_once, make_config
+from tests.test_policies import observation
 
 RNG = np.random.default_rng(7)
 BACKGROUND = RNG.integers(60, 200, (240, 320, 3), dtype=np.uint8)
@@ -48,12 +48,6 @@ def decisions(policy: AdaptivePolicy, frames: list[np.ndarray]) -> list[tuple[bo
     return slots
 
 
-def observation(**values) -> Observation:
-    defaults = dict(frame=10, event=ARRIVAL, since_key=3, network_busy=False, backlog=0,
-                    regime="normal", detect_ms=None, track_ms=None)
-    return Observation(**{**defaults, **values})
-
-
 def test_static_scene_grows_the_interval_to_the_maximum():
     made = decisions(AdaptivePolicy(max_interval=8), [scene()] * 20)
     assert [i for i, (detect, _) in enumerate(made, 1) if detect] == [1, 9, 17]
@@ -76,7 +70,8 @@ def test_change_in_the_middle_is_a_scene_change_not_a_border_change():
 
 def test_a_lost_track_asks_for_a_detection_on_the_next_frame():
     policy = AdaptivePolicy(max_interval=30)
-    assert policy.decide(observation(alarm="track_lost")) == Decision(True, "track_lost")
+    assert policy.decide(observation(alarm="track_lost", detect_ms=None)) == \
+        Decision(True, "track_lost")
     assert policy.decide(observation(change=0.5, border_change=0.5)) == Decision(False, "static")
 
 
