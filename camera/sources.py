@@ -11,7 +11,11 @@ Bad input is reported as a one-line :class:`~pipeline.errors.UserError` from
 never starts on a path that cannot deliver a single frame. A file that cannot be
 decoded in the middle of an image sequence raises :class:`SourceReadError` from
 :meth:`FrameSource.read`, so the pipeline can end the run naming that file; so does a
-video file that ends more than one frame before the frame count in its header (truncated).
+video file whose decoder stops before the end of the container's duration (truncated,
+:meth:`CaptureSource.read`).
+
+Digits in file names and device indices are ASCII digits only: a name with other digits
+(``frame_²³.jpg``, ``٠١٢.jpg``) sorts as text.
 """
 
 from __future__ import annotations
@@ -40,9 +44,18 @@ IMAGE_EXTENSIONS: frozenset[str] = frozenset(
 VIDEO_EXTENSIONS: frozenset[str] = frozenset({".avi", ".mp4", ".mkv", ".mov"})
 #: How long opening (and each read of) a network stream may block, in milliseconds.
 STREAM_TIMEOUT_MS: int = 5000
+#: The frame rates a source may have (``Source.Fps``, a header, ``seqinfo.ini``): a
+#: frame every 1000 s to 1000 frames a second, so timestamps and ``--realtime`` sleeps
+#: stay finite and sane. A header outside it counts as "rate unknown".
+MIN_FPS: float = 0.001
+MAX_FPS: float = 1000.0
+#: The highest camera device index tried (``/dev/video<N>``).
+MAX_DEVICE_INDEX: int = 9999
+#: A video may end this long before its container's duration and still be complete.
+END_TOLERANCE_MS: float = 500.0
 
-_PRINTF_RE = re.compile(r"%0?\d*d")
-_NATURAL_RE = re.compile(r"(\d+)")
+_PRINTF_RE = re.compile(r"%0?[0-9]*d")
+_NATURAL_RE = re.compile(r"([0-9]+)")
 
 
 class SourceReadError(UserError):
@@ -92,7 +105,18 @@ def _size_of(frame: np.ndarray) -> tuple[int, int]:
 
 def _natural_key(path: Path) -> list[object]:
     """Sort key so that ``img2.jpg`` comes before ``img10.jpg``."""
-    return [int(part) if part.isdigit() else part.lower() for part in _NATURAL_RE.split(path.name)]
+    return [int(part) if _is_number(part) else part.lower()
+            for part in _NATURAL_RE.split(path.name)]
+
+
+def _is_number(text: str) -> bool:
+    """ASCII digits only: ``str.isdigit`` also takes '²' and '٣', which ``int`` refuses
+    or reads as another number."""
+    return text.isascii() and text.isdecimal()
+
+
+def _valid_fps(value: float | None) -> bool:
+    return value is not None and MIN_FPS <= value <= MAX_FPS
 
 
 class FrameSource(abc.ABC):
@@ -145,6 +169,8 @@ class CaptureSource(FrameSource):
         self.info = info
         self._expected = expected  # frames the file's header promises (video files only)
         self._delivered = 0
+        self._last_ms = capture.get(cv2.CAP_PROP_POS_MSEC)  # of the last frame decoded
+        self._header_fps = _capture_fps(capture)  # the file's own rate, not Source.Fps
 
     def read(self) -> np.ndarray | None:
         if self._pending is not None:
@@ -155,16 +181,33 @@ class CaptureSource(FrameSource):
             return None
         ok, frame = self._capture.read()
         if not ok or frame is None or frame.size == 0:
-            if self._expected is not None and self._delivered < self._expected - 1:
-                # More than one frame short of the header's count: the file is cut off
-                # or corrupt, which must not pass for a normal end of stream.
+            if self._ended_early():
+                # The file is cut off or corrupt, which must not pass for a normal end.
                 expected, self._expected = self._expected, None
                 raise SourceReadError(
                     f"{self.info.description} ended after {self._delivered} of {expected} "
                     "frames (file truncated or corrupt)")
             return None
         self._delivered += 1
+        self._last_ms = self._capture.get(cv2.CAP_PROP_POS_MSEC)
         return _to_bgr(frame)
+
+    def _ended_early(self) -> bool:
+        """Whether the decoder stopped before the end of the video.
+
+        The header's frame count is only an estimate (duration x nominal rate; a
+        variable-frame-rate file has fewer frames), so the count alone does not decide:
+        the video is cut off when its last decoded frame's timestamp lies more than
+        ``END_TOLERANCE_MS`` (or two frame periods) before the container's duration,
+        count / rate. Without timestamps, more than one frame short of the count is.
+        """
+        if self._expected is None or self._delivered >= self._expected - 1:
+            return False
+        fps = self._header_fps
+        if not fps or not self._last_ms or not np.isfinite(self._last_ms):
+            return True
+        duration_ms = self._expected / fps * 1000.0
+        return self._last_ms + max(END_TOLERANCE_MS, 2000.0 / fps) < duration_ms
 
     def close(self) -> None:
         self._pending = None
@@ -220,7 +263,12 @@ def _imread(path: Path) -> np.ndarray:
         data = np.fromfile(str(path), dtype=np.uint8)
     except OSError as exc:
         raise SourceReadError(f"cannot read image {path}: {exc.strerror or exc}") from None
-    frame = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
+    try:
+        frame = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
+    except cv2.error as exc:  # e.g. a header claiming more than CV_IO_MAX_IMAGE_PIXELS
+        reason = " ".join((getattr(exc, "err", "") or str(exc)).split())
+        raise SourceReadError(f"cannot decode image {path}: OpenCV refused it ({reason})") \
+            from None
     if frame is None:
         raise SourceReadError(f"cannot decode image {path}")
     return _to_bgr(frame)
@@ -252,8 +300,8 @@ def open_source(
     ``fps`` overrides the detected frame rate for every kind. Raises a one-line
     :class:`UserError` naming the input when it cannot deliver a first frame.
     """
-    if fps is not None and not fps > 0:
-        raise UserError(f"fps must be positive, got {fps}")
+    if fps is not None and not _valid_fps(fps):
+        raise UserError(f"fps must be from {MIN_FPS:g} to {MAX_FPS:g}, got {fps}")
     if isinstance(spec, bool):
         raise UserError(f"not a frame source: {spec!r}")
     if isinstance(spec, int):
@@ -263,7 +311,7 @@ def open_source(
     text = spec.strip()
     if not text:
         raise UserError("empty source: give a video, image folder, pattern, device or URL")
-    if text.isdigit():
+    if _is_number(text):
         return _open_device(int(text), fps)
     if text.lower().startswith("file://"):
         text = text[len("file://"):]
@@ -288,7 +336,7 @@ def open_source(
 
 def _capture_fps(capture: cv2.VideoCapture) -> float | None:
     value = capture.get(cv2.CAP_PROP_FPS)
-    return float(value) if value and value > 0 and np.isfinite(value) else None
+    return float(value) if _valid_fps(value) else None
 
 
 def _capture_count(capture: cv2.VideoCapture) -> int | None:
@@ -327,7 +375,7 @@ def _open_video(path: Path, fps: float | None) -> FrameSource:
 
 
 def _open_device(index: int, fps: float | None) -> FrameSource:
-    if index < 0:
+    if not 0 <= index <= MAX_DEVICE_INDEX:  # OpenCV takes a C int, and none is that high
         raise UserError(f"cannot open camera device {index}")
     return _live_source(cv2.VideoCapture(index), "device", f"camera device {index}", fps,
                         f"cannot open camera device {index}")
@@ -359,8 +407,8 @@ def _open_stream(url: str, fps: float | None, timeout_ms: int) -> FrameSource:
     ]
     try:
         capture = cv2.VideoCapture(url, cv2.CAP_FFMPEG, params)
-    except (cv2.error, TypeError):  # backend or binding without the params overload
-        capture = cv2.VideoCapture(url)
+    except (cv2.error, TypeError):  # no FFmpeg backend: any other, still with the timeouts
+        capture = cv2.VideoCapture(url, cv2.CAP_ANY, params)
     return _live_source(capture, "stream", f"stream {url}", fps, f"cannot open stream {url}")
 
 
@@ -399,10 +447,9 @@ def _seqinfo_int(section: configparser.SectionProxy, key: str, ini: Path) -> int
     raw = section.get(key)
     if raw is None or not raw.strip():
         return None
-    try:
-        value = int(raw.strip())
-    except ValueError:
-        raise UserError(f"malformed {ini}: {key}={raw!r} is not an integer") from None
+    if not _is_number(raw.strip()):
+        raise UserError(f"malformed {ini}: {key}={raw!r} is not an integer")
+    value = int(raw.strip())
     if value <= 0:
         raise UserError(f"malformed {ini}: {key}={raw!r} must be positive")
     return value
@@ -426,11 +473,12 @@ def _open_mot(seq_dir: Path, fps: float | None) -> FrameSource:
 
     raw_rate = section.get("frameRate")
     try:
-        frame_rate = float(raw_rate) if raw_rate is not None else None
+        frame_rate = float(raw_rate) if raw_rate is not None and raw_rate.isascii() else None
     except ValueError:
         frame_rate = None
-    if frame_rate is None or not frame_rate > 0 or not np.isfinite(frame_rate):
-        raise UserError(f"malformed {ini}: frameRate={raw_rate!r} must be a positive number")
+    if not _valid_fps(frame_rate):
+        raise UserError(f"malformed {ini}: frameRate={raw_rate!r} must be a number from "
+                        f"{MIN_FPS:g} to {MAX_FPS:g}")
     seq_length = _seqinfo_int(section, "seqLength", ini)
     width = _seqinfo_int(section, "imWidth", ini)
     height = _seqinfo_int(section, "imHeight", ini)

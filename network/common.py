@@ -251,6 +251,8 @@ def to_detections(
         return []
     corners = transform.to_frame(np.asarray(boxes, dtype=np.float32))
     xywh = np.concatenate([corners[:, 0:2], corners[:, 2:4] - corners[:, 0:2]], axis=1)
+    finite = np.flatnonzero(np.isfinite(xywh).all(axis=1) & np.isfinite(scores))
+    xywh, scores, class_ids = xywh[finite], np.asarray(scores)[finite], class_ids[finite]
     keep = nms(xywh, scores, class_ids, nms_threshold)
     return [
         Detection(
@@ -324,9 +326,13 @@ class NetworkDetector(Detector):
     def detect(self, frame: np.ndarray, frame_index: int | None = None) -> list[Detection]:
         """Detect objects in a BGR frame; boxes in the frame's own pixels, best score first."""
         blob, transform = self.preprocess(as_bgr(frame))
-        boxes, scores, class_ids = self.decode(self.backend.run(blob))
-        return to_detections(boxes, scores, class_ids, transform, self.nms_threshold,
-                             self.labels)
+        outputs = self.backend.run(blob)
+        # A model's raw outputs may be extreme (exp overflows, inf - inf): the rows that
+        # turn non-finite are dropped in to_detections, without a RuntimeWarning line.
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            boxes, scores, class_ids = self.decode(outputs)
+            return to_detections(boxes, scores, class_ids, transform, self.nms_threshold,
+                                 self.labels)
 
     def close(self) -> None:
         """Release the backend."""

@@ -1,7 +1,8 @@
 """Class-name lists for the datasets detectors are trained on, and class filtering.
 
 Label files live in ``network/labels/<dataset>.txt`` (one name per line, in the
-network's class-index order), so adding a dataset is dropping in a text file.
+network's class-index order), so adding a dataset is dropping in a text file. A dataset
+is named, never given as a path: only the names of those files are accepted.
 """
 
 from __future__ import annotations
@@ -24,12 +25,12 @@ def load_labels(dataset: str) -> list[str]:
     Raises :class:`UserError` listing the known datasets when there is no label file,
     because the dataset name comes from the user's configuration.
     """
-    path = LABELS_DIR / f"{dataset.strip().lower()}.txt"
-    if not dataset.strip() or not path.is_file():
-        raise UserError(
-            f"unknown dataset '{dataset}'; available: {', '.join(available_datasets())}"
-        )
-    lines = path.read_text(encoding="utf-8").splitlines()
+    names = available_datasets()
+    name = dataset.strip().lower()
+    if name not in names:  # also refuses '../../requirements' and other paths
+        shown = dataset if len(dataset) <= 60 else dataset[:55] + "..."
+        raise UserError(f"unknown dataset {shown!r}; available: {', '.join(names)}")
+    lines = (LABELS_DIR / f"{name}.txt").read_text(encoding="utf-8").splitlines()
     return [line.strip() for line in lines if line.strip()]
 
 

@@ -14,18 +14,28 @@ from __future__ import annotations
 
 import math
 import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping
 
 import yaml
 
+from camera.sources import MAX_FPS, MIN_FPS
 from network.backends import BACKENDS, OPENCV_BACKENDS, OPENCV_TARGETS
 from pipeline.errors import ConfigError
 
 TRACKER_LIBS = ("opencv", "dlib")
 MAX_BUFFER_SIZE = 256  # frames: 256 1080p frames are 1.6 GB
 SCHEDULERS = ("buffer", "interval", "every_frame", "adaptive")
+MAX_THREADS = 64  # Network.Threads, Tracker.Workers (300 threads made onnxruntime crash)
+MAX_COUNT = 2**31 - 1  # frame counts: fits every int32 of OpenCV and onnxruntime
+MAX_GAP = 1_000_000  # frames without a detection (Interval, MaxInterval, MaxAge)
+MAX_RATE = 10_000.0  # frames per second of a measured capacity (regime, budget)
+MAX_CONFIG_BYTES = 1 << 20  # a config file is a few KB; 1 MiB is surely not one
+MAX_YAML_DEPTH = 32  # nesting of a config file or --set value (the schema needs 4)
+NAME_MAX = 255  # bytes in one path component (Linux file systems)
+PATH_MAX = 4096  # bytes in a whole path
 
 
 @dataclass(frozen=True)
@@ -42,12 +52,17 @@ class Key:
     path: bool = False  # resolve relative to the config file
 
 
-def _positive(value: float) -> bool:
-    return value > 0 and math.isfinite(value)
-
-
 def _fraction(value: float) -> bool:
     return 0.0 < value <= 1.0
+
+
+def _range(low: float, high: float, *, open_low: bool = False,
+           integer: bool = False) -> dict[str, Any]:
+    """``check`` and ``expect`` of a key bounded to ``[low, high]`` (``(low, high]``)."""
+    kind = "an integer" if integer else "a number"
+    shown = [f"{x:g}" if isinstance(x, float) else str(x) for x in (low, high)]
+    return {"check": lambda v: (v > low if open_low else v >= low) and v <= high,
+            "expect": f"{kind} {'>' if open_low else '>='} {shown[0]} and <= {shown[1]}"}
 
 
 SCHEMA: tuple[Key, ...] = (
@@ -56,10 +71,10 @@ SCHEMA: tuple[Key, ...] = (
         "folder, camera device index, or stream URL", path=True),
     Key("Source.Fps", (int, float), None,
         "frame rate of the source, overriding what the file says (null: from the source)",
-        _positive, "a positive number", nullable=True),
+        **_range(MIN_FPS, MAX_FPS), nullable=True),
     Key("Source.MaxFrames", (int,), None,
-        "stop after this many frames (null: the whole source)", lambda v: v >= 1,
-        "an integer >= 1", nullable=True),
+        "stop after this many frames (null: the whole source)",
+        **_range(1, MAX_COUNT, integer=True), nullable=True),
     Key("Source.BufferSize", (int,), 32,
         "most frames held between the camera and the tracker; the look-ahead and the "
         "result queue hold at most as many (bounds memory and delay)",
@@ -72,7 +87,7 @@ SCHEMA: tuple[Key, ...] = (
         lambda v: v in BACKENDS, f"one of {', '.join(BACKENDS)}"),
     Key("Network.Threads", (int,), 0,
         "onnxruntime inference threads; 0: auto (every core with the every_frame "
-        "scheduler, one core fewer otherwise)", lambda v: v >= 0, "an integer >= 0"),
+        "scheduler, one core fewer otherwise)", **_range(0, MAX_THREADS, integer=True)),
     Key("Network.SpinWait", (bool, str), "auto",
         "onnxruntime: inference threads busy-wait between runs; auto: only with the "
         "every_frame scheduler (elsewhere they would take the cores the other stages "
@@ -98,38 +113,39 @@ SCHEMA: tuple[Key, ...] = (
     Key("Network.InputSize", (int,), None,
         "network input side in pixels (null: the model's own, or the architecture's "
         "default for a dynamic-input model)",
-        lambda v: v >= 32 and v % 32 == 0, "a multiple of 32, >= 32", nullable=True),
+        lambda v: 32 <= v <= 4096 and v % 32 == 0, "a multiple of 32 from 32 to 4096",
+        nullable=True),
     Key("Tracker.Lib", (str,), "opencv", "visual tracker library",
         lambda v: v.lower() in TRACKER_LIBS, f"one of {', '.join(TRACKER_LIBS)}"),
     Key("Tracker.Type", (str,), "MEDIANFLOW",
         "visual tracker: KCF, CSRT, MOSSE, MEDIANFLOW, MIL, TLD, BOOSTING (opencv); "
         "CORRELATION (dlib); NONE: motion model only"),
     Key("Tracker.PsrThreshold", (int, float), 7.0,
-        "dlib peak-to-side-lobe ratio below which a track has failed", _positive,
-        "a positive number"),
+        "dlib peak-to-side-lobe ratio below which a track has failed",
+        **_range(0, 1000, open_low=True)),
     Key("Tracker.Scheduler", (str,), "interval",
         "which frames the network detects on: buffer (whenever it is free, as in the "
         "thesis), interval (every N-th frame, deterministic), every_frame, adaptive "
         "(detect when the scene changed, a track was lost, or at MaxInterval)",
         lambda v: v in SCHEDULERS, f"one of {', '.join(SCHEDULERS)}"),
     Key("Tracker.Interval", (int,), 4, "N for the interval scheduler",
-        lambda v: v >= 1, "an integer >= 1"),
+        **_range(1, MAX_GAP, integer=True)),
     Key("Tracker.Adaptive.MaxInterval", (int,), 8,
         "adaptive scheduler: longest run of frames without a detection",
-        lambda v: v >= 1, "an integer >= 1"),
+        **_range(1, MAX_GAP, integer=True)),
     Key("Tracker.Adaptive.ChangeThreshold", (int, float), 6.0,
         "adaptive: detect when the mean grey-level change since the last detection "
-        "reaches this", _positive, "a positive number"),
+        "reaches this", **_range(0, 255, open_low=True)),
     Key("Tracker.Adaptive.BorderThreshold", (int, float), 10.0,
-        "adaptive: the same for the border band, where new objects enter", _positive,
-        "a positive number"),
+        "adaptive: the same for the border band, where new objects enter",
+        **_range(0, 255, open_low=True)),
     Key("Tracker.Adaptive.BorderFraction", (int, float), 0.1,
         "adaptive: width of the border band as a fraction of the frame side",
         lambda v: 0 < v <= 0.5, "a number in (0, 0.5]"),
     Key("Tracker.Adaptive.TargetFps", (int, float), None,
         "adaptive: throughput budget; detections are spaced so that the measured "
-        "detect and track costs fit it (null: no budget)", _positive,
-        "a positive number", nullable=True),
+        "detect and track costs fit it (null: no budget)",
+        **_range(0, MAX_RATE, open_low=True), nullable=True),
     Key("Tracker.Lookahead", (bool,), True,
         "hold the frames between two detections until the second one and interpolate "
         "the tracks detected at both ends (adds up to one detection interval of delay)"),
@@ -149,44 +165,44 @@ SCHEMA: tuple[Key, ...] = (
         "a number in (0, 1]"),
     Key("Tracker.MinHits", (int,), 2,
         "detections that confirm a new track before it is shown (the first frame's are "
-        "shown at once)", lambda v: v >= 1, "an integer >= 1"),
+        "shown at once)", **_range(1, 1000, integer=True)),
     Key("Tracker.MaxAge", (int,), 30,
         "frames a track may go without a matching detection before it is removed "
         "(meanwhile it is lost: predicted, not shown, recoverable with its ID)",
-        lambda v: v >= 0, "an integer >= 0"),
+        **_range(0, MAX_GAP, integer=True)),
     Key("Tracker.ScoreDecay", (int, float), 0.95,
         "factor per frame applied to a bridged track's last detection score", _fraction,
         "a number in (0, 1]"),
     Key("Tracker.Workers", (int,), 1,
         "threads updating the visual trackers of different objects in parallel",
-        lambda v: v >= 1, "an integer >= 1"),
+        **_range(1, MAX_THREADS, integer=True)),
     Key("Tracker.Regime.Enabled", (bool, str), "auto",
         "slow/normal/fast regime control: auto (on for live sources and --realtime, off "
         "for batch runs over files), true or false",
         lambda v: v in (True, False, "auto"), "true, false or auto"),
     Key("Tracker.Regime.FpsBuffer", (int,), 3, "FPS samples averaged by the regime controller",
-        lambda v: v >= 1, "an integer >= 1"),
+        **_range(1, 1000, integer=True)),
     Key("Tracker.Regime.SlowFps", (int, float), 10, "below this average FPS: slow regime",
-        _positive, "a positive number"),
+        **_range(0, MAX_RATE, open_low=True)),
     Key("Tracker.Regime.FastFps", (int, float), 25, "above this average FPS: fast regime",
-        _positive, "a positive number"),
+        **_range(0, MAX_RATE, open_low=True)),
     Key("Tracker.Regime.SlowCount", (int,), 3,
-        "consecutive slow samples before the slow regime starts", lambda v: v >= 1,
-        "an integer >= 1"),
+        "consecutive slow samples before the slow regime starts",
+        **_range(1, 1000, integer=True)),
     Key("Tracker.Regime.SamplePeriod", (int, float), 0.5,
-        "seconds between FPS samples", _positive, "a positive number"),
+        "seconds between FPS samples", **_range(0, 3600, open_low=True)),
     Key("Live.MaxLatency", (int, float), 50,
         "live runs (camera, stream, --realtime): milliseconds from capture to result that "
         "waiting may add up to; spare capacity goes to more detections, and the "
-        "look-ahead holds a frame only while it stays within this", _positive,
-        "a positive number of milliseconds"),
+        "look-ahead holds a frame only while it stays within this",
+        **_range(0, 60_000, open_low=True)),
     Key("Logger.Status", (bool,), True, "write the output files"),
     Key("Logger.Path", (str,), "out", "output folder", path=True),
     Key("Logger.FrameFiles", (bool,), True, "write one YAML file per frame (frames/000001.yml)"),
     Key("GUI.Enabled", (bool,), True, "show the GUI when a display is available"),
     Key("Watchdog.Seconds", (int, float), 60,
         "stop with an error naming the stuck stage when no frame comes out for this "
-        "long (0: never)", lambda v: v >= 0 and math.isfinite(v), "a number >= 0"),
+        "long (0: never)", **_range(0, 86_400)),
 )
 
 KEYS: dict[str, Key] = {key.name: key for key in SCHEMA}
@@ -198,12 +214,18 @@ def defaults() -> dict[str, Any]:
             for key in SCHEMA}
 
 
+def _is_section(dotted: str) -> bool:
+    return any(name.startswith(dotted + ".") for name in KEYS)
+
+
 def _flatten(tree: Mapping[str, Any], prefix: str = "") -> Iterable[tuple[str, Any]]:
     for name, value in tree.items():
         dotted = f"{prefix}{name}"
         # A mapping is a section unless the schema has a key of that exact name.
         if isinstance(value, Mapping) and dotted not in KEYS:
             yield from _flatten(value, dotted + ".")
+        elif value is None and _is_section(dotted):
+            continue  # a section whose keys are all commented out: empty
         else:
             yield dotted, value
 
@@ -242,9 +264,35 @@ def validate_value(name: str, value: Any, origin: str) -> Any:
         wanted = " or ".join(t.__name__ for t in key.types)
         raise ConfigError(
             f"{origin}: '{name}' must be {wanted}, got {type(value).__name__} {value!r}")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(f"{origin}: '{name}' must be a finite number, got {value!r}")
+    if key.path and isinstance(value, str):
+        _check_path(name, value, origin)
     if key.check is not None and not key.check(value):
-        raise ConfigError(f"{origin}: '{name}' must be {key.expect}, got {value!r}")
+        raise ConfigError(f"{origin}: '{name}' must be {key.expect}, got {_shown(value)}")
     return value
+
+
+def _shown(value: Any, limit: int = 80) -> str:
+    """``repr(value)``, shortened to ``limit`` characters for a one-line message."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit - 5]}...{text[-2:]}"
+
+
+def _check_path(name: str, value: str, origin: str) -> None:
+    """Refuse a path no file system can hold: a NUL byte, an overlong component or path."""
+    if "\0" in value:
+        raise ConfigError(f"{origin}: '{name}' contains a NUL byte: {_shown(value)}")
+    if "://" in value:  # a stream URL: OpenCV's business, not a file name
+        return
+    encoded = os.fsencode(value)
+    longest = max((len(part) for part in encoded.split(b"/")), default=0)
+    if longest > NAME_MAX:
+        raise ConfigError(f"{origin}: '{name}' has a path component of {longest} bytes "
+                          f"(the file system allows {NAME_MAX}): {_shown(value)}")
+    if len(encoded) > PATH_MAX:
+        raise ConfigError(f"{origin}: '{name}' is a path of {len(encoded)} bytes "
+                          f"(the file system allows {PATH_MAX})")
 
 
 class Config:
@@ -276,12 +324,82 @@ class Config:
 DEFAULTS_BASE = Path(__file__).resolve().parents[1]
 
 
+def is_device_index(text: str) -> bool:
+    """Whether ``text`` is a camera device index: ASCII digits only (not '²', '٣')."""
+    return text.isascii() and text.isdecimal()
+
+
 def _resolve_path(value: Any, base: Path) -> Any:
     """Resolve a relative file path against ``base``; leave device indices and URLs alone."""
-    if not isinstance(value, str) or value.isdigit() or "://" in value:
+    if not isinstance(value, str) or is_device_index(value) or "://" in value:
         return value
     path = Path(value).expanduser()
     return os.path.normpath(path if path.is_absolute() else (base / path))
+
+
+def _read_config_text(path: Path) -> str:
+    """The text of a config file: a regular UTF-8 file of at most ``MAX_CONFIG_BYTES``.
+
+    The file is checked with ``os.stat`` before it is opened: opening a FIFO blocks
+    until a writer comes, and a device such as ``/dev/zero`` never ends.
+    """
+    try:
+        info = os.stat(path)
+        if not stat.S_ISREG(info.st_mode):
+            kind = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file"
+            raise ConfigError(f"config file {path} is {kind}")
+        with open(path, encoding="utf-8") as handle:
+            text = handle.read(MAX_CONFIG_BYTES + 1)
+        if max(info.st_size, len(text)) > MAX_CONFIG_BYTES:
+            raise ConfigError(f"config file {path} is larger than "
+                              f"{MAX_CONFIG_BYTES // (1 << 20)} MiB (a config file has a few KB)")
+        return text
+    except FileNotFoundError:
+        raise ConfigError(f"config file not found: {path}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not a UTF-8 text file") from None
+    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the name
+        reason = getattr(exc, "strerror", None) or exc
+        raise ConfigError(f"cannot read config file {path}: {reason}") from None
+
+
+def check_yaml_depth(text: str, origin: str, limit: int = MAX_YAML_DEPTH) -> None:
+    """Refuse YAML nested deeper than ``limit`` before it is composed (the composer
+    recurses once per level, so ``[[[[...]]]]`` 10000 deep would be a RecursionError).
+    The parser's events are read in a loop, without recursion."""
+    depth = 0
+    for event in yaml.parse(text):
+        if isinstance(event, yaml.CollectionStartEvent):
+            depth += 1
+            if depth > limit:
+                raise ConfigError(f"{origin}: line {event.start_mark.line + 1}: YAML nested "
+                                  f"deeper than {limit} levels")
+        elif isinstance(event, yaml.CollectionEndEvent):
+            depth -= 1
+
+
+def _check_duplicate_keys(root: yaml.Node | None, origin: str) -> None:
+    """Refuse a key (or a whole section) given twice in one mapping: YAML would keep the
+    last one and drop the first silently."""
+    pending, seen = [root], set()
+    while pending:
+        node = pending.pop()
+        if node is None or id(node) in seen:
+            continue
+        seen.add(id(node))
+        if isinstance(node, yaml.MappingNode):
+            first: dict[str, int] = {}
+            for key, value in node.value:
+                if isinstance(key, yaml.ScalarNode):
+                    line = key.start_mark.line + 1
+                    if key.value in first:
+                        raise ConfigError(
+                            f"{origin}: line {line}: duplicate key '{key.value[:60]}' "
+                            f"(first given on line {first[key.value]})")
+                    first[key.value] = line
+                pending.append(value)
+        elif isinstance(node, yaml.SequenceNode):
+            pending.extend(node.value)
 
 
 def load_config(path: str | Path | None) -> Config:
@@ -295,15 +413,10 @@ def load_config(path: str | Path | None) -> Config:
         return Config(values)
     path = Path(path)
     origin = str(path)
+    text = _read_config_text(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"config file not found: {path}") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{origin}: not a UTF-8 text file") from None
-    except OSError as exc:
-        raise ConfigError(f"cannot read config file {path}: {exc.strerror}") from None
-    try:
+        check_yaml_depth(text, origin)
+        _check_duplicate_keys(yaml.compose(text), origin)
         tree = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
@@ -331,11 +444,12 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise ConfigError(f"--set: expected Section.Key=value, got {text!r}")
     if name in KEYS and KEYS[name].path:  # a path is taken literally, never as YAML
         raw = raw.strip()  # ('%06d.jpg', '*.jpg', '#1.avi' are not valid YAML scalars)
-        if raw.isdigit() and name == "Source.Path":  # a camera device index
+        if is_device_index(raw) and name == "Source.Path":  # a camera device index
             return name, int(raw)
         return name, (_resolve_path(raw, Path.cwd()) if raw else None)
     try:
+        check_yaml_depth(raw, f"--set {name}")
         value = yaml.safe_load(raw) if raw.strip() else None
     except yaml.YAMLError:
-        raise ConfigError(f"--set {name}: cannot parse value {raw!r}") from None
+        raise ConfigError(f"--set {name}: cannot parse value {_shown(raw)}") from None
     return name, value

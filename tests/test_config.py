@@ -346,3 +346,64 @@ def test_malformed_override(text: str) -> None:
 def test_unparseable_override_value() -> None:
     with pytest.raises(ConfigError, match="Network.Classes"):
         parse_override("Network.Classes=[person")
+
+
+# -- bounds, paths and YAML structure (issue 15) ------------------------------------------
+
+NUMERIC = [key for key in SCHEMA if (int in key.types or float in key.types) and not key.path]
+
+
+@pytest.mark.parametrize("key", NUMERIC, ids=lambda key: key.name)
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf"), 1e308, 10**12])
+def test_every_numeric_key_is_finite_and_bounded(key, value) -> None:
+    from pipeline.config import validate_value
+
+    with pytest.raises(ConfigError, match=re.escape(f"'{key.name}'")):
+        validate_value(key.name, value, "<test>")
+
+
+PATH_KEYS = [key.name for key in SCHEMA if key.path]
+
+
+def test_logger_path_is_a_path_key() -> None:
+    assert {"Source.Path", "Network.Model", "Logger.Path"} <= set(PATH_KEYS)
+
+
+@pytest.mark.parametrize("name", PATH_KEYS)
+@pytest.mark.parametrize("value, fragment", [
+    ("a\0b", "NUL byte"), ("x" * 256, "256 bytes"), ("d/" * 2100, "4200 bytes")])
+def test_every_path_key_refuses_impossible_paths(name: str, value: str, fragment: str) -> None:
+    with pytest.raises(ConfigError, match=re.escape(fragment)) as info:
+        Config(defaults()).with_overrides({name: value})
+    assert name in str(info.value) and "\n" not in str(info.value)
+
+
+def test_commented_out_sections_are_empty(tmp_path: Path) -> None:
+    config = load_config(write(tmp_path, "Tracker:\n  # Type: KCF\n  Regime:\n    # x\n"))
+    assert config.flat() == {**defaults(), **{k: v for k, v in config.flat().items()
+                                              if KEYS[k].path}}
+
+
+def test_a_key_that_is_not_a_section_still_must_not_be_empty(tmp_path: Path) -> None:
+    assert "Tracker.Type" in load_error(tmp_path, "Tracker:\n  Type:\n")
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ("Tracker:\n  Type: KCF\n  Type: MOSSE\n", "line 3: duplicate key 'Type' (first given on line 2)"),
+    ("Tracker:\n  Regime:\n    SlowFps: 5\n    SlowFps: 6\n", "line 4: duplicate key 'SlowFps'"),
+    ("Source: {}\nSource: {}\n", "line 2: duplicate key 'Source'"),
+    ("A: " + "[" * 33 + "]" * 33 + "\n", "nested deeper than 32 levels"),
+])
+def test_yaml_structure_errors(tmp_path: Path, text: str, fragment: str) -> None:
+    assert fragment in load_error(tmp_path, text)
+
+
+def test_deep_set_value_is_refused_without_recursion() -> None:
+    with pytest.raises(ConfigError, match="--set Network.Classes: line 1: YAML nested deeper"):
+        parse_override("Network.Classes=" + "[" * 100_000 + "]" * 100_000)
+
+
+def test_non_ascii_digits_are_a_path_not_a_device() -> None:
+    name, value = parse_override("Source.Path=٣")
+    assert isinstance(value, str) and value.endswith("٣")
+    assert parse_override("Source.Path=3") == ("Source.Path", 3)

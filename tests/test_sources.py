@@ -265,3 +265,50 @@ def test_mot_without_frames(tmp_path: Path) -> None:
     with pytest.raises(UserError) as exc:
         open_source(tmp_path)
     _assert_one_line_error(exc, str(tmp_path))
+
+
+# -- non-ASCII digits, extreme rates, oversized images, VFR (issue 15) -----------------------
+
+def test_only_ascii_digits_sort_as_numbers() -> None:
+    from camera.sources import _natural_key
+
+    names = ["img10.jpg", "img2.jpg", "frame_²³.jpg", "٠١٢.jpg", "img٣.jpg"]
+    ordered = sorted((Path(n) for n in names), key=_natural_key)
+    assert [p.name for p in ordered][:2] == ["frame_²³.jpg", "img2.jpg"]
+    assert all(isinstance(part, str) for n in names[2:] for part in _natural_key(Path(n)))
+
+
+@pytest.mark.parametrize("spec", ["²³", "٣"])
+def test_non_ascii_digits_are_not_a_device(spec: str, tmp_path: Path) -> None:
+    with pytest.raises(UserError, match="path does not exist"):
+        open_source(spec)
+
+
+@pytest.mark.parametrize("index", [10**20, 2**31])
+def test_device_index_beyond_a_c_int(index: int) -> None:
+    with pytest.raises(UserError, match=f"cannot open camera device {index}"):
+        open_source(index)
+
+
+@pytest.mark.parametrize("rate", ["1e-300", "1e9", "٢٥", "inf"])
+def test_seqinfo_frame_rate_out_of_range(rate: str, tmp_path: Path) -> None:
+    (tmp_path / "img1").mkdir()
+    cv2.imwrite(str(tmp_path / "img1" / "000001.jpg"), _square_frame(0))
+    (tmp_path / "seqinfo.ini").write_text(f"[Sequence]\nframeRate={rate}\n")
+    with pytest.raises(UserError, match="frameRate"):
+        open_source(tmp_path)
+
+
+@pytest.mark.parametrize("fps", [0.0, 1e-300, 1e9, float("nan")])
+def test_fps_override_out_of_range(fps: float, video: Path) -> None:
+    with pytest.raises(UserError, match="fps must be from 0.001 to 1000"):
+        open_source(video, fps=fps)
+
+
+def test_variable_frame_rate_video_is_not_truncated(tmp_path: Path, tud_campus: Path) -> None:
+    from tests.test_bad_inputs import write_vfr_mkv
+
+    write_vfr_mkv(tmp_path / "vfr.mkv", tud_campus, frames=12)
+    with open_source(tmp_path / "vfr.mkv", fps=5) as source:  # an override changes nothing
+        assert source.info.frame_count > 12
+        assert len(list(source)) == 12
