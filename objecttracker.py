@@ -9,18 +9,22 @@ frame, ``OUT/frames/NNNNNN.yml``, the MOTChallenge rows in ``OUT/results.txt`` a
 run summary in ``OUT/summary.yml``.  With ``GUI.Enabled``, a display and no
 ``--no-gui`` it shows the PyQt5 window (:mod:`gui.app`); otherwise it runs headless, and
 then nothing from Qt is imported.  Exit status: 0 done, 2 bad input (one line on stderr), 130 interrupted
-(Ctrl-C), 143 terminated (SIGTERM), 1 internal error or a source that failed mid-run
-(corrupt image, truncated video: the frames before it are written).
+(Ctrl-C), 143 terminated (SIGTERM), 1 internal error, a source that failed mid-run
+(corrupt image, truncated video: the frames before it are written) or a run whose every
+detection failed.  One run owns its output folder (:mod:`logger.folder`); signals stop
+it cleanly (:mod:`pipeline.signals`).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import signal
 import sys
 from pathlib import Path
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, NoReturn, Sequence
+
+if TYPE_CHECKING:
+    from pipeline.signals import StopSignals
 
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")  # keep OpenCV's own warnings off stderr
 # ... and FFmpeg's ("[tcp @ 0x..] Connection refused", "[mjpeg @ 0x..] overread"): the
@@ -32,15 +36,18 @@ DEFAULT_CONFIG = REPO_ROOT / "objecttracker.yml"
 
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
 EXIT_SOURCE_ERROR = EXIT_INTERNAL  # the source failed mid-run; its frames are written
-EXIT_SIGINT, EXIT_SIGTERM = 130, 143
+EXIT_SIGINT = 130
 
 
-class Terminated(Exception):
-    """SIGTERM arrived: stop like Ctrl-C, with exit status 143."""
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a bad command line in one line (usage is in ``--help``)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="objecttracker",
         description="Detect objects with an ONNX network and track them with persistent "
                     "IDs through a delayed-real-time frame buffer.",
@@ -136,14 +143,18 @@ def _x_server_answers(display: str) -> bool:
     return True
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run one pipeline; raises ``UserError`` for bad input."""
+def run(args: argparse.Namespace, signals: StopSignals | None = None) -> int:
+    """Run one pipeline; raises ``UserError`` for bad input, ``Interrupted`` for a stop
+    signal during start-up (acted on at the checkpoints between the start-up steps)."""
+    from logger.folder import OutputFolder
     from logger.progress import ProgressBar
     from logger.writers import RunWriter
     from pipeline.errors import UserError
     from pipeline.buffer import StageStalled
     from pipeline.runner import Pipeline
+    from pipeline.signals import Interrupted, StopSignals
 
+    signals = signals if signals is not None else StopSignals()
     config = load_effective_config(args)
     if config["GUI.Enabled"] and not args.no_gui:
         if display_available():
@@ -153,26 +164,37 @@ def run(args: argparse.Namespace) -> int:
         if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
             print("objecttracker: cannot connect to the display; running headless",
                   file=sys.stderr)
-    pipeline = Pipeline(config, realtime=args.realtime)
+    # Claim the folder first (a second run into it is refused before any work), load
+    # the source and the model, and only then clear the folder of an earlier run.
+    folder = OutputFolder(config["Logger.Path"], config["Logger.FrameFiles"]) \
+        if config["Logger.Status"] else None
     try:
-        writer = RunWriter(config["Logger.Path"], config["Logger.FrameFiles"]) \
-            if config["Logger.Status"] else None
-    except UserError:
+        signals.check()
+        pipeline = Pipeline(config, realtime=args.realtime)
+    except BaseException:
+        if folder:
+            folder.release()
+        raise
+    try:
+        signals.check()
+        writer = RunWriter(folder, config["Logger.FrameFiles"]) if folder else None
+    except BaseException:
         pipeline.close()
+        if folder:
+            folder.release()
         raise
     sinks = [writer.write_frame] if writer else []
     progress = ProgressBar(pipeline.total_frames, enabled=not pipeline.live)
     sinks.append(progress.update)
     status = EXIT_OK
     try:
-        summary = pipeline.run(sinks)
+        summary = pipeline.run(sinks, signals)
+    except Interrupted as stop:
+        status, summary = stop.exit_status, pipeline.summary()
     except KeyboardInterrupt:
         status, summary = EXIT_SIGINT, pipeline.summary()
     except StageStalled:
         status, summary = EXIT_INTERNAL, pipeline.summary()  # reported below, one line
-    except Terminated:
-        status, summary = EXIT_SIGTERM, pipeline.summary()
-        summary["end_reason"] = "terminated"
     except OSError as exc:  # a writer failed (disk full, folder removed)
         progress.close()
         if writer:
@@ -191,10 +213,11 @@ def run(args: argparse.Namespace) -> int:
         except OSError as exc:  # disk full while finishing results.txt / summary.yml
             raise UserError(f"cannot write output in {config['Logger.Path']}: "
                             f"{exc.strerror or exc}") from None
+    where = f" to {config['Logger.Path']}" if writer else ""
     reason = summary["end_reason"]
     if status == EXIT_INTERNAL:  # the watchdog: its reason names the stage and frame
         print(f"objecttracker: error: {reason}; {summary['frames_out']} frames written"
-              + (f" to {config['Logger.Path']}" if writer else ""), file=sys.stderr)
+              + where, file=sys.stderr)
         return status
     if status == EXIT_OK and reason.startswith("source_error"):
         # The source broke mid-stream (corrupt image, truncated video): the frames before
@@ -204,38 +227,65 @@ def run(args: argparse.Namespace) -> int:
               + (f"; output for those frames in {config['Logger.Path']}" if writer else ""),
               file=sys.stderr)
         return EXIT_SOURCE_ERROR
+    failed, tried = summary["detection_errors"], summary["detections_run"]
+    if status == EXIT_OK and tried and failed == tried:
+        print(f"objecttracker: error: every detection failed ({failed} of {tried}), "
+              f"first: {summary['first_detection_error']}; {summary['frames_out']} "
+              f"frames written{where} without detections", file=sys.stderr)
+        return EXIT_INTERNAL
     print(f"objecttracker: {summary['frames_out']} frames "
           f"({summary['frames_dropped']} dropped, {summary['detections_run']} detections) "
           f"in {summary['wall_seconds']:.1f} s, {summary['fps_pipeline']:.1f} FPS; "
           f"end: {summary['end_reason']}"
-          + (f"; output in {config['Logger.Path']}" if writer else ""), file=sys.stderr)
+          + (f"; output in {config['Logger.Path']}" if writer else "")
+          + "".join(f"; the {name} thread did not stop in time (inside a library call) "
+                    "and was abandoned" for name in summary.get("abandoned_stages", ())),
+          file=sys.stderr)
     return status
 
 
-def _raise_terminated(signum: int, frame: Any) -> None:
-    raise Terminated()
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Console entry point; returns the exit status."""
-    args = build_parser().parse_args(argv)
+def main(argv: Sequence[str] | None = None, *, exiting: bool = False) -> int:
+    """Run the command and return its exit status (for callers in this process;
+    ``exiting``: the process ends next, so the stop-signal handlers stay)."""
     from pipeline.errors import UserError
+    from pipeline.signals import Interrupted, StopSignals
 
-    previous = signal.signal(signal.SIGTERM, _raise_terminated)
-    try:
-        return run(args)
-    except UserError as exc:
-        print(f"objecttracker: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("objecttracker: interrupted", file=sys.stderr)
-        return EXIT_SIGINT
-    except Terminated:
-        print("objecttracker: terminated", file=sys.stderr)
-        return EXIT_SIGTERM
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    # From the start: a signal never lands mid-import.
+    with StopSignals(restore=not exiting) as signals:
+        args = build_parser().parse_args(argv)
+        try:
+            try:
+                return run(args, signals)
+            except UserError:
+                # A step that failed after a stop signal (a stream open cut short) is
+                # reported as the signal: the user asked to stop.
+                signals.check()
+                raise
+        except UserError as exc:
+            print(f"objecttracker: error: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except Interrupted as stop:  # during start-up: nothing was written
+            print(f"objecttracker: {stop.reason}", file=sys.stderr)
+            return stop.exit_status
+        except KeyboardInterrupt:
+            print("objecttracker: interrupted", file=sys.stderr)
+            return EXIT_SIGINT
+
+
+def cli() -> NoReturn:
+    """Console entry point: :func:`main`, then end the process at once.
+
+    Every output file is closed by then, so the process skips the interpreter's
+    shutdown (``os._exit`` after flushing stdout and stderr): the shutdown resets the
+    signal handlers, so a late second Ctrl-C would kill the process by its signal, and
+    it would stop a pipeline thread abandoned inside OpenCV in C++ code, which aborts
+    the process (``terminate called without an active exception``).
+    """
+    status = main(exiting=True)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli()

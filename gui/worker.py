@@ -21,12 +21,14 @@ import threading
 import time
 import traceback
 from collections import deque
+from contextlib import ExitStack
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from camera.sources import FrameSource, open_source
+from logger.folder import OutputFolder
 from logger.writers import FrameResult, RunWriter
 from network.base import Detection, Detector
 from pipeline.config import Config
@@ -260,27 +262,24 @@ class OpenedRun:
 def open_run(config: Config, *, realtime: bool = False,
              detector_factory: Callable[[Config], Detector] | None = None) -> OpenedRun:
     """Build a pipeline and its writer as a headless run does (bad input: ``UserError``)."""
-    from pipeline.runner import Pipeline, build_detector
+    from pipeline.runner import Pipeline, build_detector, probe_detector
 
-    source = RecordingSource(open_source(config["Source.Path"], fps=config["Source.Fps"]))
-    try:
-        recorder = RecordingDetector((detector_factory or build_detector)(config))
-    except BaseException:
-        source.close()
-        raise
-    try:
+    # As headless: claim the output folder first, clear it only once the run can start.
+    folder = OutputFolder(config["Logger.Path"], config["Logger.FrameFiles"]) \
+        if config["Logger.Status"] else None
+    with ExitStack() as undo:  # bad input: release what was opened, in reverse order
+        if folder:
+            undo.callback(folder.release)
+        source = RecordingSource(open_source(config["Source.Path"], fps=config["Source.Fps"]))
+        undo.callback(source.close)
+        detector = (detector_factory or build_detector)(config)
+        undo.callback(detector.close)
+        probe_detector(detector, source.info.size, config["Network.Model"])
+        recorder = RecordingDetector(detector)
         pipeline = Pipeline(config, realtime=realtime, detector=recorder, source=source,
                             keep_images=True)
-    except BaseException:
-        source.close()
-        recorder.close()
-        raise
-    try:
-        writer = RunWriter(config["Logger.Path"], config["Logger.FrameFiles"]) \
-            if config["Logger.Status"] else None
-    except BaseException:
-        pipeline.close()
-        raise
+        writer = RunWriter(folder, config["Logger.FrameFiles"]) if folder else None
+        undo.pop_all()  # the run owns them now
     return OpenedRun(pipeline, writer, source, recorder)
 
 

@@ -3,7 +3,8 @@
 Every file appears atomically (written beside its final name, then renamed), so a
 crash or a full disk never leaves a half-written file: ``frames/000042.yml`` either
 exists whole or not at all, and ``results.txt`` is assembled in ``results.txt.part``
-and renamed when the run closes (also after Ctrl-C).
+and renamed when the run closes (also after Ctrl-C).  Which run owns the folder, and
+how a folder says that its run did not finish, is :mod:`logger.folder`'s concern.
 """
 
 from __future__ import annotations
@@ -15,8 +16,12 @@ from typing import Any, Mapping
 
 import yaml
 
+from logger.folder import FRAMES, RESULTS, RESULTS_PART, SUMMARY, OutputFolder, \
+    write_atomic, write_yaml
 from pipeline.errors import UserError
 from tracker.multi import TrackedObject
+
+__all__ = ["FrameResult", "RunWriter", "mot_rows", "write_atomic"]
 
 
 @dataclass
@@ -63,18 +68,6 @@ class FrameResult:
         return record
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` so that readers see the old file or the whole new one."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        with open(tmp, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
 def mot_rows(result: FrameResult) -> str:
     """MOTChallenge rows ``frame,id,x,y,w,h,score,-1,-1,-1`` for one frame."""
     return "".join(
@@ -84,48 +77,59 @@ def mot_rows(result: FrameResult) -> str:
 
 
 class RunWriter:
-    """Writes one run's output folder: ``frames/``, ``results.txt``, ``summary.yml``."""
+    """Writes one run's output folder: ``frames/``, ``results.txt``, ``summary.yml``.
 
-    def __init__(self, out_dir: str | Path, frame_files: bool = True) -> None:
-        self.out_dir = Path(out_dir)
+    ``out`` is a folder this process has claimed (:class:`~logger.folder.OutputFolder`,
+    the command line claims it before loading the model) or a path, claimed here.
+    Either way the writer begins the folder (an earlier run's output is cleared, the
+    folder is marked incomplete) and releases it when it closes or is abandoned.
+    """
+
+    def __init__(self, out: OutputFolder | str | Path, frame_files: bool = True) -> None:
+        self.folder = out if isinstance(out, OutputFolder) else OutputFolder(out, frame_files)
+        self.out_dir = self.folder.path
         self.frame_files = frame_files
+        self._results_part = self.out_dir / RESULTS_PART
         try:
-            self.out_dir.mkdir(parents=True, exist_ok=True)
-            if frame_files:
-                frames = self.out_dir / "frames"
-                frames.mkdir(exist_ok=True)
-                for stale in frames.glob("[0-9]" * 6 + ".yml"):  # an earlier run's frames
-                    stale.unlink()
-            self._results_part = self.out_dir / "results.txt.part"
+            self.folder.begin()
             self._results = open(self._results_part, "w", encoding="utf-8")
         except OSError as exc:
+            self.folder.release()
             raise UserError(f"cannot write output folder {self.out_dir}: "
                             f"{exc.strerror or exc}") from None
+        except BaseException:
+            self.folder.release()
+            raise
         self._closed = False
 
     def write_frame(self, result: FrameResult) -> None:
         """Record one frame (called in frame order)."""
         if self.frame_files:
-            write_atomic(self.out_dir / "frames" / f"{result.index:06d}.yml",
+            write_atomic(self.out_dir / FRAMES / f"{result.index:06d}.yml",
                          yaml.safe_dump(result.as_dict(), sort_keys=False))
         self._results.write(mot_rows(result))
 
     def close(self, summary: Mapping[str, Any]) -> None:
-        """Finish ``results.txt`` and write ``summary.yml``; safe to call once only."""
+        """Finish ``results.txt``, write ``summary.yml`` (the run is then complete) and
+        release the folder; safe to call once only.  On failure (disk full) the folder
+        stays marked incomplete."""
         if self._closed:
             return
         self._closed = True
         try:
-            self._results.close()  # the last buffered rows are written here (disk full?)
-            os.replace(self._results_part, self.out_dir / "results.txt")
-        except BaseException:
-            self._results_part.unlink(missing_ok=True)  # no half-written results.txt.part
-            raise
-        write_atomic(self.out_dir / "summary.yml",
-                     yaml.safe_dump(dict(summary), sort_keys=False))
+            try:
+                self._results.close()  # the last buffered rows are written here (disk full?)
+                os.replace(self._results_part, self.out_dir / RESULTS)
+            except BaseException:
+                self._results_part.unlink(missing_ok=True)  # no half-written results.txt.part
+                raise
+            write_yaml(self.out_dir / SUMMARY, summary)
+        finally:
+            self.folder.release()
 
     def abandon(self) -> None:
-        """Remove the partial results after a failure that leaves nothing worth keeping."""
+        """Remove the partial results after a failure that leaves nothing worth keeping;
+        the folder stays marked incomplete."""
         if not self._closed:
             self._closed = True
             try:
@@ -134,3 +138,4 @@ class RunWriter:
                 pass  # those rows are being thrown away anyway
             finally:
                 self._results_part.unlink(missing_ok=True)
+                self.folder.release()

@@ -21,6 +21,7 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
+from logger.folder import INCOMPLETE
 from pipeline.config import flat_keys, load_config, parse_override
 from pipeline.errors import UserError
 from pipeline.policies import Decision, SchedulingPolicy, make_policy, replay
@@ -59,6 +60,9 @@ def replay_run(folder: str | Path, overrides: Mapping[str, Any] | None = None) -
         summary = yaml.safe_load((folder / "summary.yml").read_text(encoding="utf-8"))
     except OSError as exc:
         raise UserError(f"{folder}: not a run's output folder ({exc.strerror or exc})") from None
+    if summary.get("end_reason") == INCOMPLETE:
+        raise UserError(f"{folder}: its run did not finish (summary.yml says incomplete); "
+                        "run it again")
     frames = load_frames(folder)
     if not frames:
         raise UserError(f"{folder}: no frame files (run with Logger.FrameFiles: true)")

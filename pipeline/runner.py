@@ -15,8 +15,11 @@ import os
 import threading
 import time
 import traceback
+from contextlib import nullcontext
 from dataclasses import dataclass
 from typing import Any, Callable
+
+import numpy as np
 
 from camera.sources import FrameSource, SourceReadError, open_source
 from network.base import Detector, sanitize_detections
@@ -27,12 +30,16 @@ from pipeline.errors import ConfigError, UserError
 from pipeline.lookahead import LookaheadBridge
 from pipeline.policies import make_policy, thumbnail
 from pipeline.regime import Regime, RegimeController
+from pipeline.signals import Interrupted, StopSignals
 from logger.writers import FrameResult
 from tracker.multi import MOTION_ONLY, MultiObjectTracker, VisualFactory
 from tracker.single import validate_tracker
 
 ResultSink = Callable[[FrameResult], None]
-STUCK_STAGE_GRACE = 2.0  # seconds a stalled stage gets to notice the abort
+#: Seconds the stages get to finish their frame after the run ends or is stopped, after
+#: a second stop signal, and after the watchdog fired; a stage still inside a library
+#: call then is abandoned (``abandoned_stages`` in the summary).
+STOP_GRACE, HURRIED_GRACE, STUCK_STAGE_GRACE = 10.0, 1.0, 2.0
 
 
 #: The key bounding each scheduler's run of frames without a detection.
@@ -95,6 +102,21 @@ def build_detector(config: Config) -> Detector:
         providers=config["Network.Providers"],
         opencv_backend=config["Network.OpencvBackend"],
         opencv_target=config["Network.OpencvTarget"])
+
+
+def probe_detector(detector: Detector, size: tuple[int, int] | None, model: str) -> None:
+    """Run ``detector`` once on a blank frame of the source's ``(width, height)``, so a
+    model that cannot run on these frames (wrong input channels or type, a second
+    input) is one :class:`UserError` before the run, not an error on every key frame."""
+    width, height = size or (640, 480)
+    try:
+        detector.detect(np.zeros((height, width, 3), np.uint8), 0)
+    except UserError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - runtimes raise their own types
+        reason = " ".join(str(exc).split())
+        raise UserError(f"model {model} cannot run on this source's {width}x{height} "
+                        f"frames: {type(exc).__name__}: {reason[:300]}") from None
 
 
 def build_tracker(config: Config, lib: str, kind: str,
@@ -160,7 +182,14 @@ class Pipeline:
         self.source: FrameSource = source if source is not None else open_source(
             config["Source.Path"], fps=config["Source.Fps"])
         try:
-            self.detector = detector if detector is not None else build_detector(config)
+            if detector is None:
+                detector = build_detector(config)
+                try:
+                    probe_detector(detector, self.source.info.size, config["Network.Model"])
+                except BaseException:
+                    detector.close()
+                    raise
+            self.detector = detector
         except BaseException:
             self.source.close()
             raise
@@ -192,6 +221,8 @@ class Pipeline:
         self._tracker = _Counters()
         self._dropped = 0
         self._detection_errors = 0
+        self._first_detection_error: str | None = None
+        self.abandoned: list[str] = []  # stages that did not stop within the grace
         self._frames_out = 0
         self._wall = 0.0
 
@@ -329,17 +360,24 @@ class Pipeline:
             self._dropped += 1
         if slot.detection_error:
             self._detection_errors += 1
+            self._first_detection_error = self._first_detection_error or slot.detection_error
         if self.keep_images:
             result.image = slot.image
         return result
 
     # -- running -------------------------------------------------------------------
-    def run(self, sinks: list[ResultSink] | None = None) -> dict[str, Any]:
+    def run(self, sinks: list[ResultSink] | None = None,
+            signals: StopSignals | None = None) -> dict[str, Any]:
         """Run to the end of the source (or an interrupt); return the summary.
 
-        ``KeyboardInterrupt`` in the calling thread stops every stage; the results
-        the sinks already received stay written, results still queued are discarded,
-        and the interrupt is re-raised after the threads have ended.
+        An interrupt (``KeyboardInterrupt``, or :class:`~pipeline.signals.Interrupted`
+        from ``signals``, raised only while the consumer waits for a result) stops every
+        stage;
+        the results the sinks already received stay written, results still queued are
+        discarded, and the interrupt is re-raised after the stages have ended.  Joins
+        are bounded (:data:`STOP_GRACE`, :data:`HURRIED_GRACE` after a second signal):
+        a stage still inside a library call is left behind and named in
+        :attr:`abandoned`; the caller must then not rely on the interpreter's exit.
         """
         sinks = sinks or []
         stages = [
@@ -348,29 +386,30 @@ class Pipeline:
             _Stage("tracker", self.buffer, self._tracker_body, self.buffer.close_output),
         ]
         started = time.monotonic()
-        for stage in stages:
-            stage.start()
         interrupted: BaseException | None = None
         watchdog = self.config["Watchdog.Seconds"] or None
         try:
-            while (result := self.buffer.next_result(watchdog)) is not None:
+            for stage in stages:
+                stage.start()
+            while True:
+                # Only the wait is interruptible: a signal during the sinks is raised at
+                # the next wait, so a frame is either in every sink and counted, or in none.
+                with signals.armed() if signals is not None else nullcontext():
+                    result = self.buffer.next_result(watchdog)
+                if result is None:
+                    break
                 for sink in sinks:
                     sink(result)
                 self._frames_out += 1  # counted once every sink has it
-        except StageStalled as exc:
-            interrupted = exc
-            self.buffer.abort(str(exc))
         except BaseException as exc:
             interrupted = exc
-            self.buffer.abort("interrupted" if isinstance(exc, KeyboardInterrupt)
+            self.buffer.abort(str(exc) if isinstance(exc, (StageStalled, Interrupted))
+                              else "interrupted" if isinstance(exc, KeyboardInterrupt)
                               else f"error: {exc}")
         finally:
-            for stage in stages:
-                # A stage stuck inside a library call cannot be interrupted; after a
-                # stall it is left behind (daemon) rather than hanging the run.
-                stage.join(STUCK_STAGE_GRACE if isinstance(interrupted, StageStalled) else None)
+            self._join(stages, signals, stalled=isinstance(interrupted, StageStalled))
             self._wall = time.monotonic() - started
-            if not any(stage.is_alive() for stage in stages):
+            if not self.abandoned:
                 self.close()
         if interrupted is not None:
             raise interrupted
@@ -381,6 +420,27 @@ class Pipeline:
                 raise RuntimeError(
                     f"{stage.name} thread failed: {stage.error}\n{stage.error_traceback}")
         return self.summary()
+
+    def _join(self, stages: list[_Stage], signals: StopSignals | None, stalled: bool) -> None:
+        """Wait for the stages within the grace; name the ones left behind.
+
+        A signal during the wait (``KeyboardInterrupt`` without ``signals``) must not
+        break it: it only shortens the grace."""
+        began = time.monotonic()
+        hurried = False
+        for stage in stages:
+            while stage.is_alive():
+                hurried = hurried or (signals is not None and signals.hurried)
+                grace = STUCK_STAGE_GRACE if stalled else HURRIED_GRACE if hurried \
+                    else STOP_GRACE
+                remaining = began + grace - time.monotonic()
+                if remaining <= 0:
+                    break
+                try:
+                    stage.join(min(remaining, 0.1))
+                except BaseException:  # noqa: BLE001 - a second Ctrl-C: hurry, stay clean
+                    hurried = True
+        self.abandoned = [stage.name for stage in stages if stage.is_alive()]
 
     def request_detection(self) -> None:
         """Run one detection as soon as possible and re-seed the tracks from it."""
@@ -409,6 +469,7 @@ class Pipeline:
             "frames_dropped": self._dropped,
             "detections_run": self._network.frames,
             "detection_errors": self._detection_errors,
+            "first_detection_error": self._first_detection_error,
             "fps_network": rate(self._network),
             "fps_tracker": rate(self._tracker),
             "fps_pipeline": round(self._frames_out / self._wall, 2) if self._wall else 0.0,
@@ -420,4 +481,4 @@ class Pipeline:
             "regime_enabled": self.regime_enabled,
             "source": self.source.info.description,
             "config": self.config.as_dict(),
-        }
+        } | ({"abandoned_stages": list(self.abandoned)} if self.abandoned else {})

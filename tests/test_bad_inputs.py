@@ -32,8 +32,8 @@ import pytest
 
 from network.base import Detection, Detector
 from tests.conftest import REPO_ROOT, shared_path
-from tests.test_cli import (assert_bad_input, model_args, read_yaml, run_cli,
-                            signal_after_frames)
+from tests.test_cli import (assert_bad_input, frame_files, model_args, read_yaml, run_cli,
+                            signal_after_frames, start_cli)
 
 TUD_FRAMES = 71
 
@@ -82,6 +82,20 @@ CATALOG: tuple[Case, ...] = (
          f"{BAD}: cannot open camera device 57"),
     Case("unreachable-stream", "rtsp://127.0.0.1:9/x (nothing listens)",
          f"{BAD}: cannot open stream <url>, within the 5 s stream timeout"),
+    Case("non-ascii-digit-names", "image names with non-ASCII digits (frame_²³.jpg, ٠١٢.jpg)",
+         "exit 0: they sort as text, every frame accounted for"),
+    Case("non-ascii-digit-device", "--source ²³ (superscript digits, not a device index)",
+         f"{BAD}: path does not exist"),
+    Case("huge-png-header", "a PNG whose header claims 100000x100000 pixels",
+         f"{BAD}: cannot decode image ...: OpenCV refused it (pixel limit)"),
+    Case("vfr-video", "a variable-frame-rate MKV (OpenCV's frame count overestimates it)",
+         "exit 0: not reported truncated, every frame accounted for"),
+    Case("truncated-vfr-video", "the first third of that variable-frame-rate MKV",
+         "the frames that decode are processed, then exit 1, one line: 'file truncated'"),
+    Case("long-name-source", "--source with a 300-byte file name",
+         f"{BAD}: 'Source.Path' has a path component of 300 bytes"),
+    Case("nul-byte-source-path", "Source.Path with a NUL byte in a config file",
+         f"{BAD}: 'Source.Path' contains a NUL byte, names the file"),
     # -- configuration ------------------------------------------------------------------
     Case("yaml-syntax-error", "config file with an unclosed [", f"{BAD}: file, line, YAML syntax error",
          "tests/test_cli.py::test_yaml_syntax_error_in_config_file"),
@@ -113,6 +127,34 @@ CATALOG: tuple[Case, ...] = (
          f"{BAD}: SlowFps must be below FastFps"),
     Case("max-age-below-interval", "Tracker.MaxAge 2 < Tracker.Interval 4",
          f"{BAD}: MaxAge must be at least Interval"),
+    Case("deep-yaml-file", "a config file nested 10000 levels deep ([[[[...]]]])",
+         f"{BAD}: names the file: YAML nested deeper than 32 levels"),
+    Case("deep-yaml-set", "--set Network.Classes=[[[[...]]]] 10000 levels deep",
+         f"{BAD}: names --set Network.Classes: nested deeper than 32 levels"),
+    Case("huge-config", "a 2 MiB config file", f"{BAD}: config file is larger than 1 MiB"),
+    Case("config-is-fifo", "a named pipe (mkfifo) as the config file",
+         f"{BAD}: not a regular file (never opened: it would block)"),
+    Case("config-is-device", "/dev/zero (a character device) as the config file",
+         f"{BAD}: not a regular file"),
+    Case("duplicate-key", "Tracker.Type given twice in one section",
+         f"{BAD}: duplicate key 'Type', its line and the first one"),
+    Case("repeated-section", "a second Tracker: section further down",
+         f"{BAD}: duplicate key 'Tracker', its line and the first one"),
+    Case("commented-out-section", "a section whose keys are all commented out (Tracker: null)",
+         "exit 0: an empty section, the defaults hold"),
+    Case("nul-byte-logger-path", "Logger.Path with a NUL byte in a config file",
+         f"{BAD}: 'Logger.Path' contains a NUL byte"),
+    Case("long-name-logger-path", "Logger.Path with a 300-byte component in a config file",
+         f"{BAD}: 'Logger.Path' has a path component of 300 bytes"),
+    Case("nan-number-file", "Tracker.IouThreshold: .nan in a config file",
+         f"{BAD}: 'Tracker.IouThreshold' must be a finite number"),
+    Case("inf-number-cli", "--set Watchdog.Seconds=.inf", f"{BAD}: 'Watchdog.Seconds' must be a finite number"),
+    Case("huge-integer", "--set Source.MaxFrames=10^40", f"{BAD}: names the key and its bound"),
+    Case("huge-number", "--set Tracker.Adaptive.ChangeThreshold=1.0e+308",
+         f"{BAD}: names the key and its bound (<= 255)"),
+    Case("too-many-threads", "--set Network.Threads=300", f"{BAD}: 'Network.Threads' ... <= 64"),
+    Case("realtime-extreme-fps", "--realtime with Source.Fps=1.0e-300",
+         f"{BAD}: 'Source.Fps' must be a number >= 0.001 and <= 1000"),
     # -- model ----------------------------------------------------------------------------
     Case("missing-model", "Network.Model does not exist", f"{BAD}: model not found",
          "tests/test_cli.py::test_missing_model"),
@@ -126,6 +168,14 @@ CATALOG: tuple[Case, ...] = (
     Case("missing-label-file", "Network.Dataset=NOPE (no label file)",
          f"{BAD}: unknown dataset 'NOPE', lists the available ones"),
     Case("unknown-class", "Network.Classes=[unicorn]", f"{BAD}: unknown class 'unicorn', lists valid ones"),
+    Case("long-name-model", "Network.Model with a 300-byte file name",
+         f"{BAD}: 'Network.Model' has a path component of 300 bytes"),
+    Case("nul-byte-model-path", "Network.Model with a NUL byte in a config file",
+         f"{BAD}: 'Network.Model' contains a NUL byte"),
+    Case("dataset-as-path", "Network.Dataset=../../requirements (a .txt by relative path)",
+         f"{BAD}: unknown dataset, lists the registered ones (a dataset is a name, not a path)"),
+    Case("extreme-model-outputs", "an ONNX model whose outputs overflow exp, are inf or NaN",
+         "exit 0, only the summary line: no numpy RuntimeWarning; non-finite boxes dropped"),
     # -- tracker --------------------------------------------------------------------------
     Case("unknown-tracker-type", "Tracker.Type=FOO", f"{BAD}: lists the valid types",
          "tests/test_cli.py::test_unknown_tracker_type"),
@@ -148,14 +198,15 @@ CATALOG: tuple[Case, ...] = (
          f"{BAD}: cannot write output folder"),
     Case("disk-full-injected", "ENOSPC on the 12th frame file (pipeline.faults.faulty_sink)",
          f"{BAD}: cannot write output in ...: No space left on device; frames 1-11 whole, "
-         "no results.txt(.part), no summary, no *.tmp"),
+         "no results.txt(.part), summary.yml says end_reason incomplete, no *.tmp"),
     Case("disk-full-pipeline", "ENOSPC from a sink, Pipeline API",
          "the error propagates after every thread stopped; no partial files",
          "tests/test_faults.py::test_writer_error_stops_the_run_without_partial_files"),
     Case("disk-full-at-close", "ENOSPC while flushing results.txt at the end",
-         f"{BAD}: no results.txt, no results.txt.part, no summary"),
+         f"{BAD}: no results.txt, no results.txt.part, summary.yml says incomplete"),
     Case("disk-full-tmpfs", "a real 64 KiB tmpfs as the output folder",
-         f"{BAD}: No space left on device; no *.tmp, no results.txt.part"),
+         f"{BAD}: No space left on device; no *.tmp, no results.txt.part, summary.yml "
+         "says incomplete"),
     # -- signals ----------------------------------------------------------------------------
     Case("sigint-mid-run", "SIGINT after 3 frames", "exit 130, summary written "
          "(end_reason interrupted), frames_out == frame files",
@@ -167,6 +218,51 @@ CATALOG: tuple[Case, ...] = (
          "written, frames_out == frame files"),
     Case("sigterm-realtime", "SIGTERM during a --realtime run", "exit 143, one line, summary "
          "written, frames_out == frame files"),
+    # -- the output folder: one run at a time, never a mix of runs --------------------------
+    Case("two-runs-one-folder", "two runs started at once into one output folder",
+         "one is refused at once: exit 2, one line 'in use by another objecttracker run'; "
+         "the other completes, its folder holds only its own frames and rows"),
+    Case("rerun-shorter", "a 10-frame run into the folder of a 30-frame run",
+         "exit 0; exactly frames 1-10, results.txt rows of those frames only, summary of 10"),
+    Case("rerun-after-sigkill", "a run killed with SIGKILL mid-run, then a rerun",
+         "the killed run's folder says end_reason incomplete (no results.txt); the rerun "
+         "clears it and completes"),
+    Case("rerun-disk-full", "ENOSPC on the 12th frame file of a rerun over a complete run",
+         f"{BAD}; the earlier run's results.txt and frames 12-30 are gone, summary.yml says "
+         "end_reason incomplete"),
+    Case("rerun-bad-input", "a rerun with a missing model into a complete run's folder",
+         f"{BAD}; the earlier run's files are untouched (same bytes)"),
+    Case("results-is-a-folder", "results.txt in the output folder is a folder",
+         f"{BAD} before the first frame: 'results.txt is a folder'; nothing changed"),
+    Case("summary-is-a-folder", "summary.yml in the output folder is a folder",
+         f"{BAD} before the first frame: 'summary.yml is a folder'; nothing changed"),
+    Case("frames-is-a-file", "frames in the output folder is a regular file",
+         f"{BAD} before the first frame: 'frames is not a folder'; nothing changed"),
+    # -- models that load but cannot run ------------------------------------------------------
+    Case("model-one-channel-input", "an ONNX model with a 1x1x416x416 input",
+         f"{BAD}: cannot run on this source's 640x480 frames (the start-up probe)"),
+    Case("model-uint8-input", "an ONNX model with a uint8 input",
+         f"{BAD}: cannot run on this source's 640x480 frames"),
+    Case("model-two-inputs", "an ONNX model with a second input",
+         f"{BAD}: cannot run on this source's 640x480 frames"),
+    Case("every-detection-fails", "a detector that passes the probe, then fails every frame",
+         "exit 1, one line 'every detection failed (n of n)' with the first error; the "
+         "frames are written, tracked without detections"),
+    # -- signals at start-up and in a row, and the command line -------------------------------
+    Case("sigint-during-start-up", "SIGINT while the modules and the model load",
+         "exit 130, one line 'objecttracker: interrupted'; nothing written"),
+    Case("sigterm-during-start-up", "SIGTERM while the modules and the model load",
+         "exit 143, one line 'objecttracker: terminated'; nothing written, never 'bad model'"),
+    Case("sigterm-during-stream-open", "SIGTERM while a stream that never answers opens",
+         "exit 143, one line 'objecttracker: terminated' once the open gives up (5 s "
+         "timeout); nothing written"),
+    Case("double-sigint", "two SIGINTs 30 ms apart, BOOSTING tracker",
+         "exit 130, one line; a complete folder with end_reason interrupted; no abort"),
+    Case("double-sigterm", "two SIGTERMs 30 ms apart, BOOSTING tracker",
+         "exit 143, one line; a complete folder with end_reason terminated; no abort"),
+    Case("unknown-option", "--bogus on the command line",
+         f"{BAD}: 'unrecognized arguments: --bogus (see --help)'"),
+    Case("bad-option-value", "--quit-after soon", f"{BAD}: names --quit-after"),
 )
 CASES = {case.id: case for case in CATALOG}
 
@@ -340,6 +436,43 @@ def _wrong_layout_tiny(tmp: Path, tud: Path):
     return (["--source", str(tud), "--set", f"Network.Model={model}"], [str(model), "[1, 7]"])
 
 
+def _cli_args(*args: str, fragments: list[str]) -> Builder:
+    """A builder giving fixed command-line arguments (after the default --source)."""
+    def build(tmp: Path, tud: Path):
+        return ["--source", str(tud), *args], fragments
+    return build
+
+
+def _huge_png_header(tmp: Path, tud: Path):
+    """A valid 4x4 PNG whose IHDR (CRC fixed) claims 100000x100000 pixels."""
+    import struct
+    import zlib
+
+    ok, encoded = cv2.imencode(".png", np.zeros((4, 4, 3), np.uint8))
+    data = bytearray(encoded.tobytes())
+    assert ok and data[12:16] == b"IHDR"
+    data[16:24] = struct.pack(">II", 100_000, 100_000)
+    data[29:33] = struct.pack(">I", zlib.crc32(bytes(data[12:29])))
+    (tmp / "huge.png").write_bytes(bytes(data))
+    return ["--source", str(tmp / "huge.png")], ["cannot decode image", "huge.png",
+                                                 "CV_IO_MAX_IMAGE_PIXELS"]
+
+
+def _special_config(kind: str) -> Builder:
+    """A config 'file' that is a FIFO (made here) or a character device."""
+    def build(tmp: Path, tud: Path):
+        config = Path("/dev/zero")
+        if kind == "fifo":
+            config = tmp / "fifo.yml"
+            os.mkfifo(config)
+        return [str(config), "--source", str(tud)], [str(config), "not a regular file"]
+    return build
+
+
+DEEP = "[" * 10_000 + "]" * 10_000
+LONG_NAME = "x" * 296 + ".avi"
+
+
 BAD_INPUT: dict[str, Builder] = {
     "empty-video": _empty_video,
     "random-bytes-video": _random_bytes_video,
@@ -376,6 +509,47 @@ BAD_INPUT: dict[str, Builder] = {
                                      fragments=["Tracker.Lib", "opencv", "dlib"]),
     "tracker-of-other-lib": _settings("Tracker.Lib=dlib", "Tracker.Type=KCF", model=False,
                                       fragments=["KCF", "dlib", "opencv tracker"]),
+    "non-ascii-digit-device": _cli_args("--source", "²³",
+                                        fragments=["path does not exist", "²³"]),
+    "huge-png-header": _huge_png_header,
+    "long-name-source": _cli_args("--source", LONG_NAME,
+                                  fragments=["'Source.Path'", "300 bytes", "255"]),
+    "nul-byte-source-path": _config_file('Source:\n  Path: "clip\\0.avi"\n', "'Source.Path'",
+                                         "NUL byte"),
+    "deep-yaml-file": _config_file(f"Tracker:\n  Type: {DEEP}\n", "line 2",
+                                   "deeper than 32 levels"),
+    "deep-yaml-set": _settings(f"Network.Classes={DEEP}", model=False,
+                               fragments=["--set Network.Classes", "deeper than 32 levels"]),
+    "huge-config": _config_file("# padding\n" * 200_000, "larger than 1 MiB"),
+    "config-is-fifo": _special_config("fifo"),
+    "config-is-device": _special_config("device"),
+    "duplicate-key": _config_file("Tracker:\n  Type: KCF\n  Type: MOSSE\n",
+                                  "line 3", "duplicate key 'Type'", "line 2"),
+    "repeated-section": _config_file("Tracker:\n  Type: KCF\nSource:\n  BufferSize: 8\n"
+                                     "Tracker:\n  Interval: 2\n", "line 5",
+                                     "duplicate key 'Tracker'", "line 1"),
+    "nul-byte-logger-path": _config_file('Logger:\n  Path: "out\\0put"\n', "'Logger.Path'",
+                                         "NUL byte"),
+    "long-name-logger-path": _config_file(f"Logger:\n  Path: {LONG_NAME}\n", "'Logger.Path'",
+                                          "300 bytes"),
+    "nan-number-file": _config_file("Tracker:\n  IouThreshold: .nan\n",
+                                    "'Tracker.IouThreshold'", "finite"),
+    "inf-number-cli": _settings("Watchdog.Seconds=.inf", model=False,
+                                fragments=["--set", "'Watchdog.Seconds'", "finite"]),
+    "huge-number": _settings("Tracker.Adaptive.ChangeThreshold=1.0e+308", model=False,
+                             fragments=["'Tracker.Adaptive.ChangeThreshold'", "<= 255"]),
+    "huge-integer": _settings(f"Source.MaxFrames={10**40}", model=False,
+                              fragments=["'Source.MaxFrames'", "<= 2147483647"]),
+    "too-many-threads": _settings("Network.Threads=300", model=False,
+                                  fragments=["'Network.Threads'", "<= 64"]),
+    "realtime-extreme-fps": _cli_args("--realtime", "--set", "Source.Fps=1.0e-300",
+                                      fragments=["'Source.Fps'", ">= 0.001 and <= 1000"]),
+    "long-name-model": _settings(f"Network.Model={LONG_NAME}", model=False,
+                                 fragments=["'Network.Model'", "300 bytes"]),
+    "nul-byte-model-path": _config_file('Network:\n  Model: "m\\0.onnx"\n', "'Network.Model'",
+                                        "NUL byte"),
+    "dataset-as-path": _settings("Network.Dataset=../../requirements",
+                                 fragments=["unknown dataset '../../requirements'", "coco"]),
 }
 
 
@@ -627,18 +801,21 @@ def run_main(*argv: str) -> int:
     return objecttracker.main(["--no-gui", *argv])
 
 
-@pytest.mark.parametrize("case_id", case_ids("disk-full-injected"))
+@pytest.mark.parametrize("case_id", case_ids("disk-full-injected", "rerun-disk-full"))
 def test_disk_full_injected(case_id: str, tmp_path: Path, tud_campus: Path, monkeypatch,
                             capfd) -> None:
     from logger.writers import RunWriter
     from pipeline.faults import Fault, faulty_sink
 
+    out = tmp_path / "out"
+    if case_id == "rerun-disk-full":
+        clean_run(out, tud_campus, 30)
     full = Fault("raise", calls=[12],
                  error=lambda: OSError(errno.ENOSPC, os.strerror(errno.ENOSPC)))
     write_frame = RunWriter.write_frame
     monkeypatch.setattr(RunWriter, "write_frame", lambda self, result: faulty_sink(
         lambda r: write_frame(self, r), full)(result))
-    out = tmp_path / "out"
+    capfd.readouterr()
     status = run_main("--source", str(tud_campus), "--output", str(out), *model_args(),
                       "--set", "Source.MaxFrames=20")
     err = capfd.readouterr().err
@@ -647,7 +824,7 @@ def test_disk_full_injected(case_id: str, tmp_path: Path, tud_campus: Path, monk
     assert "cannot write output in" in lines[0] and "No space left on device" in lines[0]
     assert sorted(p.name for p in (out / "frames").iterdir()) == \
         [f"{i:06d}.yml" for i in range(1, 12)]
-    assert not (out / "results.txt").exists() and not (out / "summary.yml").exists()
+    assert folder_state(out) == "incomplete"
     no_partial_files(out)
 
 
@@ -684,7 +861,7 @@ def test_disk_full_at_close(case_id: str, tmp_path: Path, tud_campus: Path, monk
     assert status == 2 and len(lines) == 1 and "Traceback" not in err, err
     assert "No space left on device" in lines[0]
     assert len(list((out / "frames").iterdir())) == 8
-    assert not (out / "results.txt").exists() and not (out / "summary.yml").exists()
+    assert folder_state(out) == "incomplete"
     no_partial_files(out)
 
 
@@ -716,19 +893,154 @@ def test_disk_full_tmpfs(case_id: str, tiny_tmpfs: Path, tud_campus: Path) -> No
     assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
     assert "No space left on device" in lines[0] and str(out) in lines[0]
     no_partial_files(tiny_tmpfs)
-    assert not (out / "results.txt").exists() and not (out / "summary.yml").exists()
+    assert folder_state(out) == "incomplete"
     frames = sorted((out / "frames").iterdir())
     assert 0 < len(frames) < TUD_FRAMES
     for path in frames:  # whatever is there is whole
         assert read_yaml(path)["frame"] == int(path.name[:6])
 
 
+# -- odd names, sections and videos that are handled; model outputs that overflow -----------------
+
+def write_vfr_mkv(path: Path, tud: Path, frames: int = 30) -> None:
+    """A real variable-frame-rate MKV (MJPEG, PyAV): frame gaps alternate 10, 10, 200 ms."""
+    av = pytest.importorskip("av")
+    from fractions import Fraction
+
+    with av.open(str(path), "w") as container:
+        stream = container.add_stream("mjpeg", rate=25)
+        stream.width, stream.height, stream.pix_fmt = 640, 480, "yuvj420p"
+        stream.codec_context.time_base = stream.time_base = Fraction(1, 1000)
+        pts = 0
+        for i, name in enumerate(tud_frames(tud, frames)):
+            frame = av.VideoFrame.from_ndarray(cv2.imread(str(name)), format="bgr24")
+            frame.pts, frame.time_base = pts, stream.time_base
+            pts += 200 if i % 3 == 0 else 10
+            container.mux(stream.encode(frame))
+        container.mux(stream.encode())
+
+
+def _non_ascii_names(tmp: Path, tud: Path) -> tuple[list[str], int]:
+    folder = tmp / "names"
+    folder.mkdir()
+    for name, frame in zip(["000001.jpg", "frame_²³.jpg", "٠١٢.jpg", "img٣_7.jpg"],
+                           tud_frames(tud, 4)):
+        shutil.copy(frame, folder / name)
+    return ["--source", str(folder)], 4
+
+
+def _commented_out_section(tmp: Path, tud: Path) -> tuple[list[str], int]:
+    config = tmp / "mine.yml"
+    config.write_text("Tracker:\n  # Type: KCF\n  # Interval: 2\nSource:\n  MaxFrames: 6\n")
+    return [str(config), "--source", str(tud)], 6
+
+
+def _vfr_video(tmp: Path, tud: Path) -> tuple[list[str], int]:
+    write_vfr_mkv(tmp / "vfr.mkv", tud)
+    capture = cv2.VideoCapture(str(tmp / "vfr.mkv"))
+    assert capture.get(cv2.CAP_PROP_FRAME_COUNT) > 30  # OpenCV's estimate is wrong
+    capture.release()
+    return ["--source", str(tmp / "vfr.mkv")], 30
+
+
+HANDLED = {"non-ascii-digit-names": _non_ascii_names,
+           "commented-out-section": _commented_out_section, "vfr-video": _vfr_video}
+
+
+@pytest.mark.parametrize("case_id", case_ids(*HANDLED))
+def test_handled_input(case_id: str, tmp_path: Path, tud_campus: Path) -> None:
+    args, frames = HANDLED[case_id](tmp_path, tud_campus)
+    out = tmp_path / "out"
+    proc = run_cli("--no-gui", *args, "--output", str(out), *model_args())
+    lines = assert_complete_run(proc, out, frames)
+    assert len(lines) == 1 and "end: end_of_stream" in lines[0], lines
+
+
+@pytest.mark.parametrize("case_id", case_ids("truncated-vfr-video"))
+def test_truncated_vfr_video(case_id: str, tmp_path: Path, tud_campus: Path) -> None:
+    full = tmp_path / "full.mkv"
+    write_vfr_mkv(full, tud_campus)
+    clip = tmp_path / "clip.mkv"
+    clip.write_bytes(full.read_bytes()[:full.stat().st_size // 3])
+    full.unlink()
+    out = tmp_path / "out"
+    proc = run_cli("--no-gui", "--source", str(clip), "--output", str(out), *model_args())
+    summary = read_yaml(out / "summary.yml")
+    assert 0 < summary["frames_in"] < 30
+    assert_source_error(proc, out, summary["frames_in"], "clip.mkv", "truncated")
+
+
+def extreme_yolox_onnx(path: Path) -> None:
+    """A valid ONNX graph with YOLOX's layout at 64x64 ([1, 84, 85], COCO) whose rows are
+    one plausible box and values no real model gives: exp overflow, inf, NaN."""
+    onnx = pytest.importorskip("onnx")
+    from onnx import TensorProto, helper, numpy_helper
+
+    rows = np.zeros((84, 85), np.float32)
+    rows[:, 4] = rows[:, 5] = 0.9  # objectness, person
+    rows[0, :4] = (0.5, 0.5, 1.4, 1.4)  # a 32 px box at the first cell
+    rows[1, 2:4] = 1e4  # exp overflows
+    rows[2, :2] = np.inf  # centre inf: inf - inf in the corners
+    rows[3, :] = np.nan
+    rows[4, 4] = rows[4, 5] = 3e38  # score overflows
+    rows[5, 0] = -np.inf
+    rows[6:, 4] = 0.0
+    const = numpy_helper.from_array(rows[None], "rows")
+    zero = numpy_helper.from_array(np.zeros(1, np.float32), "zero")
+    axes = numpy_helper.from_array(np.array([1, 2, 3], np.int64), "axes")
+    graph = helper.make_graph(
+        [helper.make_node("ReduceMean", ["images", "axes"], ["pooled"], keepdims=0),
+         helper.make_node("Mul", ["pooled", "zero"], ["nothing"]),
+         helper.make_node("Add", ["nothing", "rows"], ["output"])],
+        "extreme", [helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, 64, 64])],
+        [helper.make_tensor_value_info("output", TensorProto.FLOAT, [1, 84, 85])],
+        [const, zero, axes])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18)])
+    model.ir_version = 8
+    onnx.checker.check_model(model)
+    onnx.save(model, str(path))
+
+
+@pytest.mark.parametrize("case_id", case_ids("extreme-model-outputs"))
+def test_extreme_model_outputs(case_id: str, tmp_path: Path, tud_campus: Path) -> None:
+    """Through the CLI (stderr must hold only the summary line), then in-process with
+    every RuntimeWarning an error."""
+    import warnings
+
+    from network.registry import create_detector
+
+    model = tmp_path / "extreme.onnx"
+    extreme_yolox_onnx(model)
+    out = tmp_path / "out"
+    proc = run_cli("--no-gui", "--source", str(tud_campus), "--output", str(out),
+                   "--set", f"Network.Model={model}", "--set", "Network.Architecture=yolox",
+                   "--set", "Source.MaxFrames=6")
+    lines = assert_complete_run(proc, out, 6)
+    assert len(lines) == 1 and "RuntimeWarning" not in proc.stderr, lines
+    detector = create_detector("yolox", model, confidence=0.3, nms=0.45, input_size=None,
+                               classes=[], dataset="COCO")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            found = detector.detect(cv2.imread(str(tud_frames(tud_campus, 1)[0])))
+    finally:
+        detector.close()
+    assert found and all(math.isfinite(v) for d in found for v in (*d.box, d.score))
+
+
 # -- signals during a live (--realtime) run -----------------------------------------------------------
 
-@pytest.mark.parametrize("case_id, signum, status, reason", [
-    pytest.param("sigint-realtime", signal.SIGINT, 130, "interrupted", id="sigint-realtime"),
-    pytest.param("sigterm-realtime", signal.SIGTERM, 143, "terminated",
-                 id="sigterm-realtime")])
+def stop_signal_cases(template: str) -> list:
+    """The SIGINT and SIGTERM variants of a signal case, ``template`` naming its id:
+    ``(case_id, signum, exit status, end_reason)``."""
+    return [pytest.param(template.format(name), signum, status, reason,
+                         id=template.format(name))
+            for name, signum, status, reason in (
+                ("sigint", signal.SIGINT, 130, "interrupted"),
+                ("sigterm", signal.SIGTERM, 143, "terminated"))]
+
+
+@pytest.mark.parametrize("case_id, signum, status, reason", stop_signal_cases("{}-realtime"))
 def test_signal_during_realtime_run(case_id: str, signum: int, status: int, reason: str,
                                     tmp_path: Path, tud_campus: Path) -> None:
     case_ids(case_id)
@@ -747,6 +1059,288 @@ def test_signal_during_realtime_run(case_id: str, signum: int, status: int, reas
     assert summary["frames_in"] >= summary["frames_out"]
     no_partial_files(out)
 
+
+
+# -- the output folder: one run at a time, never a mix of runs ----------------------------------
+
+def folder_state(out: Path) -> str:
+    """Check the output-folder contract and say which state ``out`` is in.
+
+    ``untouched``: no summary (bad input, or a signal during start-up).  ``incomplete``:
+    the marker summary and no ``results.txt``.  ``complete``: a summary of this run,
+    frame files exactly 1..frames_out, and ``results.txt`` rows of those frames only,
+    in order, each whole; nothing partial left.
+    """
+    if not (out / "summary.yml").exists():
+        assert not (out / "results.txt").exists() and not (out / "results.txt.part").exists()
+        return "untouched"
+    summary = read_yaml(out / "summary.yml")
+    if summary["end_reason"] == "incomplete":
+        assert not (out / "results.txt").exists()
+        return "incomplete"
+    frames = summary["frames_out"]
+    assert sorted(p.name for p in (out / "frames").iterdir()) == \
+        [f"{i:06d}.yml" for i in range(1, frames + 1)], summary
+    previous = 0
+    for row in (out / "results.txt").read_text().splitlines():
+        fields = row.split(",")
+        assert len(fields) == 10, row
+        index = int(fields[0])
+        assert previous <= index <= frames, (row, frames)
+        previous = index
+    no_partial_files(out)
+    return "complete"
+
+
+def clean_run(out: Path, tud: Path, frames: int) -> subprocess.CompletedProcess:
+    """A complete MOSSE run of the first ``frames`` frames of TUD-Campus into ``out``."""
+    proc = run_cli("--no-gui", "--source", str(tud), "--output", str(out), *model_args(),
+                   "--set", "Tracker.Type=MOSSE", "--set", f"Source.MaxFrames={frames}")
+    assert proc.returncode == 0, proc.stderr
+    assert folder_state(out) == "complete"
+    return proc
+
+
+#: Two runs at once into one folder, this many times (the goal's count: 20).
+CONCURRENT_TRIALS = int(os.environ.get("OBJECTTRACKER_CONCURRENT_TRIALS", 2))
+
+
+@pytest.mark.parametrize("case_id", case_ids("two-runs-one-folder"))
+def test_two_runs_into_one_folder(case_id: str, tmp_path: Path, tud_campus: Path) -> None:
+    for trial in range(CONCURRENT_TRIALS):
+        out = tmp_path / f"out{trial}"
+        args = ("--no-gui", "--source", str(tud_campus), "--output", str(out),
+                *model_args(), "--set", "Tracker.Type=MOSSE")
+        runs = [start_cli(*args) for _ in range(2)]
+        stderrs = [run.communicate(timeout=120)[1] for run in runs]
+        codes = [run.returncode for run in runs]
+        assert sorted(codes) == [0, 2], stderrs
+        refused = stderrs[codes.index(2)]
+        lines = [line for line in refused.splitlines() if line.strip()]
+        assert len(lines) == 1 and "in use by another objecttracker run" in lines[0], refused
+        assert folder_state(out) == "complete"
+        assert read_yaml(out / "summary.yml")["frames_out"] == TUD_FRAMES
+
+
+@pytest.mark.parametrize("case_id", case_ids("rerun-shorter"))
+def test_rerun_replaces_the_earlier_run(case_id: str, tmp_path: Path, tud_campus: Path) -> None:
+    out = tmp_path / "out"
+    clean_run(out, tud_campus, 30)
+    clean_run(out, tud_campus, 10)
+    assert read_yaml(out / "summary.yml")["frames_out"] == 10  # folder_state: frames 1-10
+
+
+@pytest.mark.parametrize("case_id", case_ids("rerun-after-sigkill"))
+def test_killed_run_is_marked_and_the_rerun_cleans_it(case_id: str, tmp_path: Path,
+                                                      tud_campus: Path) -> None:
+    out = tmp_path / "out"
+    proc = start_cli("--no-gui", "--source", str(tud_campus), "--output", str(out),
+                     *model_args(), "--set", "Tracker.Type=CSRT")
+    try:
+        deadline = time.monotonic() + 30
+        while frame_files(out) < 5 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.02)
+        assert proc.poll() is None and frame_files(out) >= 5, proc.communicate()[1]
+        proc.kill()
+        proc.communicate()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert folder_state(out) == "incomplete"
+    assert (out / "results.txt.part").exists() and frame_files(out) >= 5
+    clean_run(out, tud_campus, 3)
+
+
+def _folder_with(kind: str) -> Callable[[Path], str]:
+    """Make ``name`` in the output folder the wrong kind of file; return the line's words."""
+    def make(out: Path) -> str:
+        name, as_folder = {"results-is-a-folder": ("results.txt", True),
+                           "summary-is-a-folder": ("summary.yml", True),
+                           "frames-is-a-file": ("frames", False)}[kind]
+        out.mkdir()
+        (out / name).mkdir() if as_folder else (out / name).write_text("mine\n")
+        return f"{name} is {'a folder' if as_folder else 'not a folder'}"
+    return make
+
+
+@pytest.mark.parametrize("case_id", case_ids("results-is-a-folder", "summary-is-a-folder",
+                                             "frames-is-a-file", "rerun-bad-input"))
+def test_folder_that_cannot_take_the_run_is_left_as_it_was(case_id: str, tmp_path: Path,
+                                                            tud_campus: Path) -> None:
+    out = tmp_path / "out"
+    args = ["--no-gui", "--source", str(tud_campus), "--output", str(out), *model_args()]
+    if case_id == "rerun-bad-input":
+        clean_run(out, tud_campus, 8)
+        fragment = "model not found"
+        args += ["--set", f"Network.Model={tmp_path / 'missing.onnx'}"]
+    else:
+        fragment = _folder_with(case_id)(out)
+    before = {p.relative_to(out): p.read_bytes() if p.is_file() else None
+              for p in out.rglob("*")}
+    proc = run_cli(*args, timeout=60)
+    lines = stderr_lines(proc)
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert fragment in lines[0] and "Traceback" not in proc.stderr, lines[0]
+    assert {p.relative_to(out): p.read_bytes() if p.is_file() else None
+            for p in out.rglob("*")} == before
+
+
+# -- models that load but cannot run: the start-up probe ------------------------------------------
+
+def unrunnable_onnx(path: Path, kind: str) -> None:
+    """A valid ONNX graph with YOLOX's output layout ([1, 3549, 85] at 416) that cannot
+    take a 1x3x416x416 float frame: a 1-channel input, a uint8 input, or two inputs."""
+    onnx = pytest.importorskip("onnx")
+    from onnx import TensorProto, helper, numpy_helper
+
+    channels = 1 if kind == "one-channel" else 3
+    dtype = TensorProto.UINT8 if kind == "uint8" else TensorProto.FLOAT
+    inputs = [helper.make_tensor_value_info("images", dtype, [1, channels, 416, 416])]
+    nodes = [helper.make_node("Cast", ["images"], ["pixels"], to=TensorProto.FLOAT)]
+    mean = "mean"
+    if kind == "two-inputs":
+        inputs.append(helper.make_tensor_value_info("scale", TensorProto.FLOAT, [1, 1, 1, 1]))
+        mean = "mean0"
+    nodes.append(helper.make_node("ReduceMean", ["pixels", "axes"], [mean], keepdims=1))
+    if kind == "two-inputs":
+        nodes.append(helper.make_node("Mul", ["mean0", "scale"], ["mean"]))
+    nodes += [helper.make_node("Reshape", ["mean", "flat"], ["one"]),
+              helper.make_node("Expand", ["one", "shape"], ["output"])]
+    constants = [numpy_helper.from_array(np.array([1, 2, 3], np.int64), "axes"),
+                 numpy_helper.from_array(np.array([1, 1, 1], np.int64), "flat"),
+                 numpy_helper.from_array(np.array([1, 3549, 85], np.int64), "shape")]
+    graph = helper.make_graph(nodes, kind, inputs, [helper.make_tensor_value_info(
+        "output", TensorProto.FLOAT, [1, 3549, 85])], constants)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18)])
+    model.ir_version = 8
+    onnx.checker.check_model(model)
+    onnx.save(model, str(path))
+
+
+@pytest.mark.parametrize("case_id", case_ids("model-one-channel-input", "model-uint8-input",
+                                             "model-two-inputs"))
+def test_model_that_cannot_run_is_refused_before_the_run(case_id: str, tmp_path: Path,
+                                                         tud_campus: Path) -> None:
+    model = tmp_path / "model.onnx"
+    unrunnable_onnx(model, case_id.removeprefix("model-").removesuffix("-input"))
+    out = tmp_path / "out"
+    proc = run_cli("--no-gui", "--source", str(tud_campus), "--output", str(out),
+                   "--set", f"Network.Model={model}", timeout=60)
+    assert_bad_input(proc, out, str(model), "cannot run on this source's 640x480 frames")
+    no_partial_files(tmp_path)
+
+
+@pytest.mark.parametrize("case_id", case_ids("every-detection-fails"))
+def test_run_whose_every_detection_fails_does_not_succeed(case_id: str, tmp_path: Path,
+                                                          tud_campus: Path, monkeypatch,
+                                                          capfd) -> None:
+    from network.yolox import YoloxDetector
+
+    detect = YoloxDetector.detect
+
+    def fails_on_the_run(self, frame, frame_index=None):
+        if frame_index:  # the start-up probe (frame 0) passes
+            raise RuntimeError("INVALID_ARGUMENT: unexpected input")
+        return detect(self, frame, frame_index)
+
+    monkeypatch.setattr(YoloxDetector, "detect", fails_on_the_run)
+    out = tmp_path / "out"
+    status = run_main("--source", str(tud_campus), "--output", str(out), *model_args(),
+                      "--set", "Source.MaxFrames=12", "--set", "Tracker.Type=MOSSE")
+    err = capfd.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert status == 1 and len(lines) == 1 and "Traceback" not in err, err
+    assert "every detection failed" in lines[0] and "INVALID_ARGUMENT" in lines[0], lines[0]
+    summary = read_yaml(out / "summary.yml")
+    assert summary["detection_errors"] == summary["detections_run"] > 0
+    assert folder_state(out) == "complete" and summary["frames_out"] == 12
+
+
+# -- signals at start-up and in a row -------------------------------------------------------------
+
+def wait_for_handlers(proc: subprocess.Popen, timeout: float = 30) -> None:
+    """Wait until ``proc`` catches SIGTERM (its ``SigCgt`` mask in /proc): from then on
+    a stop signal reaches objecttracker's handlers, not the default action."""
+    status = Path(f"/proc/{proc.pid}/status")
+    if not status.exists():
+        pytest.skip("no /proc/PID/status here")
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and proc.poll() is None:
+        caught = [line for line in status.read_text().splitlines()
+                  if line.startswith("SigCgt:")]
+        if caught and int(caught[0].split()[1], 16) & (1 << (signal.SIGTERM - 1)):
+            return
+        time.sleep(0.005)
+    pytest.fail(f"no SIGTERM handler within {timeout} s: {proc.communicate()[1]}")
+
+
+@pytest.mark.parametrize("case_id, signum, status, word",
+                         stop_signal_cases("{}-during-start-up"))
+def test_signal_during_start_up(case_id: str, signum: int, status: int, word: str,
+                                tmp_path: Path, tud_campus: Path) -> None:
+    case_ids(case_id)
+    out = tmp_path / "out"
+    proc = start_cli("--no-gui", "--source", str(tud_campus), "--output", str(out),
+                     *model_args())
+    wait_for_handlers(proc)
+    proc.send_signal(signum)  # the modules, the source and the model are still loading
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == status, stderr
+    assert stderr.strip() == f"objecttracker: {word}", stderr
+    assert not out.exists() or not any(out.iterdir())
+
+
+@pytest.mark.parametrize("case_id", case_ids("sigterm-during-stream-open"))
+def test_sigterm_while_a_stream_opens(case_id: str, tmp_path: Path) -> None:
+    import socket
+
+    with socket.socket() as server:  # accepts the connection, never answers
+        server.bind(("127.0.0.1", 0))
+        server.listen(1)
+        server.settimeout(30)
+        out = tmp_path / "out"
+        proc = start_cli("--no-gui", "--source",
+                         f"rtsp://127.0.0.1:{server.getsockname()[1]}/x", "--output", str(out))
+        try:
+            connection, _ = server.accept()
+        except TimeoutError:
+            proc.kill()
+            pytest.fail(f"the stream was never opened: {proc.communicate()[1]}")
+        with connection:
+            proc.send_signal(signal.SIGTERM)
+            _, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == 143, stderr
+    assert stderr.strip() == "objecttracker: terminated", stderr
+    assert not out.exists() or not any(out.iterdir())
+
+
+@pytest.mark.parametrize("case_id, signum, status, reason", stop_signal_cases("double-{}"))
+def test_two_signals_in_a_row_stop_cleanly(case_id: str, signum: int, status: int,
+                                           reason: str, tmp_path: Path,
+                                           tud_campus: Path) -> None:
+    case_ids(case_id)
+    out = tmp_path / "out"
+    returncode, stderr = signal_after_frames(
+        ["--source", str(tud_campus), "--set", "Tracker.Type=BOOSTING"], out, signum,
+        repeat=2, gap=0.03)
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert returncode == status, stderr  # not -6 (SIGABRT from C++ terminate)
+    assert len(lines) == 1 and f"end: {reason}" in lines[0], stderr
+    assert "terminate called" not in stderr
+    assert folder_state(out) == "complete"
+    assert read_yaml(out / "summary.yml")["end_reason"] == reason
+
+
+@pytest.mark.parametrize("case_id, args, fragment", [
+    pytest.param("unknown-option", ["--bogus"], "unrecognized arguments: --bogus",
+                 id="unknown-option"),
+    pytest.param("bad-option-value", ["--quit-after", "soon"], "--quit-after",
+                 id="bad-option-value")])
+def test_bad_command_line_is_one_line(case_id: str, args: list[str], fragment: str,
+                                      tmp_path: Path) -> None:
+    case_ids(case_id)
+    proc = run_cli("--no-gui", "--output", str(tmp_path / "out"), *args, timeout=60)
+    assert_bad_input(proc, tmp_path / "out", fragment, "(see --help)")
 
 
 # -- safety: no shell, no unsafe YAML ----------------------------------------------------------

@@ -219,23 +219,35 @@ def test_rerun_into_same_output_replaces_results(tmp_path: Path, tud_campus: Pat
 
 # -- interrupts --------------------------------------------------------------------------------
 
-def signal_after_frames(args: list[str], out: Path, signum: int,
-                        frames: int = 3) -> tuple[int, str]:
+def start_cli(*args: str) -> subprocess.Popen:
+    """``objecttracker.py ARGS`` started in the background (text pipes)."""
+    return subprocess.Popen([sys.executable, SCRIPT, *args], cwd=REPO_ROOT, env=cli_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def frame_files(out: Path) -> int:
+    """Frame files written so far in ``out``."""
+    return len(list((out / "frames").glob("[0-9]*.yml"))) if (out / "frames").is_dir() else 0
+
+
+def signal_after_frames(args: list[str], out: Path, signum: int, frames: int = 3,
+                        repeat: int = 1, gap: float = 0.03) -> tuple[int, str]:
     """Run ``objecttracker.py --no-gui --output OUT ARGS`` and send it ``signum`` once it
-    has written ``frames`` frame files; return its exit status and stderr."""
-    frames_dir = out / "frames"
-    proc = subprocess.Popen(
-        [sys.executable, SCRIPT, "--no-gui", "--output", str(out), *model_args(), *args],
-        cwd=REPO_ROOT, env=cli_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    has written ``frames`` frame files (``repeat`` times, ``gap`` seconds apart);
+    return its exit status and stderr."""
+    proc = start_cli("--no-gui", "--output", str(out), *model_args(), *args)
     try:
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline and proc.poll() is None:
-            if frames_dir.is_dir() and len(list(frames_dir.glob("*.yml"))) >= frames:
+            if frame_files(out) >= frames:
                 break
             time.sleep(0.02)
         assert proc.poll() is None, f"run ended before the signal: {proc.communicate()[1]}"
-        assert len(list(frames_dir.glob("*.yml"))) >= frames, "no frames written within 30 s"
-        proc.send_signal(signum)
+        assert frame_files(out) >= frames, "no frames written within 30 s"
+        for sent in range(repeat):
+            if sent:
+                time.sleep(gap)
+            proc.send_signal(signum)
         _, stderr = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:

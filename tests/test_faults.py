@@ -141,7 +141,9 @@ def test_cli_reports_a_stall_in_one_line(tmp_path, tud_campus, yolox_model):
         f"sys.path.insert(0, {str(REPO_ROOT)!r})\n"
         "import objecttracker\n"
         "from network import yolox\n"
-        "yolox.YoloxDetector.detect = lambda self, frame, frame_index=None: time.sleep(60)\n"
+        "# stalls on the run's frames (the start-up probe, frame 0, passes)\n"
+        "yolox.YoloxDetector.detect = lambda self, frame, frame_index=None: (\n"
+        "    time.sleep(60) if frame_index else [])\n"
         "sys.exit(objecttracker.main(sys.argv[1:]))\n")
     proc = subprocess.run(
         [sys.executable, str(script), "--no-gui", "--source", str(tud_campus), "--output",

@@ -96,7 +96,10 @@ def test_slowed_detector_widens_the_interval_without_losing_frames(
     config = make_config(tud_campus, yolox_model, **{
         "Tracker.Scheduler": scheduler, "Tracker.Interval": 2,
         "Tracker.Regime.SamplePeriod": 0.1, "Source.BufferSize": 8})
-    detector = SlowedDetector(build_detector(config), delay=0.3)
+    # 0.5 s per detection: the tracker waits that long at a key frame, while the 25 fps
+    # camera delivers 12 frames into a buffer of 8 (at 0.3 s, 7.5 frames, drops depended
+    # on the timing).
+    detector = SlowedDetector(build_detector(config), delay=0.5)
     pipeline = Pipeline(config, realtime=True, detector=detector)
     assert pipeline.regime_enabled and pipeline.live
     results, summary = run_collect(pipeline)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import pytest
 
 from logger.writers import RunWriter
+from pipeline.errors import UserError
 from pipeline.policies import (ARRIVAL, NETWORK_FREE, AdaptivePolicy, Decision,
                                IntervalPolicy, LatencyFirstPolicy, NetworkFreePolicy,
                                Observation)
@@ -115,3 +116,13 @@ def test_replay_tells_a_different_policy_apart(tmp_path, tud_campus, yolox_model
     assert replay_run(tmp_path).mismatches == []
     changed = replay_run(tmp_path, {"Tracker.Interval": 3}).mismatches
     assert [frame for frame, _, _ in changed] == [4, 8, 12, 16, 20]  # since_key 3
+
+
+def test_replay_refuses_a_run_that_did_not_finish(tmp_path, tud_campus, yolox_model):
+    """A writer abandoned mid-run leaves the incomplete marker: nothing to replay."""
+    config = make_config(tud_campus, yolox_model, **{"Source.MaxFrames": 5})
+    writer = RunWriter(tmp_path)
+    Pipeline(config).run([writer.write_frame])
+    writer.abandon()
+    with pytest.raises(UserError, match="did not finish"):
+        replay_run(tmp_path)

@@ -237,3 +237,139 @@ def test_random_run_keeps_the_invariant(scenario: Scenario, tud_campus_path: Pat
     left = [t for t in threading.enumerate()
             if t.name in STAGE_NAMES and t.is_alive() and t not in before]
     assert not left, left
+
+
+# -- whole processes: random signals and faults --------------------------------------------------
+# Each run is a real ``objecttracker`` process (through ``objecttracker.cli``, as the console
+# script) with a fault injected by a small wrapper, sent nothing, one or two SIGINT / SIGTERM
+# during start-up or mid-run.  The full version (the reliability goal) is
+#
+#     OBJECTTRACKER_SIGNAL_RUNS=200 python -m pytest tests/test_stress.py -q -k signals
+
+SIGNAL_RUNS = int(os.environ.get("OBJECTTRACKER_SIGNAL_RUNS", 8))
+PROCESS_TRACKERS = ("MOSSE", "KCF", "BOOSTING", "CSRT", "MEDIANFLOW", "NONE")
+STATUSES = {0, 1, 2, 130, 143}
+FAULT_WRAPPER = """\
+import random, sys
+sys.path.insert(0, {repo!r})
+import objecttracker
+from pipeline import runner
+from pipeline.faults import Fault, FaultyDetector, FaultySource, faulty_visual_factory
+
+fault, seed, at = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+sys.argv[1:] = sys.argv[4:]
+rng = random.Random(seed)
+calls = set(rng.sample(range(2, 400), 150))  # never call 1: the start-up probe passes
+build_detector, open_source, build_tracker = (
+    runner.build_detector, runner.open_source, runner.build_tracker)
+if fault == "detector_raise":
+    runner.build_detector = lambda c: FaultyDetector(build_detector(c), Fault("raise", calls))
+elif fault == "detector_slow":
+    runner.build_detector = lambda c: FaultyDetector(
+        build_detector(c), Fault("slow", calls, seconds=0.05))
+elif fault == "tracker_raise":
+    runner.build_tracker = lambda c, lib, kind, factory=None: build_tracker(
+        c, lib, kind, faulty_visual_factory(Fault("raise", probability=0.3, seed=seed)))
+elif fault == "source_raise":
+    runner.open_source = lambda *a, **k: FaultySource(open_source(*a, **k),
+                                                      Fault("raise", [at]))
+objecttracker.cli()
+"""
+
+
+@dataclass(frozen=True)
+class SignalScenario:
+    run: int
+    fault: str
+    fault_at: int
+    tracker: str
+    scheduler: str
+    realtime: bool
+    frames: int
+    signals: tuple[int, ...]  # sent in this order
+    gap: float  # seconds between two signals
+    when: str  # "start-up" (right after the handlers are in) or "mid-run"
+    after: float  # start-up: seconds after the handlers; mid-run: frame files written
+
+    @classmethod
+    def draw(cls, run: int) -> SignalScenario:
+        import signal as sig
+
+        rng = random.Random(SEED + 10_000 + run)
+        frames = rng.randint(15, 71)
+        count = rng.choice((0, 1, 1, 2, 2))
+        signals = tuple(rng.choice((sig.SIGINT, sig.SIGTERM)) for _ in range(count))
+        when = rng.choice(("start-up", "mid-run"))
+        return cls(run=run, fault=rng.choice(FAULTS), fault_at=rng.randint(2, frames),
+                   tracker=rng.choice(PROCESS_TRACKERS), scheduler=rng.choice(SCHEDULERS),
+                   realtime=rng.random() < 0.3, frames=frames, signals=signals,
+                   gap=rng.uniform(0.0, 0.3), when=when,
+                   after=rng.uniform(0.0, 1.0) if when == "start-up" else rng.randint(1, 10))
+
+    def __str__(self) -> str:
+        names = "+".join("INT" if s == 2 else "TERM" for s in self.signals) or "nosignal"
+        return (f"proc{self.run:03d}-{self.fault}-{self.tracker}-{self.scheduler}-"
+                f"{'realtime' if self.realtime else 'batch'}-{self.frames}f-{names}"
+                f"{'-' + self.when if self.signals else ''}")
+
+
+SIGNAL_SCENARIOS = [SignalScenario.draw(run) for run in range(SIGNAL_RUNS)]
+
+
+@pytest.mark.parametrize("scenario", SIGNAL_SCENARIOS, ids=str)
+def test_random_signals_and_faults_end_cleanly(scenario: SignalScenario, tmp_path: Path,
+                                               tud_campus_path: Path,
+                                               yolox_model_path: Path) -> None:
+    import subprocess
+    import sys
+    import time
+
+    from tests.conftest import REPO_ROOT
+    from tests.test_bad_inputs import folder_state, wait_for_handlers
+    from tests.test_cli import cli_env, frame_files, read_yaml
+
+    script = tmp_path / "faulty.py"
+    script.write_text(FAULT_WRAPPER.format(repo=str(REPO_ROOT)))
+    out = tmp_path / "out"
+    args = ["--no-gui", "--source", str(tud_campus_path), "--output", str(out),
+            "--set", f"Network.Model={yolox_model_path}",
+            "--set", f"Source.MaxFrames={scenario.frames}",
+            "--set", f"Tracker.Type={scenario.tracker}",
+            "--set", f"Tracker.Scheduler={scenario.scheduler}"]
+    args += ["--realtime"] if scenario.realtime else []
+    proc = subprocess.Popen(
+        [sys.executable, str(script), scenario.fault, str(scenario.run),
+         str(scenario.fault_at), *args], cwd=REPO_ROOT, env=cli_env(),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        if scenario.signals:
+            wait_for_handlers(proc)
+            deadline = time.monotonic() + (scenario.after if scenario.when == "start-up"
+                                           else 60)
+            while proc.poll() is None and time.monotonic() < deadline and (
+                    scenario.when == "start-up" or frame_files(out) < scenario.after):
+                time.sleep(0.01)
+            for sent, signum in enumerate(scenario.signals):
+                if sent:
+                    time.sleep(scenario.gap)
+                if proc.poll() is None:
+                    proc.send_signal(signum)
+        _, stderr = proc.communicate(timeout=RUN_BOUND_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert proc.returncode in STATUSES, (proc.returncode, stderr)  # never a signal death
+    assert len(lines) == 1 and "Traceback" not in stderr, stderr
+    assert "terminate called" not in stderr
+    state = folder_state(out)
+    if proc.returncode in (0, 1):
+        assert state == "complete", stderr
+    if state == "complete":
+        reason = read_yaml(out / "summary.yml")["end_reason"]
+        expected = {130: "interrupted", 143: "terminated"}.get(proc.returncode)
+        assert expected is None or reason == expected, (reason, proc.returncode)
+    else:
+        assert state == "untouched" and proc.returncode in (2, 130, 143), (state, stderr)
+        assert not out.exists() or not any(out.iterdir())

@@ -1,0 +1,164 @@
+"""One run's output folder: owned by one run at a time, never a mix of two runs.
+
+The contract (``docs/reliability.md``, "The output folder"):
+
+1. **Claim.** :class:`OutputFolder` creates the folder if needed and takes an exclusive
+   lock on it (``flock`` on the folder itself: the kernel drops it when the process
+   dies, SIGKILL included, so a lock is never stale).  A second run into the same
+   folder is refused at once with a :class:`~pipeline.errors.UserError`, and nothing in
+   the folder is touched.  The claim also checks, without changing anything, that
+   every output file can be written (``results.txt`` that is a folder, a read-only file
+   system: one line before the first frame).
+2. **Begin.** :meth:`OutputFolder.begin` replaces an earlier run's ``summary.yml`` with
+   one saying ``end_reason: incomplete``, then removes that run's ``results.txt``,
+   frame files and leftovers (``results.txt.part``, ``*.tmp``).  From this moment until
+   the run's own summary replaces the marker, the folder says that its run has not
+   finished; after a crash or SIGKILL it keeps saying so, and the next run cleans it.
+3. **Publish.** :class:`~logger.writers.RunWriter` writes the frame files as it goes,
+   gathers ``results.txt`` in ``results.txt.part`` and renames it at the end; the final
+   ``summary.yml`` is written last.
+
+A claim that never began (bad input found after the claim) removes the folders it
+created, so bad input leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import tempfile
+import time
+from itertools import chain
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+from pipeline.errors import UserError
+
+RESULTS, SUMMARY, FRAMES = "results.txt", "summary.yml", "frames"
+RESULTS_PART = RESULTS + ".part"
+FRAME_FILES = "[0-9]" * 6 + ".yml"
+INCOMPLETE = "incomplete"  # end_reason of a run that has not finished (or was killed)
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` so that readers see the old file or the whole new one."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        with open(tmp, "w", encoding="utf-8") as handle:
+            handle.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_yaml(path: Path, record: Mapping[str, Any]) -> None:
+    """``record`` as YAML, atomically, keys in their given order."""
+    write_atomic(path, yaml.safe_dump(dict(record), sort_keys=False))
+
+
+def _missing_parents(path: Path) -> list[Path]:
+    """``path`` and those of its parents that do not exist yet, innermost first."""
+    missing = []
+    while not path.exists() and not path.is_symlink() and path != path.parent:
+        missing.append(path)
+        path = path.parent
+    return missing
+
+
+class OutputFolder:
+    """A run's exclusive claim on its output folder (see the module docstring).
+
+    ``frame_files``: the run writes ``frames/`` (so ``frames`` must be a folder).
+    Release with :meth:`release` (or leave a ``with`` block); a
+    :class:`~logger.writers.RunWriter` given the folder releases it when it closes.
+    """
+
+    def __init__(self, path: str | Path, frame_files: bool = True) -> None:
+        self.path = Path(path)
+        self.frame_files = frame_files
+        self.begun = False
+        created = _missing_parents(self.path)
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+            self._created = created
+            self._fd: int | None = os.open(self.path, os.O_RDONLY | os.O_DIRECTORY)
+        except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the path
+            raise UserError(f"cannot write output folder {self.path}: "
+                            f"{getattr(exc, 'strerror', None) or exc}") from None
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self._close_fd()
+            raise UserError(f"output folder {self.path} is in use by another "
+                            "objecttracker run; wait for it or choose another --output") \
+                from None
+        try:
+            self._preflight()
+        except BaseException:
+            self.release()
+            raise
+
+    def _preflight(self) -> None:
+        """Refuse, before anything changes, a folder the run could not write."""
+        wanted = [(RESULTS, False), (RESULTS_PART, False), (SUMMARY, False)]
+        if self.frame_files:
+            wanted.append((FRAMES, True))
+        for name, is_dir in wanted:
+            target = self.path / name
+            if (target.exists() or target.is_symlink()) and target.is_dir() != is_dir:
+                kind = "not a folder" if is_dir else "a folder"
+                raise UserError(f"cannot write output in {self.path}: {name} is {kind}")
+        try:
+            with tempfile.TemporaryFile(dir=self.path):
+                pass  # O_TMPFILE where supported: nothing visible is created
+        except OSError as exc:
+            raise UserError(f"cannot write output folder {self.path}: "
+                            f"{exc.strerror or exc}") from None
+
+    def begin(self) -> None:
+        """Mark the folder incomplete and clear an earlier run's output (step 2)."""
+        try:
+            write_yaml(self.path / SUMMARY, {
+                "end_reason": INCOMPLETE, "pid": os.getpid(),
+                "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                "note": "this run has not finished, or was killed; run again to replace it"})
+            self.begun = True
+            for name in (RESULTS, RESULTS_PART):
+                (self.path / name).unlink(missing_ok=True)
+            frames = self.path / FRAMES
+            leftovers = chain(self.path.glob(".*.tmp"), frames.glob(FRAME_FILES),
+                              frames.glob(".*.tmp")) if frames.is_dir() \
+                else self.path.glob(".*.tmp")
+            for stale in leftovers:
+                stale.unlink()
+            if self.frame_files:
+                frames.mkdir(exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"cannot write output in {self.path}: "
+                            f"{exc.strerror or exc}") from None
+
+    def _close_fd(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # closing the descriptor drops the flock
+            self._fd = None
+
+    def release(self) -> None:
+        """Drop the lock; a claim that never began removes the folders it created."""
+        if self._fd is None:
+            return
+        self._close_fd()
+        if not self.begun:
+            for folder in self._created:
+                try:
+                    folder.rmdir()
+                except OSError:
+                    break  # not empty (someone else's files): leave it
+
+    def __enter__(self) -> OutputFolder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()

@@ -1,0 +1,107 @@
+"""Ctrl-C and SIGTERM as one clean stop, wherever they arrive.
+
+Python runs a signal handler in the main thread between two bytecodes, so an exception
+raised from it can land anywhere: inside a model load (reported as a bad model), in the
+middle of an import, or while the pipeline joins its threads (the process then exits
+with stage threads still inside OpenCV, and C++ ``terminate`` aborts it).
+:class:`StopSignals` raises only where the program can stop cleanly:
+
+- outside :meth:`StopSignals.armed` a signal is only recorded; :meth:`StopSignals.check`
+  raises it at the next checkpoint (start-up steps, before the threads start);
+- inside ``armed()`` (the pipeline's consumer loop) the first signal raises
+  :class:`Interrupted` at once; later ones are only counted;
+- every signal after the first makes the stop :attr:`StopSignals.hurried`: the stages
+  get a shorter grace before they are abandoned.
+
+The first signal decides the exit status (130 for SIGINT, 143 for SIGTERM).
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from contextlib import contextmanager
+from types import FrameType
+from typing import Iterator
+
+#: The signals that stop a run, with the ``end_reason`` and exit status of each.
+STOP_SIGNALS = {signal.SIGINT: ("interrupted", 130), signal.SIGTERM: ("terminated", 143)}
+
+
+class Interrupted(BaseException):
+    """A stop signal arrived (a ``BaseException``, like ``KeyboardInterrupt``, so that no
+    ``except Exception`` in a library turns it into another error)."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        self.reason, self.exit_status = STOP_SIGNALS.get(signum, ("interrupted", 130))
+        super().__init__(self.reason)
+
+
+class StopSignals:
+    """Handlers for SIGINT and SIGTERM while a run is set up, runs and finishes.
+
+    Use as a context manager around the whole command; the previous handlers come back
+    on exit, unless ``restore`` is false: a process about to end keeps these handlers
+    (which then only count), so that a late second signal cannot kill it during the
+    interpreter's shutdown.  Outside the main thread (where Python cannot install
+    handlers) it does nothing, and :meth:`armed` / :meth:`check` only report what was
+    recorded.  A signal the parent set to be ignored (``nohup``, a background job)
+    stays ignored.
+    """
+
+    def __init__(self, restore: bool = True) -> None:
+        self.first: int | None = None  # the first signal received
+        self.count = 0
+        self.restore = restore
+        self._armed = False
+        self._previous: dict[int, object] = {}
+
+    def __enter__(self) -> StopSignals:
+        if threading.current_thread() is threading.main_thread():
+            for signum in STOP_SIGNALS:
+                if signal.getsignal(signum) is not signal.SIG_IGN:  # nohup, a background job
+                    self._previous[signum] = signal.signal(signum, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.restore:
+            for signum, previous in self._previous.items():
+                signal.signal(signum, previous)  # type: ignore[arg-type]
+            self._previous.clear()
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        self.count += 1
+        if self.first is None:
+            self.first = signum
+        if self._armed:
+            self._armed = False  # once: later signals must not break the stop
+            raise Interrupted(signum)
+
+    @property
+    def received(self) -> bool:
+        """Whether a stop signal has arrived."""
+        return self.first is not None
+
+    @property
+    def hurried(self) -> bool:
+        """A second signal arrived: the user wants the stop to be quick."""
+        return self.count >= 2
+
+    def check(self) -> None:
+        """Raise :class:`Interrupted` if a signal arrived (a start-up checkpoint)."""
+        if self.first is not None:
+            raise Interrupted(self.first)
+
+    @contextmanager
+    def armed(self) -> Iterator[None]:
+        """A region that a signal may interrupt at once (a signal received before it is
+        raised on entry)."""
+        self._armed = True  # before the check: no signal slips in between
+        try:
+            if self.first is not None:
+                self._armed = False
+                raise Interrupted(self.first)
+            yield
+        finally:
+            self._armed = False
