@@ -23,6 +23,9 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn, Sequence
 
+from pipeline.errors import (EXIT_BAD_INPUT, EXIT_SIGINT,  # light: nothing heavy
+                             OneLineParser)
+
 if TYPE_CHECKING:
     from pipeline.signals import StopSignals
 
@@ -34,20 +37,9 @@ os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 REPO_ROOT = Path(__file__).resolve().parent
 DEFAULT_CONFIG = REPO_ROOT / "objecttracker.yml"
 
-EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
-EXIT_SOURCE_ERROR = EXIT_INTERNAL  # the source failed mid-run; its frames are written
-EXIT_SIGINT = 130
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse that reports a bad command line in one line (usage is in ``--help``)."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see --help)\n")
-
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(
+    parser = OneLineParser(
         prog="objecttracker",
         description="Detect objects with an ONNX network and track them with persistent "
                     "IDs through a delayed-real-time frame buffer.",
@@ -56,6 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
                "  objecttracker --no-gui --set Tracker.Scheduler=interval "
                "--set Tracker.Interval=4\n"
                "  objecttracker my.yml --source 0 --realtime   # webcam 0\n"
+               "  objecttracker batch videos/ list.txt --output out   # many sources, "
+               "see 'objecttracker batch --help'\n"
                "Exit status: 0 ok, 2 bad input, 130 Ctrl-C, 143 SIGTERM, 1 internal error\n"
                "or source failed mid-run.",
         formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -144,17 +138,11 @@ def _x_server_answers(display: str) -> bool:
 
 
 def run(args: argparse.Namespace, signals: StopSignals | None = None) -> int:
-    """Run one pipeline; raises ``UserError`` for bad input, ``Interrupted`` for a stop
-    signal during start-up (acted on at the checkpoints between the start-up steps)."""
-    from logger.folder import OutputFolder
-    from logger.progress import ProgressBar
-    from logger.writers import RunWriter
-    from pipeline.errors import UserError
-    from pipeline.buffer import StageStalled
-    from pipeline.runner import Pipeline
-    from pipeline.signals import Interrupted, StopSignals
+    """Run one pipeline (GUI or headless); raises ``UserError`` for bad input,
+    ``Interrupted`` for a stop signal during start-up (acted on at the checkpoints
+    between the start-up steps)."""
+    from pipeline.headless import run_headless
 
-    signals = signals if signals is not None else StopSignals()
     config = load_effective_config(args)
     if config["GUI.Enabled"] and not args.no_gui:
         if display_available():
@@ -164,84 +152,9 @@ def run(args: argparse.Namespace, signals: StopSignals | None = None) -> int:
         if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
             print("objecttracker: cannot connect to the display; running headless",
                   file=sys.stderr)
-    # Claim the folder first (a second run into it is refused before any work), load
-    # the source and the model, and only then clear the folder of an earlier run.
-    folder = OutputFolder(config["Logger.Path"], config["Logger.FrameFiles"]) \
-        if config["Logger.Status"] else None
-    try:
-        signals.check()
-        pipeline = Pipeline(config, realtime=args.realtime)
-    except BaseException:
-        if folder:
-            folder.release()
-        raise
-    try:
-        signals.check()
-        writer = RunWriter(folder, config["Logger.FrameFiles"]) if folder else None
-    except BaseException:
-        pipeline.close()
-        if folder:
-            folder.release()
-        raise
-    sinks = [writer.write_frame] if writer else []
-    progress = ProgressBar(pipeline.total_frames, enabled=not pipeline.live)
-    sinks.append(progress.update)
-    status = EXIT_OK
-    try:
-        summary = pipeline.run(sinks, signals)
-    except Interrupted as stop:
-        status, summary = stop.exit_status, pipeline.summary()
-    except KeyboardInterrupt:
-        status, summary = EXIT_SIGINT, pipeline.summary()
-    except StageStalled:
-        status, summary = EXIT_INTERNAL, pipeline.summary()  # reported below, one line
-    except OSError as exc:  # a writer failed (disk full, folder removed)
-        progress.close()
-        if writer:
-            writer.abandon()
-        raise UserError(f"cannot write output in {config['Logger.Path']}: "
-                        f"{exc.strerror or exc}") from None
-    except BaseException:
-        progress.close()
-        if writer:
-            writer.close(pipeline.summary())
-        raise
-    progress.close()
-    if writer:
-        try:
-            writer.close(summary)
-        except OSError as exc:  # disk full while finishing results.txt / summary.yml
-            raise UserError(f"cannot write output in {config['Logger.Path']}: "
-                            f"{exc.strerror or exc}") from None
-    where = f" to {config['Logger.Path']}" if writer else ""
-    reason = summary["end_reason"]
-    if status == EXIT_INTERNAL:  # the watchdog: its reason names the stage and frame
-        print(f"objecttracker: error: {reason}; {summary['frames_out']} frames written"
-              + where, file=sys.stderr)
-        return status
-    if status == EXIT_OK and reason.startswith("source_error"):
-        # The source broke mid-stream (corrupt image, truncated video): the frames before
-        # it are written, complete; say so in one line and fail the command.
-        print(f"objecttracker: error: the source failed after frame {summary['frames_in']}: "
-              f"{reason.partition(': ')[2]}"
-              + (f"; output for those frames in {config['Logger.Path']}" if writer else ""),
-              file=sys.stderr)
-        return EXIT_SOURCE_ERROR
-    failed, tried = summary["detection_errors"], summary["detections_run"]
-    if status == EXIT_OK and tried and failed == tried:
-        print(f"objecttracker: error: every detection failed ({failed} of {tried}), "
-              f"first: {summary['first_detection_error']}; {summary['frames_out']} "
-              f"frames written{where} without detections", file=sys.stderr)
-        return EXIT_INTERNAL
-    print(f"objecttracker: {summary['frames_out']} frames "
-          f"({summary['frames_dropped']} dropped, {summary['detections_run']} detections) "
-          f"in {summary['wall_seconds']:.1f} s, {summary['fps_pipeline']:.1f} FPS; "
-          f"end: {summary['end_reason']}"
-          + (f"; output in {config['Logger.Path']}" if writer else "")
-          + "".join(f"; the {name} thread did not stop in time (inside a library call) "
-                    "and was abandoned" for name in summary.get("abandoned_stages", ())),
-          file=sys.stderr)
-    return status
+    outcome = run_headless(config, realtime=args.realtime, signals=signals)
+    print(f"objecttracker: {outcome.line}", file=sys.stderr)
+    return outcome.status
 
 
 def main(argv: Sequence[str] | None = None, *, exiting: bool = False) -> int:
@@ -250,12 +163,16 @@ def main(argv: Sequence[str] | None = None, *, exiting: bool = False) -> int:
     from pipeline.errors import UserError
     from pipeline.signals import Interrupted, StopSignals
 
+    argv = list(sys.argv[1:] if argv is None else argv)
     # From the start: a signal never lands mid-import.
     with StopSignals(restore=not exiting) as signals:
-        args = build_parser().parse_args(argv)
         try:
             try:
-                return run(args, signals)
+                if argv[:1] == ["batch"]:
+                    from pipeline.batch import main as batch_main
+
+                    return batch_main(argv[1:], signals)
+                return run(build_parser().parse_args(argv), signals)
             except UserError:
                 # A step that failed after a stop signal (a stream open cut short) is
                 # reported as the signal: the user asked to stop.

@@ -42,11 +42,10 @@ from evaluation.datasets import (Frames, Sequence, find_sequences, load_gt, load
                                  prepare, sequence_frames)
 from evaluation.metrics import SequenceScore, combine, combine_speed, score_sequence, speed
 from logger.writers import FrameResult, mot_rows, write_atomic
-from pipeline.config import Config, load_config, parse_override
+from pipeline.config import DEFAULT_CONFIG, Config, load_config, parse_override
 from pipeline.errors import UserError
 
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT_CONFIG = REPO / "objecttracker.yml"
 TOTAL = "COMBINED"
 
 

@@ -44,9 +44,7 @@ import math
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
@@ -55,10 +53,12 @@ import yaml
 from evaluation.datasets import Sequence, find_sequences
 from evaluation.metrics import (LOWER_IS_BETTER, METRIC_NAMES, SequenceScore, combine,
                                 combine_speed)
-from evaluation.mot import (DEFAULT_CONFIG, REPO, _jsonable, evaluate_sequence, markdown,
+from evaluation.mot import (DEFAULT_CONFIG, _jsonable, evaluate_sequence, markdown,
                             run_sequence, write_csv)
+from logger.progress import ProgressBar
 from pipeline.config import KEYS, load_config
 from pipeline.errors import UserError
+from pipeline.executor import run_jobs
 
 SPEED_KEYS = ("fps_pipeline", "fps_network", "fps_tracker")
 SHOWN = [("MOTA", "mota"), ("IDF1", "idf1"), ("HOTA", "hota"), ("AP", "ap"),
@@ -222,66 +222,18 @@ def run_job(job: Job) -> JobResult:
                      time.monotonic() - started, socket.gethostname())
 
 
-def _progress(total: int, enabled: bool) -> Any:
-    if enabled and sys.stderr.isatty():
-        from tqdm import tqdm
-
-        return tqdm(total=total, desc="sweep", unit="run", dynamic_ncols=True)
-    return None
-
-
-def run_pool(jobs: list[Job], workers: int, progress: bool = True) -> list[JobResult]:
-    """The jobs on a local process pool (spawned workers: no forked threads)."""
-    bar = _progress(len(jobs), progress)
-    results = []
-    try:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-            futures = [pool.submit(run_job, job) for job in jobs]
-            for future in as_completed(futures):
-                results.append(future.result())
-                if bar is not None:
-                    bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
-    return results
-
-
-def run_ray(jobs: list[Job], address: str | None, threads: int,
+def run_all(jobs: list[Job], *, workers: int, ray: str | None, threads: int,
             progress: bool = True) -> list[JobResult]:
-    """The jobs as Ray tasks (``threads`` CPUs each). Uses an already initialised Ray;
-    else joins ``address`` (``auto``: a running cluster) or starts a local instance
-    (``local``). Workers import this repository: on a cluster every node needs it, its
-    virtual environment and the dataset at the same paths."""
+    """Every job on the pool or on Ray (:func:`pipeline.executor.run_jobs`), with a bar."""
+    bar = ProgressBar(len(jobs), enabled=progress, desc="sweep", unit="run")
     try:
-        import ray
-    except ImportError:
-        raise UserError("--ray needs Ray: .venv/bin/pip install -r requirements-dev.txt "
-                        "(or pip install 'ray==2.61.0')") from None
-    started_here = False
-    if not ray.is_initialized():
-        ray.init(address=None if address in (None, "local") else address,
-                 include_dashboard=False, log_to_driver=False)
-        started_here = True
-    # The tasks' workers import this repository (also when the caller started Ray).
-    env = {"env_vars": {"PYTHONPATH": os.pathsep.join(
-        [str(REPO), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)}}
-    try:
-        remote = ray.remote(num_cpus=threads, max_retries=0, runtime_env=env)(run_job)
-        pending = [remote.remote(job) for job in jobs]
-        bar = _progress(len(jobs), progress)
         results = []
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            results.extend(ray.get(done))
-            if bar is not None:
-                bar.update(len(done))
-        if bar is not None:
-            bar.close()
+        for result in run_jobs(run_job, jobs, workers=workers, ray=ray, threads=threads):
+            results.append(result)
+            bar.update()
         return results
     finally:
-        if started_here:
-            ray.shutdown()
+        bar.close()
 
 
 # --------------------------------------------------------------------------- ranking
@@ -395,12 +347,12 @@ def run_sweep(spec: SweepSpec, *, workers: int | None = None, ray: str | None = 
     started = time.monotonic()
     if runner is not None:
         results, backend = runner(jobs), "custom"
-    elif use_ray:
-        results, backend = run_ray(jobs, ray, threads, progress), f"ray ({ray or 'initialised'})"
     else:
-        results = run_pool(jobs, min(workers, len(jobs)), progress)
+        results = run_all(jobs, workers=workers, ray=ray if use_ray else None,
+                          threads=threads, progress=progress)
         used = min(workers, len(jobs))
-        backend = f"process pool ({used} worker{'s' if used > 1 else ''})"
+        backend = f"ray ({ray or 'initialised'})" if use_ray else \
+            f"process pool ({used} worker{'s' if used > 1 else ''})"
     ranked = rank(configs, results, metric)
     return SweepOutcome(spec, configs, ranked, time.monotonic() - started, backend)
 

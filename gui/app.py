@@ -33,10 +33,9 @@ from gui.worker import OpenedRun, PipelineWorker, Snapshot, Status, open_run
 from logger.writers import FrameResult
 from network.base import Detector
 from pipeline.config import Config
-from pipeline.errors import UserError
+from pipeline.errors import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGINT, EXIT_SIGTERM,
+                             UserError)
 
-EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
-EXIT_SIGINT, EXIT_SIGTERM = 130, 143
 
 #: Seconds to wait for a stopped pipeline's threads (a stream read may block for 5 s).
 STOP_TIMEOUT = 30.0
@@ -483,10 +482,10 @@ class MainWindow(QMainWindow):
         if self._signal_status is not None:
             return self._signal_status
         if self.crashed:
-            return EXIT_INTERNAL
+            return EXIT_FAILED
         worker = self.worker
         if worker is not None and worker.error:
-            return EXIT_BAD_INPUT if worker.error_is_user else EXIT_INTERNAL
+            return EXIT_BAD_INPUT if worker.error_is_user else EXIT_FAILED
         return EXIT_OK
 
 

@@ -322,6 +322,7 @@ class Config:
 
 #: The folder the default paths (``assets/...``, ``out``) are relative to: the repository.
 DEFAULTS_BASE = Path(__file__).resolve().parents[1]
+DEFAULT_CONFIG = DEFAULTS_BASE / "objecttracker.yml"  # the shipped configuration
 
 
 def is_device_index(text: str) -> bool:

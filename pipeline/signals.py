@@ -24,8 +24,11 @@ from contextlib import contextmanager
 from types import FrameType
 from typing import Iterator
 
+from pipeline.errors import EXIT_SIGINT, EXIT_SIGTERM
+
 #: The signals that stop a run, with the ``end_reason`` and exit status of each.
-STOP_SIGNALS = {signal.SIGINT: ("interrupted", 130), signal.SIGTERM: ("terminated", 143)}
+STOP_SIGNALS = {signal.SIGINT: ("interrupted", EXIT_SIGINT),
+                signal.SIGTERM: ("terminated", EXIT_SIGTERM)}
 
 
 class Interrupted(BaseException):
@@ -34,7 +37,7 @@ class Interrupted(BaseException):
 
     def __init__(self, signum: int) -> None:
         self.signum = signum
-        self.reason, self.exit_status = STOP_SIGNALS.get(signum, ("interrupted", 130))
+        self.reason, self.exit_status = STOP_SIGNALS.get(signum, STOP_SIGNALS[signal.SIGINT])
         super().__init__(self.reason)
 
 
@@ -47,20 +50,22 @@ class StopSignals:
     interpreter's shutdown.  Outside the main thread (where Python cannot install
     handlers) it does nothing, and :meth:`armed` / :meth:`check` only report what was
     recorded.  A signal the parent set to be ignored (``nohup``, a background job)
-    stays ignored.
+    stays ignored, unless ``respect_ignored`` is false (a pool worker ignores SIGINT
+    only while it is idle).
     """
 
-    def __init__(self, restore: bool = True) -> None:
+    def __init__(self, restore: bool = True, respect_ignored: bool = True) -> None:
         self.first: int | None = None  # the first signal received
         self.count = 0
         self.restore = restore
+        self.respect_ignored = respect_ignored
         self._armed = False
         self._previous: dict[int, object] = {}
 
     def __enter__(self) -> StopSignals:
         if threading.current_thread() is threading.main_thread():
             for signum in STOP_SIGNALS:
-                if signal.getsignal(signum) is not signal.SIG_IGN:  # nohup, a background job
+                if not (self.respect_ignored and signal.getsignal(signum) is signal.SIG_IGN):
                     self._previous[signum] = signal.signal(signum, self._handle)
         return self
 

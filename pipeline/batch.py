@@ -1,0 +1,402 @@
+"""``objecttracker batch``: track many sources, one output folder each, in parallel.
+
+    objecttracker batch SOURCES... --output DIR [--config FILE] [--set KEY=VALUE ...]
+                        [--workers N | --ray auto|local|ADDRESS] [--threads T] [--force]
+
+SOURCES are video files, image folders, MOTChallenge sequence folders, folders of
+videos, MOTChallenge dataset folders (every sequence below them, ``train/`` and
+``test/`` included), stream URLs, device indices, and text files (``.txt``, ``.lst``)
+listing any of these, one per line (``#`` comments; relative paths are relative to the
+list file).  Each source is one headless run (:func:`pipeline.headless.run_headless`,
+exactly what ``objecttracker --no-gui`` does) into ``DIR/NAME`` (the file's stem, the
+folder's name, or the URL made a file name; ``-2``, ``-3`` … when two collide), with the
+same layout as a single run.  ``DIR/batch.yml`` and ``DIR/batch.csv`` list every source:
+status, frames, detections, FPS, end reason and its one-line error.
+
+Runs go to a local process pool (``--workers``, default: the cores) or to Ray
+(:mod:`pipeline.executor`); each run's detector gets ``--threads`` inference threads
+(default: cores / workers on the pool, 1 on Ray; a single worker keeps
+``Network.Threads``' own auto choice) unless the config sets ``Network.Threads``.  The configuration is loaded and validated once, by the driver, and
+travels with each job.  On a Ray cluster every node must see the model, the sources and
+``DIR`` at the same paths (a shared file system); outputs are written by the workers.
+
+A source whose folder already holds a complete run (``end_reason: end_of_stream``) of
+the same configuration is skipped; ``--force`` runs it again.  A failing source is
+reported and the others go on.  Exit status: 0 when every source succeeded or was
+skipped, 1 when any failed, 2 for a bad command line or configuration, 130 / 143 when
+interrupted (the running sources stop cleanly, the finished ones stay complete, and
+``batch.yml`` lists what ran).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import os
+import re
+import socket
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import yaml
+
+from camera.sources import IMAGE_EXTENSIONS, VIDEO_EXTENSIONS
+from logger.folder import SUMMARY, write_atomic, write_yaml
+from logger.progress import ProgressBar
+from pipeline.config import (DEFAULT_CONFIG, Config, flat_keys, is_device_index,
+                             load_config, parse_override)
+from pipeline.errors import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGINT, OneLineParser,
+                             UserError)
+from pipeline.executor import Interrupt, interruptible, ray_initialised, run_jobs
+from pipeline.signals import STOP_SIGNALS, Interrupted, StopSignals
+
+PROG = "objecttracker batch"
+LIST_SUFFIXES = (".txt", ".lst")
+SKIPPED, NOT_RUN = "skipped", "not run"
+OUTCOMES = ("succeeded", "skipped", "failed", "interrupted")
+STOP_STATUSES = tuple(status for _, status in STOP_SIGNALS.values())
+#: Settings a finished run may differ in and still count as the same run.
+RUN_INDEPENDENT = ("Network.Threads", "Logger.Path", "Source.Path")
+
+
+@dataclass(frozen=True)
+class BatchSource:
+    """One source of a batch: ``name`` of its output folder, ``path`` as Source.Path."""
+
+    name: str
+    path: str
+
+
+@dataclass(frozen=True)
+class SourceJob:
+    """What a worker needs to run one source: the validated configuration's values."""
+
+    source: BatchSource
+    out: str
+    values: dict[str, Any]
+    origin: str
+    force: bool = False
+
+
+@dataclass
+class SourceResult:
+    """How one source's run ended (a row of ``batch.yml`` / ``batch.csv``)."""
+
+    name: str
+    source: str
+    output: str
+    status: int | str  # the run's exit status, or "skipped"
+    line: str  # the run's one-line report, or its error
+    frames_in: int = 0
+    frames_out: int = 0
+    detections_run: int = 0
+    detection_errors: int = 0
+    fps_pipeline: float = 0.0
+    wall_seconds: float = 0.0
+    end_reason: str = ""
+    host: str = field(default_factory=socket.gethostname)
+
+    @property
+    def succeeded(self) -> bool:
+        return self.status in (EXIT_OK, SKIPPED)
+
+    @property
+    def outcome(self) -> str:
+        """``succeeded``, ``skipped``, ``interrupted`` (stopped, or never started) or
+        ``failed``."""
+        if self.status == EXIT_OK:
+            return "succeeded"
+        if self.status == SKIPPED:
+            return SKIPPED
+        return "interrupted" if self.status in (*STOP_STATUSES, NOT_RUN) else "failed"
+
+
+COLUMNS = [name for name in SourceResult.__dataclass_fields__]
+
+
+# -- sources -------------------------------------------------------------------------------
+
+def _is_sequence(folder: Path) -> bool:
+    return (folder / "seqinfo.ini").is_file() or (folder / "img1").is_dir()
+
+
+def _has_images(folder: Path) -> bool:
+    return any(p.suffix.lower() in IMAGE_EXTENSIONS for p in folder.iterdir() if p.is_file())
+
+
+def _within(folder: Path, depth: int = 2) -> list[Path]:
+    """The sources inside a folder that is no source itself: MOT sequences (down to
+    ``depth`` levels, e.g. ``MOT17/train/SEQ``) and video files, in name order."""
+    found: list[Path] = []
+    for child in sorted(folder.iterdir()):
+        if child.is_dir():
+            if _is_sequence(child):
+                found.append(child)
+            elif depth > 1:
+                found.extend(_within(child, depth - 1))
+        elif child.suffix.lower() in VIDEO_EXTENSIONS:
+            found.append(child)
+    return found
+
+
+def _expand(item: str, base: Path, listed: bool) -> list[str]:
+    """``item`` as Source.Path values: a list file's lines, a folder's sources, or itself."""
+    text = item.strip()
+    if "://" in text or is_device_index(text):
+        return [text]
+    path = Path(text).expanduser()
+    if not path.is_absolute():
+        path = base / path
+    if path.is_file() and path.suffix.lower() in LIST_SUFFIXES and not listed:
+        try:
+            lines = path.read_text(encoding="utf-8").splitlines()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise UserError(f"cannot read the source list {path}: "
+                            f"{getattr(exc, 'strerror', None) or exc}") from None
+        entries = [line.strip() for line in lines]
+        return [source for entry in entries if entry and not entry.startswith("#")
+                for source in _expand(entry, path.parent, listed=True)]
+    if path.is_dir() and not _is_sequence(path) and not _has_images(path):
+        inside = _within(path)
+        if inside:
+            return [str(p) for p in inside]
+    return [str(path)]  # a source, or something that fails in its run with one line
+
+
+def _name(path: str) -> str:
+    """The output folder name of a source: stem, folder name, or the URL as a name."""
+    if "://" in path:
+        text = path.split("://", 1)[1]
+    elif is_device_index(path):
+        text = f"device{path}"
+    else:
+        candidate = Path(path)
+        text = candidate.stem if candidate.suffix.lower() in VIDEO_EXTENSIONS \
+            else candidate.name
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("._") or "source"
+
+
+def expand_sources(items: Iterable[str], base: Path | None = None) -> list[BatchSource]:
+    """Every source that ``items`` name (see the module docstring), each with a unique
+    output folder name, duplicates (the same path twice) removed."""
+    base = base or Path.cwd()
+    paths = list(dict.fromkeys(source for item in items
+                               for source in _expand(item, base, listed=False)))
+    taken: dict[str, int] = {}
+    sources = []
+    for path in paths:
+        name = _name(path)
+        taken[name] = taken.get(name, 0) + 1
+        sources.append(BatchSource(name if taken[name] == 1 else f"{name}-{taken[name]}",
+                                   path))
+    return sources
+
+
+# -- one source, in a worker -----------------------------------------------------------------
+
+def is_complete(out: Path, config: Config) -> bool:
+    """Whether ``out`` holds a finished run of ``config`` (to skip on resume)."""
+    try:
+        summary = yaml.safe_load((out / SUMMARY).read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError):
+        return False
+    if not isinstance(summary, dict) or summary.get("end_reason") != "end_of_stream":
+        return False
+    recorded = flat_keys(summary.get("config") or {})
+    wanted = config.flat()
+    return all(recorded.get(key) == value for key, value in wanted.items()
+               if key not in RUN_INDEPENDENT)
+
+
+def _run_source(job: SourceJob, signals: StopSignals) -> SourceResult:
+    """One source's run, as ``objecttracker --no-gui`` would do it (in a worker)."""
+    from pipeline.headless import run_headless
+
+    os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+    result = SourceResult(job.source.name, job.source.path, job.out, EXIT_FAILED, "")
+    try:
+        config = Config(job.values, job.origin).with_overrides(
+            {"Source.Path": job.source.path, "Logger.Path": job.out}, origin=PROG)
+        if not job.force and is_complete(Path(job.out), config):
+            result.status, result.line = SKIPPED, "complete already (--force runs it again)"
+            return result
+        try:
+            outcome = run_headless(config, signals=signals, progress=False)
+        except UserError:
+            signals.check()  # a step cut short by a stop signal is reported as the signal
+            raise
+    except UserError as exc:
+        result.status, result.line = EXIT_BAD_INPUT, f"error: {exc}"
+        return result
+    except Interrupted as stop:
+        result.status, result.line = stop.exit_status, stop.reason
+        return result
+    except Exception as exc:  # noqa: BLE001 - a bug in one run must not stop the batch
+        result.line = f"error: internal error: {type(exc).__name__}: {exc}"
+        return result
+    summary = outcome.summary
+    result.status, result.line = outcome.status, outcome.line
+    for key in ("frames_in", "frames_out", "detections_run", "detection_errors",
+                "fps_pipeline", "wall_seconds", "end_reason"):
+        setattr(result, key, summary[key])
+    return result
+
+
+run_source = interruptible(_run_source)
+
+
+# -- the batch, in the driver ----------------------------------------------------------------
+
+@dataclass
+class BatchOutcome:
+    """The results of a batch (every source: unfinished ones as ``not run``)."""
+
+    results: list[SourceResult]
+    seconds: float
+    backend: str
+    interrupted: Interrupted | KeyboardInterrupt | None = None
+
+    @property
+    def status(self) -> int:
+        if self.interrupted is not None:
+            return getattr(self.interrupted, "exit_status", EXIT_SIGINT)
+        return EXIT_OK if all(r.succeeded for r in self.results) else EXIT_FAILED
+
+    def counts(self) -> dict[str, int]:
+        """How many sources ended each way (:data:`OUTCOMES`)."""
+        return {name: sum(r.outcome == name for r in self.results) for name in OUTCOMES}
+
+
+def run_batch(sources: Sequence[BatchSource], config: Config, output: Path, *,
+              workers: int | None = None, ray: str | None = None,
+              threads: int | None = None, force: bool = False,
+              signals: StopSignals | None = None, progress: bool = True) -> BatchOutcome:
+    """Run every source of ``sources`` into ``output/NAME``; write ``batch.yml`` and
+    ``batch.csv``; a source's failure is its row, not an exception."""
+    cores = _usable_cores()
+    workers = max(1, min(workers or cores, len(sources) or 1))
+    on_ray = ray is not None or ray_initialised()
+    if threads is None:
+        threads = 1 if on_ray else max(1, cores // workers)
+    values = dict(config.flat())
+    if not values["Network.Threads"] and (on_ray or workers > 1 or threads != cores):
+        values["Network.Threads"] = threads  # one worker alone keeps the auto choice
+    jobs = [SourceJob(source, str(output / source.name), values, config.source, force)
+            for source in sources]
+    backend = f"ray ({ray or 'initialised'})" if on_ray else \
+        f"process pool ({workers} worker{'s' if workers > 1 else ''})"
+    output.mkdir(parents=True, exist_ok=True)
+    bar = ProgressBar(len(jobs), enabled=progress, desc="batch", unit="source")
+    results: dict[str, SourceResult] = {}
+    frames = 0
+    started = time.monotonic()
+    interrupted = None
+    try:
+        for result in run_jobs(run_source, jobs, workers=workers, ray=ray, threads=threads,
+                               signals=signals):
+            results[result.name] = result
+            frames += result.frames_out
+            bar.update(count=1)
+            bar.note(f"objecttracker: [{len(results)}/{len(jobs)}] {result.name}: "
+                     f"{result.line}", postfix=f"{frames} frames")
+    except Interrupt as stop:
+        interrupted = stop.cause
+        for result in stop.results:
+            results.setdefault(result.name, result)
+    finally:
+        bar.close()
+    rows = [results.get(job.source.name) or SourceResult(
+        job.source.name, job.source.path, job.out, NOT_RUN, "interrupted before it ran")
+        for job in jobs]
+    outcome = BatchOutcome(rows, time.monotonic() - started, backend, interrupted)
+    write_report(outcome, output)
+    return outcome
+
+
+def _usable_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def write_report(outcome: BatchOutcome, output: Path) -> None:
+    """``batch.yml`` (totals and one entry per source) and ``batch.csv`` (the rows)."""
+    rows = [asdict(result) for result in outcome.results]
+    write_yaml(output / "batch.yml", {
+        "sources": len(rows), **outcome.counts(),
+        "exit_status": outcome.status,
+        "wall_seconds": round(outcome.seconds, 3),
+        "backend": outcome.backend,
+        "results": rows})
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    write_atomic(output / "batch.csv", text.getvalue())
+
+
+# -- command line ----------------------------------------------------------------------------
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineParser(prog=PROG, description=__doc__.split("\n\n")[0],
+                           epilog="Exit status: 0 every source succeeded (or was skipped), "
+                                  "1 a source failed, 2 bad input, 130 / 143 interrupted.")
+    parser.add_argument("sources", nargs="+", metavar="SOURCE",
+                        help="video, image folder, MOT sequence or dataset folder, folder "
+                             "of videos, URL, device, or a .txt/.lst list of these")
+    parser.add_argument("--output", required=True, metavar="DIR",
+                        help="one folder per source below DIR, plus batch.yml and batch.csv")
+    parser.add_argument("--config", metavar="FILE",
+                        help=f"configuration file (default: {DEFAULT_CONFIG.name})")
+    parser.add_argument("--set", metavar="Section.Key=VALUE", action="append", default=[],
+                        dest="overrides", help="override a config key (repeatable)")
+    parser.add_argument("--workers", type=_positive_int,
+                        help="local worker processes (default: the usable cores)")
+    parser.add_argument("--ray", metavar="auto|local|ADDRESS",
+                        help="run on Ray instead: auto joins a running cluster, local "
+                             "starts a private one, or ray://HOST:PORT")
+    parser.add_argument("--threads", type=_positive_int,
+                        help="Network.Threads of every run (default: cores / workers; 1 "
+                             "on Ray)")
+    parser.add_argument("--force", action="store_true",
+                        help="run sources whose folder holds a complete run again")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+def main(argv: Sequence[str], signals: StopSignals) -> int:
+    """``objecttracker batch``; returns the exit status (``UserError`` for bad input)."""
+    args = build_parser().parse_args(argv)
+    if args.workers and args.ray:
+        raise UserError("--workers and --ray exclude each other")
+    config = load_config(args.config if args.config else DEFAULT_CONFIG)
+    config = config.with_overrides(dict(parse_override(item) for item in args.overrides))
+    sources = expand_sources(args.sources)
+    if not sources:
+        raise UserError("no sources: the lists and folders given hold none")
+    signals.check()
+    outcome = run_batch(sources, config, Path(args.output), workers=args.workers,
+                        ray=args.ray, threads=args.threads, force=args.force,
+                        signals=signals, progress=not args.no_progress)
+    counts = ", ".join(f"{n} {name}" for name, n in outcome.counts().items() if n)
+    print(f"objecttracker: batch of {len(sources)} sources ({counts}) in "
+          f"{outcome.seconds:.1f} s on {outcome.backend}"
+          + ("; interrupted" if outcome.interrupted is not None else "")
+          + f"; report in {Path(args.output) / 'batch.yml'}", file=sys.stderr)
+    return outcome.status

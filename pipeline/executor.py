@@ -1,0 +1,217 @@
+"""Run many independent jobs on a local process pool or a Ray cluster: one code path.
+
+Used by ``objecttracker batch`` (:mod:`pipeline.batch`, one job per source) and by
+``evaluation.sweep`` (one job per configuration and sequence).  A job is a picklable
+value; ``function(job)`` runs it in a worker and returns a picklable result.
+
+* **Pool** (default): spawned worker processes (no forked threads), ``workers`` of them.
+  Idle workers ignore SIGINT; a job that wants a clean stop installs
+  :class:`~pipeline.signals.StopSignals` itself (:func:`interruptible`).
+* **Ray** (``ray``: ``auto`` joins a running cluster, ``local`` starts a private one,
+  else an address such as ``ray://head:10001``; an already initialised Ray is used as it
+  is): one task per job with ``threads`` CPUs.  Workers import this repository: every
+  node needs it, its virtual environment and the data at the same paths.
+
+On Ctrl-C / SIGTERM in the driver (:class:`~pipeline.signals.Interrupted` or
+``KeyboardInterrupt`` while it waits) no new job starts, the running jobs are asked to
+stop (SIGINT to the pool's workers, ``ray.cancel`` on Ray) and are waited for, their
+results are kept, and the interrupt is re-raised with :attr:`Interrupt.results`.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import sys
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from multiprocessing import active_children, get_context
+from pathlib import Path
+from typing import Any, Callable, Iterator, Sequence, TypeVar
+
+from pipeline.errors import UserError
+from pipeline.signals import StopSignals
+
+REPO = Path(__file__).resolve().parents[1]
+RAY_REQUIREMENT = "ray==2.61.0"
+
+J = TypeVar("J")
+R = TypeVar("R")
+
+
+class Interrupt(Exception):
+    """The driver was interrupted; ``results`` are those of the jobs that ended, and
+    ``cause`` the interrupt (re-raise it after saving the results)."""
+
+    def __init__(self, results: list[Any], cause: BaseException) -> None:
+        super().__init__(str(cause))
+        self.results, self.cause = results, cause
+
+
+class NotStarted(Exception):
+    """A job that a pool worker took only after the driver was interrupted."""
+
+
+_STOPPING: Any = None  # in a pool worker: the driver's "stop" event
+
+
+def _init_worker(stopping: Any) -> None:
+    """Pool initializer: an idle worker must not die of the terminal's Ctrl-C, and a job
+    taken after an interrupt must not start."""
+    global _STOPPING
+    _STOPPING = stopping
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def interruptible(function: Callable[[J, StopSignals], R]) -> Callable[[J], R]:
+    """``function(job, signals)`` with stop signals handled as the command line does
+    (used by jobs that run a pipeline: a Ctrl-C stops it cleanly)."""
+    return _Interruptible(function)
+
+
+class _Interruptible:
+    """Picklable wrapper of :func:`interruptible` (a module-level function inside)."""
+
+    def __init__(self, function: Callable[[Any, StopSignals], Any]) -> None:
+        self.function = function
+
+    def __call__(self, job: Any) -> Any:
+        with StopSignals(respect_ignored=False) as signals:
+            # The handlers first, then the check: the driver sets the event before it
+            # sends SIGINT, so a job either sees the event or catches the signal.
+            if _STOPPING is not None and _STOPPING.is_set():
+                raise NotStarted()
+            return self.function(job, signals)
+
+
+def run_jobs(function: Callable[[J], R], jobs: Sequence[J], *, workers: int = 1,
+             ray: str | None = None, threads: int = 1,
+             signals: StopSignals | None = None) -> Iterator[R]:
+    """The results of ``function`` over ``jobs``, in the order they finish.
+
+    ``ray`` is ``None`` for the local pool (``workers`` processes), else as in the module
+    docstring; ``threads`` is the CPUs each Ray task asks for.  ``signals``: the
+    driver's :class:`StopSignals`, whose signals interrupt only the waits.
+    """
+    if not jobs:
+        return iter(())
+    if ray is None and not ray_initialised():
+        return _run_pool(function, jobs, workers, signals)
+    return _run_ray(function, jobs, ray, threads, signals)
+
+
+def _waiting(signals: StopSignals | None) -> Any:
+    from contextlib import nullcontext
+
+    return signals.armed() if signals is not None else nullcontext()
+
+
+def _run_pool(function: Callable[[J], R], jobs: Sequence[J], workers: int,
+              signals: StopSignals | None) -> Iterator[R]:
+    context = get_context("spawn")
+    stopping = context.Event()
+    pool = ProcessPoolExecutor(max_workers=max(1, min(workers, len(jobs))),
+                               mp_context=context, initializer=_init_worker,
+                               initargs=(stopping,))
+    pending: set[Future] = {pool.submit(function, job) for job in jobs}
+    done_results: list[R] = []
+    try:
+        while pending:
+            with _waiting(signals):
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                result = future.result()
+                done_results.append(result)
+                yield result
+    except BaseException as exc:
+        if not _is_interrupt(exc):
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+        stopping.set()  # before the signal (see _Interruptible)
+        for future in pending:
+            future.cancel()  # those not handed to a worker yet
+        for child in active_children():  # the running jobs stop cleanly
+            if child.pid:
+                try:
+                    os.kill(child.pid, signal.SIGINT)
+                except ProcessLookupError:
+                    pass
+        finished = [f for f in pending if not f.cancelled()]
+        for future in finished:
+            try:
+                done_results.append(future.result())
+            except Exception:  # noqa: BLE001 - NotStarted, or a job that died of the stop
+                pass
+        pool.shutdown(wait=True)
+        # Nothing may keep the pool's queues alive (the interrupt's traceback would):
+        # their semaphores are released when they are collected, before the command's
+        # os._exit, or the resource tracker warns about them on stderr.
+        del pool, stopping
+        raise Interrupt(done_results, exc.with_traceback(None)) from None
+    pool.shutdown(wait=True)
+
+
+def _is_interrupt(exc: BaseException) -> bool:
+    from pipeline.signals import Interrupted
+
+    return isinstance(exc, (KeyboardInterrupt, Interrupted))
+
+
+def ray_initialised() -> bool:
+    """Whether the caller has started Ray in this process (``ray.init``): then jobs go
+    to it."""
+    ray = sys.modules.get("ray")
+    return bool(ray is not None and ray.is_initialized())
+
+
+def _apply(function: Callable[[J], R], job: J) -> R:
+    """A Ray task: ``function(job)`` (Ray wants a plain function, and ``function`` may be
+    a callable object such as :func:`interruptible`'s)."""
+    return function(job)
+
+
+def _run_ray(function: Callable[[J], R], jobs: Sequence[J], address: str | None,
+             threads: int, signals: StopSignals | None) -> Iterator[R]:
+    try:
+        import ray
+    except ImportError:
+        raise UserError(f"--ray needs Ray: .venv/bin/pip install -r requirements-dev.txt "
+                        f"(or pip install '{RAY_REQUIREMENT}')") from None
+    started_here = False
+    if not ray.is_initialized():
+        try:
+            ray.init(address=None if address in (None, "local") else address,
+                     include_dashboard=False, log_to_driver=False,
+                     logging_level=logging.WARNING)  # not Ray's "Connecting to ..." lines
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            raise UserError(f"cannot join the Ray cluster {address!r}: "
+                            f"{' '.join(str(exc).split())[:200]}") from None
+        started_here = True
+    # The tasks' workers import this repository (also when the caller started Ray).
+    env = {"env_vars": {"PYTHONPATH": os.pathsep.join(
+        [str(REPO), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)}}
+    results: list[R] = []
+    try:
+        remote = ray.remote(num_cpus=threads, max_retries=0, runtime_env=env)(_apply)
+        pending = [remote.remote(function, job) for job in jobs]
+        try:
+            while pending:
+                with _waiting(signals):
+                    done, pending = ray.wait(pending, num_returns=1)
+                for result in ray.get(done):
+                    results.append(result)
+                    yield result
+        except BaseException as exc:
+            if not _is_interrupt(exc):
+                raise
+            for ref in pending:
+                ray.cancel(ref)  # a KeyboardInterrupt in the running task: a clean stop
+            for ref in pending:
+                try:
+                    results.append(ray.get(ref))
+                except Exception:  # noqa: BLE001 - cancelled before or while running
+                    pass
+            raise Interrupt(results, exc) from None
+    finally:
+        if started_here:
+            ray.shutdown()
