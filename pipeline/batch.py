@@ -1,7 +1,8 @@
 """``objecttracker batch``: track many sources, one output folder each, in parallel.
 
     objecttracker batch SOURCES... --output DIR [--config FILE] [--set KEY=VALUE ...]
-                        [--workers N | --ray auto|local|ADDRESS] [--threads T] [--force]
+                        [--workers N | --ray auto|local|ADDRESS [--ship]] [--threads T]
+                        [--force]
 
 SOURCES are video files, image folders, MOTChallenge sequence folders, folders of
 videos, MOTChallenge dataset folders (every sequence below them, ``train/`` and
@@ -18,7 +19,10 @@ Runs go to a local process pool (``--workers``, default: the cores) or to Ray
 (default: cores / workers on the pool, 1 on Ray; a single worker keeps
 ``Network.Threads``' own auto choice) unless the config sets ``Network.Threads``.  The configuration is loaded and validated once, by the driver, and
 travels with each job.  On a Ray cluster every node must see the model, the sources and
-``DIR`` at the same paths (a shared file system); outputs are written by the workers.
+``DIR`` at the same paths (a shared file system), and the workers write the outputs;
+with ``--ship`` the workers need to see only the sources (streams, say): the model goes
+with each job and each output comes back to the driver, which publishes it in
+``DIR/NAME``.
 
 A source whose folder already holds a complete run (``end_reason: end_of_stream``) of
 the same configuration is skipped; ``--force`` runs it again.  A failing source is
@@ -37,6 +41,8 @@ import os
 import re
 import socket
 import sys
+import tarfile
+import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -45,7 +51,7 @@ from typing import Any, Iterable, Sequence
 import yaml
 
 from camera.sources import IMAGE_EXTENSIONS, VIDEO_EXTENSIONS
-from logger.folder import SUMMARY, write_atomic, write_yaml
+from logger.folder import SUMMARY, OutputFolder, write_atomic, write_yaml
 from logger.progress import ProgressBar
 from pipeline.config import (DEFAULT_CONFIG, Config, flat_keys, is_device_index,
                              load_config, parse_override)
@@ -73,13 +79,15 @@ class BatchSource:
 
 @dataclass(frozen=True)
 class SourceJob:
-    """What a worker needs to run one source: the validated configuration's values."""
+    """What a worker needs to run one source: the validated configuration's values, and
+    with ``ship`` the model's bytes (the worker may not see the driver's files)."""
 
     source: BatchSource
     out: str
     values: dict[str, Any]
     origin: str
-    force: bool = False
+    model: bytes | None = field(default=None, repr=False)  # shipped: run on a copy
+    ship: bool = False  # the output comes back to the driver as an archive
 
 
 @dataclass
@@ -99,6 +107,7 @@ class SourceResult:
     wall_seconds: float = 0.0
     end_reason: str = ""
     host: str = field(default_factory=socket.gethostname)
+    archive: bytes | None = field(default=None, repr=False)  # shipped output (tar.gz)
 
     @property
     def succeeded(self) -> bool:
@@ -115,7 +124,7 @@ class SourceResult:
         return "interrupted" if self.status in (*STOP_STATUSES, NOT_RUN) else "failed"
 
 
-COLUMNS = [name for name in SourceResult.__dataclass_fields__]
+COLUMNS = [name for name in SourceResult.__dataclass_fields__ if name != "archive"]
 
 
 # -- sources -------------------------------------------------------------------------------
@@ -214,17 +223,34 @@ def is_complete(out: Path, config: Config) -> bool:
 
 def _run_source(job: SourceJob, signals: StopSignals) -> SourceResult:
     """One source's run, as ``objecttracker --no-gui`` would do it (in a worker)."""
-    from pipeline.headless import run_headless
-
     os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
     os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+    if job.model is None and not job.ship:
+        return _run_in(job, job.out, {}, signals)
+    with tempfile.TemporaryDirectory(prefix="objecttracker-batch-") as scratch:
+        overrides = {}
+        if job.model is not None:
+            model = Path(scratch) / Path(job.values["Network.Model"]).name
+            model.write_bytes(job.model)
+            overrides["Network.Model"] = str(model)
+        out = Path(scratch) / "out" if job.ship else Path(job.out)
+        result = _run_in(job, str(out), overrides, signals)
+        result.line = result.line.replace(str(out), job.out)
+        if job.ship and (out / SUMMARY).is_file():
+            _as_driver_sees_it(out / SUMMARY, job)
+            result.archive = _pack(out)
+        return result
+
+
+def _run_in(job: SourceJob, out: str, overrides: dict[str, Any],
+            signals: StopSignals) -> SourceResult:
+    """``job``'s run with its output in ``out`` and ``overrides`` on its configuration."""
+    from pipeline.headless import run_headless
+
     result = SourceResult(job.source.name, job.source.path, job.out, EXIT_FAILED, "")
     try:
         config = Config(job.values, job.origin).with_overrides(
-            {"Source.Path": job.source.path, "Logger.Path": job.out}, origin=PROG)
-        if not job.force and is_complete(Path(job.out), config):
-            result.status, result.line = SKIPPED, "complete already (--force runs it again)"
-            return result
+            {"Source.Path": job.source.path, "Logger.Path": out, **overrides}, origin=PROG)
         try:
             outcome = run_headless(config, signals=signals, progress=False)
         except UserError:
@@ -245,6 +271,44 @@ def _run_source(job: SourceJob, signals: StopSignals) -> SourceResult:
                 "fps_pipeline", "wall_seconds", "end_reason"):
         setattr(result, key, summary[key])
     return result
+
+
+def _as_driver_sees_it(summary_path: Path, job: SourceJob) -> None:
+    """A shipped run's summary with the driver's model and output paths, not the copies
+    the worker ran on (so that it reads right, and a resume recognises it)."""
+    summary = yaml.safe_load(summary_path.read_text(encoding="utf-8"))
+    if isinstance(summary.get("config"), dict):
+        summary["config"]["Network"]["Model"] = job.values["Network.Model"]
+        summary["config"]["Logger"]["Path"] = job.out
+    write_yaml(summary_path, summary)
+
+
+def _pack(folder: Path) -> bytes:
+    """``folder`` as a tar.gz, ``summary.yml`` last."""
+    data = io.BytesIO()
+    files = sorted((p for p in folder.rglob("*") if p.is_file()),
+                   key=lambda p: (p.name == SUMMARY, p.as_posix()))
+    with tarfile.open(fileobj=data, mode="w:gz") as tar:
+        for path in files:
+            tar.add(path, arcname=path.relative_to(folder).as_posix())
+    return data.getvalue()
+
+
+def unpack_output(archive: bytes, target: Path) -> None:
+    """Publish a shipped run's output in ``target`` under the output-folder contract
+    (:mod:`logger.folder`: claimed, marked incomplete, ``summary.yml`` written last)."""
+    folder = OutputFolder(target)
+    try:
+        folder.begin()
+        with tarfile.open(fileobj=io.BytesIO(archive), mode="r:gz") as tar:
+            members = tar.getmembers()
+            tar.extractall(target, members=[m for m in members if m.name != SUMMARY],
+                           filter="data")
+            summary = tar.extractfile(SUMMARY) if SUMMARY in tar.getnames() else None
+            if summary is not None:
+                write_atomic(target / SUMMARY, summary.read().decode("utf-8"))
+    finally:
+        folder.release()
 
 
 run_source = interruptible(_run_source)
@@ -274,10 +338,15 @@ class BatchOutcome:
 
 def run_batch(sources: Sequence[BatchSource], config: Config, output: Path, *,
               workers: int | None = None, ray: str | None = None,
-              threads: int | None = None, force: bool = False,
+              threads: int | None = None, force: bool = False, ship: bool = False,
               signals: StopSignals | None = None, progress: bool = True) -> BatchOutcome:
     """Run every source of ``sources`` into ``output/NAME``; write ``batch.yml`` and
-    ``batch.csv``; a source's failure is its row, not an exception."""
+    ``batch.csv``; a source's failure is its row, not an exception.
+
+    ``ship``: for workers that do not share the driver's file system: the model's bytes
+    travel with each job, and each run's output comes back as an archive that the
+    driver publishes in ``output/NAME``.
+    """
     cores = _usable_cores()
     workers = max(1, min(workers or cores, len(sources) or 1))
     on_ray = ray is not None or ray_initialised()
@@ -286,36 +355,62 @@ def run_batch(sources: Sequence[BatchSource], config: Config, output: Path, *,
     values = dict(config.flat())
     if not values["Network.Threads"] and (on_ray or workers > 1 or threads != cores):
         values["Network.Threads"] = threads  # one worker alone keeps the auto choice
-    jobs = [SourceJob(source, str(output / source.name), values, config.source, force)
-            for source in sources]
+    model = _read_model(values["Network.Model"]) if ship else None
+    results: dict[str, SourceResult] = {}
+    jobs = []
+    for source in sources:
+        out = output / source.name
+        if not force and is_complete(out, config.with_overrides(
+                {"Source.Path": source.path, "Logger.Path": str(out)}, origin=PROG)):
+            results[source.name] = SourceResult(
+                source.name, source.path, str(out), SKIPPED,
+                "complete already (--force runs it again)")
+        else:
+            jobs.append(SourceJob(source, str(out), values, config.source, model, ship))
     backend = f"ray ({ray or 'initialised'})" if on_ray else \
         f"process pool ({workers} worker{'s' if workers > 1 else ''})"
     output.mkdir(parents=True, exist_ok=True)
-    bar = ProgressBar(len(jobs), enabled=progress, desc="batch", unit="source")
-    results: dict[str, SourceResult] = {}
+    bar = ProgressBar(len(sources), enabled=progress, desc="batch", unit="source")
+    for skipped in results.values():
+        bar.update(count=1)
+        bar.note(f"objecttracker: {skipped.name}: {skipped.line}")
     frames = 0
     started = time.monotonic()
     interrupted = None
     try:
         for result in run_jobs(run_source, jobs, workers=workers, ray=ray, threads=threads,
                                signals=signals):
+            if result.archive is not None:
+                unpack_output(result.archive, Path(result.output))
+                result.archive = None
             results[result.name] = result
             frames += result.frames_out
             bar.update(count=1)
-            bar.note(f"objecttracker: [{len(results)}/{len(jobs)}] {result.name}: "
+            bar.note(f"objecttracker: [{len(results)}/{len(sources)}] {result.name}: "
                      f"{result.line}", postfix=f"{frames} frames")
     except Interrupt as stop:
         interrupted = stop.cause
         for result in stop.results:
+            if result.name not in results and result.archive is not None:
+                unpack_output(result.archive, Path(result.output))
+                result.archive = None
             results.setdefault(result.name, result)
     finally:
         bar.close()
-    rows = [results.get(job.source.name) or SourceResult(
-        job.source.name, job.source.path, job.out, NOT_RUN, "interrupted before it ran")
-        for job in jobs]
+    rows = [results.get(source.name) or SourceResult(
+        source.name, source.path, str(output / source.name), NOT_RUN,
+        "interrupted before it ran") for source in sources]
     outcome = BatchOutcome(rows, time.monotonic() - started, backend, interrupted)
     write_report(outcome, output)
     return outcome
+
+
+def _read_model(path: str) -> bytes:
+    try:
+        return Path(path).read_bytes()
+    except OSError as exc:
+        raise UserError(f"model not found or unreadable: {path} "
+                        f"({exc.strerror or exc})") from None
 
 
 def _usable_cores() -> int:
@@ -327,7 +422,8 @@ def _usable_cores() -> int:
 
 def write_report(outcome: BatchOutcome, output: Path) -> None:
     """``batch.yml`` (totals and one entry per source) and ``batch.csv`` (the rows)."""
-    rows = [asdict(result) for result in outcome.results]
+    rows = [{key: value for key, value in asdict(result).items() if key in COLUMNS}
+            for result in outcome.results]
     write_yaml(output / "batch.yml", {
         "sources": len(rows), **outcome.counts(),
         "exit_status": outcome.status,
@@ -364,6 +460,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--threads", type=_positive_int,
                         help="Network.Threads of every run (default: cores / workers; 1 "
                              "on Ray)")
+    parser.add_argument("--ship", action="store_true",
+                        help="with --ray, for workers without the driver's file system: "
+                             "send the model with each job and bring each output back")
     parser.add_argument("--force", action="store_true",
                         help="run sources whose folder holds a complete run again")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -385,6 +484,8 @@ def main(argv: Sequence[str], signals: StopSignals) -> int:
     args = build_parser().parse_args(argv)
     if args.workers and args.ray:
         raise UserError("--workers and --ray exclude each other")
+    if args.ship and not args.ray:
+        raise UserError("--ship is for Ray workers (--ray): local workers share the files")
     config = load_config(args.config if args.config else DEFAULT_CONFIG)
     config = config.with_overrides(dict(parse_override(item) for item in args.overrides))
     sources = expand_sources(args.sources)
@@ -392,7 +493,7 @@ def main(argv: Sequence[str], signals: StopSignals) -> int:
         raise UserError("no sources: the lists and folders given hold none")
     signals.check()
     outcome = run_batch(sources, config, Path(args.output), workers=args.workers,
-                        ray=args.ray, threads=args.threads, force=args.force,
+                        ray=args.ray, threads=args.threads, force=args.force, ship=args.ship,
                         signals=signals, progress=not args.no_progress)
     counts = ", ".join(f"{n} {name}" for name, n in outcome.counts().items() if n)
     print(f"objecttracker: batch of {len(sources)} sources ({counts}) in "

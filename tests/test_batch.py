@@ -170,10 +170,20 @@ def test_ray_batch_equals_the_pool(tmp_path: Path, tud_campus: Path, yolox_model
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         on_ray = run_batch(sources, config, tmp_path / "ray", progress=False)
+        # --ship: the model travels with the jobs, the outputs come back as archives
+        shipped = run_batch(sources, config, tmp_path / "shipped", ship=True,
+                            progress=False)
     finally:
         ray.shutdown()
-    assert pool.status == on_ray.status == 0
+    assert pool.status == on_ray.status == shipped.status == 0
     assert on_ray.backend.startswith("ray") and pool.backend.startswith("process pool")
     for source in sources:
-        assert (tmp_path / "ray" / source.name / "results.txt").read_text() == \
-            (tmp_path / "pool" / source.name / "results.txt").read_text()
+        expected = (tmp_path / "pool" / source.name / "results.txt").read_text()
+        for kind in ("ray", "shipped"):
+            assert (tmp_path / kind / source.name / "results.txt").read_text() == expected
+        assert folder_state(tmp_path / "shipped" / source.name) == "complete"
+        summary = read_yaml(tmp_path / "shipped" / source.name / "summary.yml")
+        assert summary["config"]["Network"]["Model"] == str(yolox_model)  # not the copy
+        assert summary["config"]["Logger"]["Path"] == str(tmp_path / "shipped" / source.name)
+    resumed = run_batch(sources, config, tmp_path / "shipped", progress=False)
+    assert [r.status for r in resumed.results] == ["skipped", "skipped"]
