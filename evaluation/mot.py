@@ -41,6 +41,7 @@ import yaml
 from evaluation.datasets import (Frames, Sequence, find_sequences, load_gt, load_results,
                                  prepare, sequence_frames)
 from evaluation.metrics import SequenceScore, combine, combine_speed, score_sequence, speed
+from logger.folder import write_yaml
 from logger.writers import FrameResult, mot_rows, write_atomic
 from pipeline.config import DEFAULT_CONFIG, Config, load_config, parse_override
 from pipeline.errors import UserError
@@ -110,8 +111,7 @@ def run_sequence(seq: Sequence, config: Config, *, realtime: bool = False,
     if results_path is not None:
         results_path.parent.mkdir(parents=True, exist_ok=True)
         write_atomic(results_path, "".join(rows))
-        write_atomic(results_path.with_suffix(".summary.yml"),
-                     yaml.safe_dump(summary, sort_keys=False))
+        write_yaml(results_path.with_suffix(".summary.yml"), summary)
     return RunOutput(results, summary, int(summary["frames_in"]), speed(summary, latencies),
                      latencies)
 

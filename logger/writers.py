@@ -14,10 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-import yaml
-
 from logger.folder import FRAMES, RESULTS, RESULTS_PART, SUMMARY, OutputFolder, \
-    write_atomic, write_yaml
+    dump_yaml, write_atomic, write_yaml
 from pipeline.errors import UserError
 from tracker.multi import TrackedObject
 
@@ -106,7 +104,7 @@ class RunWriter:
         """Record one frame (called in frame order)."""
         if self.frame_files:
             write_atomic(self.out_dir / FRAMES / f"{result.index:06d}.yml",
-                         yaml.safe_dump(result.as_dict(), sort_keys=False))
+                         dump_yaml(result.as_dict()))
         self._results.write(mot_rows(result))
 
     def close(self, summary: Mapping[str, Any]) -> None:

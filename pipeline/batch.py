@@ -66,7 +66,8 @@ SKIPPED, NOT_RUN = "skipped", "not run"
 OUTCOMES = ("succeeded", "skipped", "failed", "interrupted")
 STOP_STATUSES = tuple(status for _, status in STOP_SIGNALS.values())
 #: Settings a finished run may differ in and still count as the same run.
-RUN_INDEPENDENT = ("Network.Threads", "Logger.Path", "Source.Path")
+RUN_INDEPENDENT = ("Network.Threads", "Logger.Path")
+REPORTS = ("batch.yml", "batch.csv")  # the batch's own files in DIR: no source's name
 
 
 @dataclass(frozen=True)
@@ -195,13 +196,16 @@ def expand_sources(items: Iterable[str], base: Path | None = None) -> list[Batch
     base = base or Path.cwd()
     paths = list(dict.fromkeys(source for item in items
                                for source in _expand(item, base, listed=False)))
-    taken: dict[str, int] = {}
+    taken = set(REPORTS)
     sources = []
     for path in paths:
-        name = _name(path)
-        taken[name] = taken.get(name, 0) + 1
-        sources.append(BatchSource(name if taken[name] == 1 else f"{name}-{taken[name]}",
-                                   path))
+        base = name = _name(path)
+        copy = 1
+        while name in taken:  # a later "clip-2" must not take an earlier clip's folder
+            copy += 1
+            name = f"{base}-{copy}"
+        taken.add(name)
+        sources.append(BatchSource(name, path))
     return sources
 
 
@@ -213,8 +217,15 @@ def is_complete(out: Path, config: Config) -> bool:
         summary = yaml.safe_load((out / SUMMARY).read_text(encoding="utf-8"))
     except (OSError, yaml.YAMLError):
         return False
+    from pipeline.headless import judge
+
     if not isinstance(summary, dict) or summary.get("end_reason") != "end_of_stream":
         return False
+    try:
+        if judge(EXIT_OK, summary, None).status != EXIT_OK:
+            return False  # e.g. every detection failed: a failed run, run it again
+    except (KeyError, TypeError, AttributeError):
+        return False  # not a summary this version writes
     recorded = flat_keys(summary.get("config") or {})
     wanted = config.flat()
     return all(recorded.get(key) == value for key, value in wanted.items()
@@ -294,6 +305,26 @@ def _pack(folder: Path) -> bytes:
     return data.getvalue()
 
 
+def _failed(job: SourceJob, exc: BaseException) -> SourceResult:
+    """The row of a source whose job raised or whose worker died (``on_error``)."""
+    detail = " ".join(str(exc).split())[:300] or "no message"
+    return SourceResult(job.source.name, job.source.path, job.out, EXIT_FAILED,
+                        f"error: its worker failed ({type(exc).__name__}: {detail}); run "
+                        "the batch again to retry it")
+
+
+def _publish(result: SourceResult) -> None:
+    """Unpack a shipped output into its folder; a failure becomes the source's row."""
+    archive, result.archive = result.archive, None
+    if archive is None:
+        return
+    try:
+        unpack_output(archive, Path(result.output))
+    except (UserError, OSError, tarfile.TarError) as exc:
+        result.status = EXIT_FAILED
+        result.line = f"error: cannot publish its output in {result.output}: {exc}"
+
+
 def unpack_output(archive: bytes, target: Path) -> None:
     """Publish a shipped run's output in ``target`` under the output-folder contract
     (:mod:`logger.folder`: claimed, marked incomplete, ``summary.yml`` written last)."""
@@ -347,17 +378,8 @@ def run_batch(sources: Sequence[BatchSource], config: Config, output: Path, *,
     travel with each job, and each run's output comes back as an archive that the
     driver publishes in ``output/NAME``.
     """
-    cores = _usable_cores()
-    workers = max(1, min(workers or cores, len(sources) or 1))
-    on_ray = ray is not None or ray_initialised()
-    if threads is None:
-        threads = 1 if on_ray else max(1, cores // workers)
-    values = dict(config.flat())
-    if not values["Network.Threads"] and (on_ray or workers > 1 or threads != cores):
-        values["Network.Threads"] = threads  # one worker alone keeps the auto choice
-    model = _read_model(values["Network.Model"]) if ship else None
     results: dict[str, SourceResult] = {}
-    jobs = []
+    todo = []
     for source in sources:
         out = output / source.name
         if not force and is_complete(out, config.with_overrides(
@@ -366,10 +388,25 @@ def run_batch(sources: Sequence[BatchSource], config: Config, output: Path, *,
                 source.name, source.path, str(out), SKIPPED,
                 "complete already (--force runs it again)")
         else:
-            jobs.append(SourceJob(source, str(out), values, config.source, model, ship))
+            todo.append(source)
+    cores = _usable_cores()
+    workers = max(1, min(workers or cores, len(todo) or 1))
+    on_ray = ray is not None or ray_initialised()
+    if threads is None:
+        threads = 1 if on_ray else max(1, cores // workers)
+    values = dict(config.flat())
+    if not values["Network.Threads"] and (on_ray or workers > 1 or threads != cores):
+        values["Network.Threads"] = threads  # one worker alone keeps the auto choice
+    model = _read_model(values["Network.Model"]) if ship and todo else None
+    jobs = [SourceJob(source, str(output / source.name), values, config.source, model, ship)
+            for source in todo]
     backend = f"ray ({ray or 'initialised'})" if on_ray else \
         f"process pool ({workers} worker{'s' if workers > 1 else ''})"
-    output.mkdir(parents=True, exist_ok=True)
+    try:
+        output.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot write output folder {output}: {exc.strerror or exc}") \
+            from None
     bar = ProgressBar(len(sources), enabled=progress, desc="batch", unit="source")
     for skipped in results.values():
         bar.update(count=1)
@@ -379,10 +416,8 @@ def run_batch(sources: Sequence[BatchSource], config: Config, output: Path, *,
     interrupted = None
     try:
         for result in run_jobs(run_source, jobs, workers=workers, ray=ray, threads=threads,
-                               signals=signals):
-            if result.archive is not None:
-                unpack_output(result.archive, Path(result.output))
-                result.archive = None
+                               signals=signals, on_error=_failed):
+            _publish(result)
             results[result.name] = result
             frames += result.frames_out
             bar.update(count=1)
@@ -391,10 +426,9 @@ def run_batch(sources: Sequence[BatchSource], config: Config, output: Path, *,
     except Interrupt as stop:
         interrupted = stop.cause
         for result in stop.results:
-            if result.name not in results and result.archive is not None:
-                unpack_output(result.archive, Path(result.output))
-                result.archive = None
-            results.setdefault(result.name, result)
+            if result.name not in results:
+                _publish(result)
+                results[result.name] = result
     finally:
         bar.close()
     rows = [results.get(source.name) or SourceResult(
@@ -421,7 +455,16 @@ def _usable_cores() -> int:
 
 
 def write_report(outcome: BatchOutcome, output: Path) -> None:
-    """``batch.yml`` (totals and one entry per source) and ``batch.csv`` (the rows)."""
+    """``batch.yml`` (totals and one entry per source) and ``batch.csv`` (the rows);
+    a report that cannot be written is a :class:`UserError`."""
+    try:
+        _write_report(outcome, output)
+    except OSError as exc:
+        raise UserError(f"cannot write the batch report in {output}: "
+                        f"{exc.strerror or exc}") from None
+
+
+def _write_report(outcome: BatchOutcome, output: Path) -> None:
     rows = [{key: value for key, value in asdict(result).items() if key in COLUMNS}
             for result in outcome.results]
     write_yaml(output / "batch.yml", {

@@ -40,6 +40,7 @@ from pipeline.policies import (ARRIVAL, NETWORK_FREE, RUN_NOW, TRACKER_ALARM, De
                                IntervalPolicy, Observation, SchedulingPolicy)
 
 COST_SMOOTHING = 0.2  # weight of a new cost measurement in the running means
+NOTHING_YET = object()  # next_result: no result within ``wait_at_most``
 
 
 @dataclass
@@ -418,25 +419,32 @@ class DelayedRealTimeBuffer:
             self._results_closed = True
             self._cond.notify_all()
 
-    def next_result(self, watchdog: float | None = None) -> Any | None:
+    def next_result(self, watchdog: float | None = None,
+                    wait_at_most: float | None = None) -> Any | None:
         """The next result in frame order; ``None`` when the tracker has finished.
 
         After an abort the results already queued are still handed out.  With a
         ``watchdog`` limit (seconds), raises :class:`StageStalled` once a stage has
         been working on one frame for longer than that; waiting for input, output
-        held on purpose (the look-ahead) or a slow source never count.
+        held on purpose (the look-ahead) or a slow source never count.  With
+        ``wait_at_most`` (seconds) it returns :data:`NOTHING_YET` when no result came
+        in that time, so that the caller can look at other things (stop signals).
         """
+        give_up = None if wait_at_most is None else time.monotonic() + wait_at_most
         with self._cond:
             while not self._results:
                 if self._results_closed:
                     return None
-                if watchdog is None:
-                    self._cond.wait()
-                    continue
-                stalled, deadline = self._stall(time.monotonic(), watchdog)
-                if stalled is not None:
-                    raise StageStalled(stalled)
-                self._cond.wait(max(deadline - time.monotonic(), 0.001))
+                now = time.monotonic()
+                if give_up is not None and now >= give_up:
+                    return NOTHING_YET
+                wake = give_up
+                if watchdog is not None:
+                    stalled, deadline = self._stall(now, watchdog)
+                    if stalled is not None:
+                        raise StageStalled(stalled)
+                    wake = deadline if wake is None else min(wake, deadline)
+                self._cond.wait(None if wake is None else max(wake - now, 0.001))
             result = self._results.popleft()
             self._cond.notify_all()
             return result

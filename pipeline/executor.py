@@ -1,7 +1,9 @@
 """Run many independent jobs on a local process pool or a Ray cluster: one code path.
 
 Used by ``objecttracker batch`` (:mod:`pipeline.batch`, one job per source) and by
-``evaluation.sweep`` (one job per configuration and sequence).  A job is a picklable
+``evaluation.sweep`` (one job per configuration and sequence).  A job's failure (it
+raises, or its worker dies) becomes its result through ``on_error``; it never stops the
+other jobs.  A job is a picklable
 value; ``function(job)`` runs it in a worker and returns a picklable result.
 
 * **Pool** (default): spawned worker processes (no forked threads), ``workers`` of them.
@@ -12,8 +14,8 @@ value; ``function(job)`` runs it in a worker and returns a picklable result.
   is): one task per job with ``threads`` CPUs.  Workers import this repository: every
   node needs it, its virtual environment and the data at the same paths.
 
-On Ctrl-C / SIGTERM in the driver (:class:`~pipeline.signals.Interrupted` or
-``KeyboardInterrupt`` while it waits) no new job starts, the running jobs are asked to
+On Ctrl-C / SIGTERM in the driver (:class:`~pipeline.signals.Interrupted` from the
+driver's ``signals``, checked while it waits, or ``KeyboardInterrupt``) no new job starts, the running jobs are asked to
 stop (SIGINT to the pool's workers, ``ray.cancel`` on Ray) and are waited for, their
 results are kept, and the interrupt is re-raised with :attr:`Interrupt.results`.
 """
@@ -30,10 +32,11 @@ from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence, TypeVar
 
 from pipeline.errors import UserError
-from pipeline.signals import StopSignals
+from pipeline.signals import SIGNAL_POLL, StopSignals
 
 REPO = Path(__file__).resolve().parents[1]
 RAY_REQUIREMENT = "ray==2.61.0"
+STOP_WAIT = 15.0  # seconds a cancelled Ray task gets to end before it is given up
 
 J = TypeVar("J")
 R = TypeVar("R")
@@ -84,43 +87,61 @@ class _Interruptible:
             return self.function(job, signals)
 
 
+ErrorResult = Callable[[Any, BaseException], Any]  # (job, what went wrong) -> its result
+
+
+def _reraise(job: Any, exc: BaseException) -> Any:
+    raise exc
+
+
 def run_jobs(function: Callable[[J], R], jobs: Sequence[J], *, workers: int = 1,
              ray: str | None = None, threads: int = 1,
-             signals: StopSignals | None = None) -> Iterator[R]:
+             signals: StopSignals | None = None,
+             on_error: Callable[[J, BaseException], R] = _reraise) -> Iterator[R]:
     """The results of ``function`` over ``jobs``, in the order they finish.
 
     ``ray`` is ``None`` for the local pool (``workers`` processes), else as in the module
     docstring; ``threads`` is the CPUs each Ray task asks for.  ``signals``: the
-    driver's :class:`StopSignals`, whose signals interrupt only the waits.
+    driver's :class:`StopSignals`, checked while it waits.  ``on_error(job, exc)`` turns
+    a job that raised, or whose worker died (``BrokenProcessPool``: then every job still
+    on that pool), into its result; by default the error propagates.
     """
     if not jobs:
         return iter(())
     if ray is None and not ray_initialised():
-        return _run_pool(function, jobs, workers, signals)
-    return _run_ray(function, jobs, ray, threads, signals)
+        return _run_pool(function, jobs, workers, signals, on_error)
+    return _run_ray(function, jobs, ray, threads, signals, on_error)
 
 
-def _waiting(signals: StopSignals | None) -> Any:
-    from contextlib import nullcontext
+def _check(signals: StopSignals | None) -> None:
+    if signals is not None:
+        signals.check()
 
-    return signals.armed() if signals is not None else nullcontext()
+
+def _outcome(future: Future, job: Any, on_error: ErrorResult) -> Any:
+    """A finished future's result, or ``on_error``'s for its failure."""
+    try:
+        return future.result()
+    except Exception as exc:  # noqa: BLE001 - the job's own failure, or its worker's
+        return on_error(job, exc)
 
 
 def _run_pool(function: Callable[[J], R], jobs: Sequence[J], workers: int,
-              signals: StopSignals | None) -> Iterator[R]:
+              signals: StopSignals | None, on_error: ErrorResult) -> Iterator[R]:
     context = get_context("spawn")
     stopping = context.Event()
     pool = ProcessPoolExecutor(max_workers=max(1, min(workers, len(jobs))),
                                mp_context=context, initializer=_init_worker,
                                initargs=(stopping,))
-    pending: set[Future] = {pool.submit(function, job) for job in jobs}
+    job_of: dict[Future, J] = {pool.submit(function, job): job for job in jobs}
+    pending: set[Future] = set(job_of)
     done_results: list[R] = []
     try:
         while pending:
-            with _waiting(signals):
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            _check(signals)
+            done, pending = wait(pending, timeout=SIGNAL_POLL, return_when=FIRST_COMPLETED)
             for future in done:
-                result = future.result()
+                result = _outcome(future, job_of[future], on_error)
                 done_results.append(result)
                 yield result
     except BaseException as exc:
@@ -136,17 +157,20 @@ def _run_pool(function: Callable[[J], R], jobs: Sequence[J], workers: int,
                     os.kill(child.pid, signal.SIGINT)
                 except ProcessLookupError:
                     pass
-        finished = [f for f in pending if not f.cancelled()]
-        for future in finished:
+        for future in pending:
+            if future.cancelled():
+                continue
             try:
                 done_results.append(future.result())
-            except Exception:  # noqa: BLE001 - NotStarted, or a job that died of the stop
+            except NotStarted:
                 pass
+            except Exception as failed:  # noqa: BLE001 - a job that failed as it stopped
+                done_results.append(on_error(job_of[future], failed))
         pool.shutdown(wait=True)
         # Nothing may keep the pool's queues alive (the interrupt's traceback would):
         # their semaphores are released when they are collected, before the command's
         # os._exit, or the resource tracker warns about them on stderr.
-        del pool, stopping
+        del pool, stopping, job_of
         raise Interrupt(done_results, exc.with_traceback(None)) from None
     pool.shutdown(wait=True)
 
@@ -171,7 +195,8 @@ def _apply(function: Callable[[J], R], job: J) -> R:
 
 
 def _run_ray(function: Callable[[J], R], jobs: Sequence[J], address: str | None,
-             threads: int, signals: StopSignals | None) -> Iterator[R]:
+             threads: int, signals: StopSignals | None,
+             on_error: ErrorResult) -> Iterator[R]:
     try:
         import ray
     except ImportError:
@@ -193,25 +218,32 @@ def _run_ray(function: Callable[[J], R], jobs: Sequence[J], address: str | None,
     results: list[R] = []
     try:
         remote = ray.remote(num_cpus=threads, max_retries=0, runtime_env=env)(_apply)
-        pending = [remote.remote(function, job) for job in jobs]
+        job_of = {remote.remote(function, job): job for job in jobs}
+        pending = list(job_of)
         try:
             while pending:
-                with _waiting(signals):
-                    done, pending = ray.wait(pending, num_returns=1)
-                for result in ray.get(done):
+                _check(signals)
+                done, pending = ray.wait(pending, num_returns=1, timeout=SIGNAL_POLL)
+                for ref in done:
+                    try:
+                        result = ray.get(ref)
+                    except Exception as failed:  # noqa: BLE001 - the task or its worker
+                        result = on_error(job_of[ref], failed)
                     results.append(result)
                     yield result
         except BaseException as exc:
             if not _is_interrupt(exc):
+                for ref in pending:
+                    ray.cancel(ref)
                 raise
             for ref in pending:
                 ray.cancel(ref)  # a KeyboardInterrupt in the running task: a clean stop
             for ref in pending:
                 try:
-                    results.append(ray.get(ref))
+                    results.append(ray.get(ref, timeout=STOP_WAIT))
                 except Exception:  # noqa: BLE001 - cancelled before or while running
                     pass
-            raise Interrupt(results, exc) from None
+            raise Interrupt(results, exc.with_traceback(None)) from None
     finally:
         if started_here:
             ray.shutdown()

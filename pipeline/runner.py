@@ -15,7 +15,6 @@ import os
 import threading
 import time
 import traceback
-from contextlib import nullcontext
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -24,13 +23,13 @@ import numpy as np
 from camera.sources import FrameSource, SourceReadError, open_source
 from network.base import Detector, sanitize_detections
 from network.registry import create_detector
-from pipeline.buffer import DelayedRealTimeBuffer, FrameSlot, StageStalled
+from pipeline.buffer import NOTHING_YET, DelayedRealTimeBuffer, FrameSlot, StageStalled
 from pipeline.config import Config
 from pipeline.errors import ConfigError, UserError
 from pipeline.lookahead import LookaheadBridge
 from pipeline.policies import make_policy, thumbnail
 from pipeline.regime import Regime, RegimeController
-from pipeline.signals import Interrupted, StopSignals
+from pipeline.signals import SIGNAL_POLL, Interrupted, StopSignals
 from logger.writers import FrameResult
 from tracker.multi import MOTION_ONLY, MultiObjectTracker, VisualFactory
 from tracker.single import validate_tracker
@@ -371,8 +370,7 @@ class Pipeline:
         """Run to the end of the source (or an interrupt); return the summary.
 
         An interrupt (``KeyboardInterrupt``, or :class:`~pipeline.signals.Interrupted`
-        from ``signals``, raised only while the consumer waits for a result) stops every
-        stage;
+        from ``signals``, checked between two frames) stops every stage;
         the results the sinks already received stay written, results still queued are
         discarded, and the interrupt is re-raised after the stages have ended.  Joins
         are bounded (:data:`STOP_GRACE`, :data:`HURRIED_GRACE` after a second signal):
@@ -392,10 +390,14 @@ class Pipeline:
             for stage in stages:
                 stage.start()
             while True:
-                # Only the wait is interruptible: a signal during the sinks is raised at
-                # the next wait, so a frame is either in every sink and counted, or in none.
-                with signals.armed() if signals is not None else nullcontext():
-                    result = self.buffer.next_result(watchdog)
+                # A stop signal is acted on here, between two frames (polled while the
+                # wait lasts), so a frame is either in every sink and counted, or in none.
+                if signals is not None:
+                    signals.check()
+                result = self.buffer.next_result(
+                    watchdog, SIGNAL_POLL if signals is not None else None)
+                if result is NOTHING_YET:
+                    continue
                 if result is None:
                     break
                 for sink in sinks:

@@ -2,29 +2,31 @@
 
 Python runs a signal handler in the main thread between two bytecodes, so an exception
 raised from it can land anywhere: inside a model load (reported as a bad model), in the
-middle of an import, or while the pipeline joins its threads (the process then exits
-with stage threads still inside OpenCV, and C++ ``terminate`` aborts it).
-:class:`StopSignals` raises only where the program can stop cleanly:
+middle of an import, inside ``threading.Condition.wait`` (whose lock is then never
+taken back), or while the pipeline joins its threads (the process then exits with stage
+threads still inside OpenCV, and C++ ``terminate`` aborts it).  So the handlers of
+:class:`StopSignals` never raise: they only record the signal, and the program acts on
+it where it can stop cleanly, at :meth:`StopSignals.check`:
 
-- outside :meth:`StopSignals.armed` a signal is only recorded; :meth:`StopSignals.check`
-  raises it at the next checkpoint (start-up steps, before the threads start);
-- inside ``armed()`` (the pipeline's consumer loop) the first signal raises
-  :class:`Interrupted` at once; later ones are only counted;
-- every signal after the first makes the stop :attr:`StopSignals.hurried`: the stages
-  get a shorter grace before they are abandoned.
+- between the start-up steps (opening the source, loading the model, the folder);
+- in the pipeline's consumer loop between two frames, polled every
+  :data:`SIGNAL_POLL` seconds while it waits for the next result;
+- in the batch driver, polled the same way while it waits for its jobs.
 
-The first signal decides the exit status (130 for SIGINT, 143 for SIGTERM).
+Every signal after the first makes the stop :attr:`StopSignals.hurried`: the stages get
+a shorter grace before they are abandoned.  The first signal decides the exit status
+(130 for SIGINT, 143 for SIGTERM).
 """
 
 from __future__ import annotations
 
 import signal
 import threading
-from contextlib import contextmanager
 from types import FrameType
-from typing import Iterator
 
 from pipeline.errors import EXIT_SIGINT, EXIT_SIGTERM
+
+SIGNAL_POLL = 0.1  # seconds between two checks while waiting
 
 #: The signals that stop a run, with the ``end_reason`` and exit status of each.
 STOP_SIGNALS = {signal.SIGINT: ("interrupted", EXIT_SIGINT),
@@ -48,8 +50,7 @@ class StopSignals:
     on exit, unless ``restore`` is false: a process about to end keeps these handlers
     (which then only count), so that a late second signal cannot kill it during the
     interpreter's shutdown.  Outside the main thread (where Python cannot install
-    handlers) it does nothing, and :meth:`armed` / :meth:`check` only report what was
-    recorded.  A signal the parent set to be ignored (``nohup``, a background job)
+    handlers) it does nothing, and :meth:`check` only reports what was recorded.  A signal the parent set to be ignored (``nohup``, a background job)
     stays ignored, unless ``respect_ignored`` is false (a pool worker ignores SIGINT
     only while it is idle).
     """
@@ -59,7 +60,6 @@ class StopSignals:
         self.count = 0
         self.restore = restore
         self.respect_ignored = respect_ignored
-        self._armed = False
         self._previous: dict[int, object] = {}
 
     def __enter__(self) -> StopSignals:
@@ -76,12 +76,9 @@ class StopSignals:
             self._previous.clear()
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
-        self.count += 1
+        self.count += 1  # only recorded: check() raises it where stopping is safe
         if self.first is None:
             self.first = signum
-        if self._armed:
-            self._armed = False  # once: later signals must not break the stop
-            raise Interrupted(signum)
 
     @property
     def received(self) -> bool:
@@ -94,19 +91,6 @@ class StopSignals:
         return self.count >= 2
 
     def check(self) -> None:
-        """Raise :class:`Interrupted` if a signal arrived (a start-up checkpoint)."""
+        """Raise :class:`Interrupted` if a signal arrived (a checkpoint)."""
         if self.first is not None:
             raise Interrupted(self.first)
-
-    @contextmanager
-    def armed(self) -> Iterator[None]:
-        """A region that a signal may interrupt at once (a signal received before it is
-        raised on entry)."""
-        self._armed = True  # before the check: no signal slips in between
-        try:
-            if self.first is not None:
-                self._armed = False
-                raise Interrupted(self.first)
-            yield
-        finally:
-            self._armed = False

@@ -187,3 +187,48 @@ def test_ray_batch_equals_the_pool(tmp_path: Path, tud_campus: Path, yolox_model
         assert summary["config"]["Logger"]["Path"] == str(tmp_path / "shipped" / source.name)
     resumed = run_batch(sources, config, tmp_path / "shipped", progress=False)
     assert [r.status for r in resumed.results] == ["skipped", "skipped"]
+
+
+def test_output_names_never_collide(tmp_path: Path) -> None:
+    """A suffixed name must not take a real source's name, nor the batch's report."""
+    for folder in ("a", "b", "c", "d"):
+        (tmp_path / folder).mkdir()
+    paths = [tmp_path / "a" / "foo.avi", tmp_path / "b" / "foo.avi",
+             tmp_path / "c" / "foo-2.avi", tmp_path / "d" / "batch.yml.avi"]
+    for path in paths:
+        path.write_bytes(b"")
+    names = [s.name for s in expand_sources([str(p) for p in paths])]
+    assert names == ["foo", "foo-2", "foo-2-2", "batch.yml-2"]
+
+
+def test_resume_does_not_take_another_sources_run(tmp_path: Path, tud_campus: Path) -> None:
+    """Folder names follow the order of the sources: given in another order, a folder
+    holding the other source's run is not that source's complete run."""
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        write_avi(tmp_path / folder / "clip.avi", tud_campus, frames=6)
+    first, second = str(tmp_path / "a" / "clip.avi"), str(tmp_path / "b" / "clip.avi")
+    out = tmp_path / "out"
+    common = ["--output", str(out), *model_args(), *FAST]
+    assert run_cli("batch", first, second, *common, timeout=120).returncode == 0
+    swapped = run_cli("batch", second, first, *common, timeout=120)
+    assert swapped.returncode == 0 and "2 succeeded" in stderr_lines(swapped)[-1]
+    assert read_yaml(out / "clip" / "summary.yml")["config"]["Source"]["Path"] == second
+
+
+def _dies_on_two(job: int) -> int:
+    """A pool job whose worker process dies on job 2 (an out-of-memory kill, say)."""
+    if job == 2:
+        os._exit(3)
+    time.sleep(0.2)
+    return job
+
+
+def test_a_dead_worker_fails_its_jobs_not_the_run(tmp_path: Path) -> None:
+    from pipeline.executor import run_jobs
+
+    results = list(run_jobs(_dies_on_two, [1, 2, 3], workers=1,
+                            on_error=lambda job, exc: (job, type(exc).__name__)))
+    assert (2, "BrokenProcessPool") in results
+    assert len(results) == 3 and {r if isinstance(r, int) else r[0] for r in results} == \
+        {1, 2, 3}
