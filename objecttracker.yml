@@ -14,8 +14,8 @@ Network:
   Architecture: auto   # auto (from the model's output shapes) | yolox | nanodet | fastestdet
                        # | yolov5 | yolov8 | detections-file
   Model: assets/yolox_nano.onnx
-  Backend: onnxruntime # onnxruntime | opencv (OpenCV DNN)
-  Threads: 0           # onnxruntime intra-op threads; 0 = auto (every core for
+  Backend: onnxruntime # onnxruntime | opencv (OpenCV DNN) | openvino (OpenVINO CPU, float32)
+  Threads: 0           # inference threads (onnxruntime, openvino); 0 = auto (every core for
                        # every_frame, else one core fewer: the others need one)
   SpinWait: auto       # onnxruntime threads busy-wait between runs: auto (every_frame
                        # only) | true | false

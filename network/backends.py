@@ -35,7 +35,8 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 #: ``Network.Backend`` values.
-BACKENDS: tuple[str, ...] = ("onnxruntime", "opencv")
+BACKENDS: tuple[str, ...] = ("onnxruntime", "opencv", "openvino")
+OPENVINO_REQUIREMENT = "openvino==2026.4.0"
 
 #: ``Network.OpencvBackend`` names -> ``cv2.dnn`` constant names.
 OPENCV_BACKENDS: dict[str, str] = {
@@ -279,6 +280,77 @@ class OnnxRuntimeBackend(InferenceBackend):
         self._session = None  # type: ignore[assignment]
 
 
+class OpenVINOBackend(InferenceBackend):
+    """OpenVINO's CPU plugin in float32, with the latency hint (one frame at a time, as
+    the network stage runs) and ``threads`` inference threads (0: OpenVINO's choice).
+
+    The model is reshaped to its one input size (``Network.InputSize``, the model's own,
+    or ``fallback_size`` for a dynamic input) before it is compiled, so it runs static.
+    """
+
+    name = "openvino"
+
+    def __init__(
+        self,
+        model: Path,
+        *,
+        threads: int = 0,
+        input_size: int | None = None,
+        fallback_size: int = DEFAULT_INPUT_SIZE,
+    ) -> None:
+        try:
+            import openvino as ov
+        except ImportError:
+            raise UserError("Network.Backend openvino needs the openvino package: "
+                            f"pip install '{OPENVINO_REQUIREMENT}'") from None
+        super().__init__(model)
+        core = ov.Core()
+        try:
+            graph = core.read_model(str(model))
+        except Exception as exc:  # noqa: BLE001 - OpenVINO raises its own types
+            raise load_error(model, exc) from None
+        first = graph.inputs[0]
+        self.input_name = first.get_any_name()
+        declared_input = [d.get_length() if d.is_static else -1
+                          for d in first.get_partial_shape()]
+        dims = _dims(declared_input)
+        if len(dims) != 4:
+            raise UserError(f"model {model} has input shape {declared_input}, expected 1x3xHxW")
+        side = (int(input_size),) * 2 if input_size else (
+            (dims[2], dims[3]) if None not in dims[2:] else (fallback_size,) * 2)
+        # f32: on CPUs with bf16 units OpenVINO would default to bfloat16, whose
+        # detections differ from the other backends' (scores by up to ~1 %).
+        config: dict[str, object] = {"PERFORMANCE_HINT": "LATENCY",
+                                     "INFERENCE_PRECISION_HINT": "f32"}
+        if threads:
+            config["INFERENCE_NUM_THREADS"] = int(threads)
+        try:
+            graph.reshape({self.input_name: [1, dims[1] or 3, side[0], side[1]]})
+            self._compiled = core.compile_model(graph, "CPU", config)
+        except Exception as exc:  # noqa: BLE001 - a graph that fixes its input size
+            raise UserError(f"model {model} cannot run at input {side[0]}x{side[1]} on "
+                            f"OpenVINO: {short_reason(exc)}") from None
+        self._request = self._compiled.create_infer_request()
+        self.output_names = [o.get_any_name() for o in self._compiled.outputs]
+        self._settle_shapes(declared_input, [list(o.get_partial_shape().to_shape())
+                                             for o in self._compiled.outputs],
+                            input_size, fallback_size)
+
+    def run(self, blob: np.ndarray) -> list[np.ndarray]:
+        """One synchronous inference; the outputs are copied (the request reuses its
+        buffers on the next run)."""
+        self._request.infer({0: blob})
+        return [np.array(self._request.get_output_tensor(i).data, copy=True)
+                for i in range(len(self.output_names))]
+
+    def describe(self) -> str:
+        return "openvino (CPU)"
+
+    def close(self) -> None:
+        """Drop the compiled model and its request (freed when collected)."""
+        self._request = self._compiled = None  # type: ignore[assignment]
+
+
 def resolve_providers(requested: Sequence[str]) -> tuple[list[str], list[str]]:
     """Split configured provider names into ``(usable, unavailable)`` full names.
 
@@ -438,10 +510,11 @@ def open_backend(
     input_size: int | None = None,
     fallback_size: int = DEFAULT_INPUT_SIZE,
 ) -> InferenceBackend:
-    """Load ``model`` on the backend called ``name`` (``onnxruntime`` or ``opencv``).
+    """Load ``model`` on the backend called ``name`` (``onnxruntime``, ``opencv`` or
+    ``openvino``).
 
-    ``providers``/``threads``/``spin_wait`` apply to onnxruntime, ``opencv_backend``/``opencv_target``
-    to OpenCV. ``input_size`` (``Network.InputSize``) runs the model at that square
+    ``providers``/``threads``/``spin_wait`` apply to onnxruntime (``threads`` also to
+    OpenVINO), ``opencv_backend``/``opencv_target`` to OpenCV. ``input_size`` (``Network.InputSize``) runs the model at that square
     side; ``fallback_size`` is the side for a dynamic-input model when no
     ``input_size`` is given. Raises :class:`UserError` for anything the user can fix.
     """
@@ -454,4 +527,7 @@ def open_backend(
     if key == "opencv":
         return OpenCVBackend(path, backend=opencv_backend, target=opencv_target,
                              input_size=input_size, fallback_size=fallback_size)
+    if key == "openvino":
+        return OpenVINOBackend(path, threads=threads, input_size=input_size,
+                               fallback_size=fallback_size)
     raise UserError(f"unknown inference backend '{name}'; valid: {', '.join(BACKENDS)}")

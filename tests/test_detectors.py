@@ -1,8 +1,8 @@
-"""The detector zoo: three real models on both backends, built YOLOv5/YOLOv8 graphs, layouts.
+"""The detector zoo: three real models on every backend, built YOLOv5/YOLOv8 graphs, layouts.
 
 Real models (``../shared/models``) must reproduce the reference person boxes of
-``../shared/README.md`` on ``bus.jpg`` and ``zidane.jpg`` on onnxruntime and on OpenCV
-DNN, and the two backends must agree. The YOLOv5- and YOLOv8-style decoders have no
+``../shared/README.md`` on ``bus.jpg`` and ``zidane.jpg`` on onnxruntime, OpenCV DNN
+and OpenVINO, and the backends must agree. The YOLOv5- and YOLOv8-style decoders have no
 real model here, so small ONNX graphs are built whose output is a known tensor (plus
 ``0 * sum(input)``, so the graph really consumes its input): the decoded boxes are
 then known exactly, through the letterbox inverse.
@@ -32,7 +32,7 @@ from pipeline.runner import Pipeline
 from tests.conftest import shared_path
 from tests.test_cli import assert_bad_input, run_cli
 
-BACKENDS = ("onnxruntime", "opencv")
+BACKENDS = ("onnxruntime", "opencv", "openvino")
 C = 80  # COCO
 PERSON, CAR = 0, 2
 
@@ -132,12 +132,14 @@ def test_reference_person_boxes(detectors, arch: str, backend: str) -> None:
 
 
 @pytest.mark.parametrize("arch", sorted(MODELS))
-def test_backends_agree(detectors, arch: str) -> None:
+@pytest.mark.parametrize("other", ["opencv", "openvino"])
+def test_backends_agree(detectors, arch: str, other: str) -> None:
+    """OpenCV DNN and OpenVINO (float32) give onnxruntime's detections, to 0.1 %."""
     frames = [image("bus.jpg"), image("zidane.jpg"),
               cv2.imread(str(shared_path("data", "mot15", "TUD-Campus", "img1", "000001.jpg")))]
     for frame in frames:
         a = detectors[arch, "onnxruntime"].detect(frame)
-        b = detectors[arch, "opencv"].detect(frame)
+        b = detectors[arch, other].detect(frame)
         assert [d.class_id for d in a] == [d.class_id for d in b]
         np.testing.assert_allclose([d.box for d in a], [d.box for d in b], rtol=1e-3, atol=1e-3)
         np.testing.assert_allclose([d.score for d in a], [d.score for d in b], rtol=1e-3)
