@@ -212,6 +212,13 @@ def _run_ray(function: Callable[[J], R], jobs: Sequence[J], address: str | None,
             raise UserError(f"cannot join the Ray cluster {address!r}: "
                             f"{' '.join(str(exc).split())[:200]}") from None
         started_here = True
+    largest = max((node.get("Resources", {}).get("CPU", 0.0) for node in ray.nodes()
+                   if node.get("Alive")), default=0.0)
+    if threads > largest:
+        if started_here:
+            ray.shutdown()
+        raise UserError(f"each task asks for {threads} CPUs (--threads) but the largest "
+                        f"Ray node has {largest:g}: the tasks could never start")
     # The tasks' workers import this repository (also when the caller started Ray).
     env = {"env_vars": {"PYTHONPATH": os.pathsep.join(
         [str(REPO), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)}}

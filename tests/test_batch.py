@@ -12,6 +12,7 @@ import pytest
 
 from pipeline.batch import BatchSource, expand_sources, run_batch
 from pipeline.config import load_config
+from pipeline.errors import UserError
 from tests.conftest import demo_video
 from tests.test_bad_inputs import folder_state, stderr_lines, write_avi
 from tests.test_cli import model_args, read_yaml, run_cli, start_cli
@@ -173,6 +174,8 @@ def test_ray_batch_equals_the_pool(tmp_path: Path, tud_campus: Path, yolox_model
         # --ship: the model travels with the jobs, the outputs come back as archives
         shipped = run_batch(sources, config, tmp_path / "shipped", ship=True,
                             progress=False)
+        with pytest.raises(UserError, match="largest Ray node has 2"):  # never starts
+            run_batch(sources, config, tmp_path / "greedy", threads=3, progress=False)
     finally:
         ray.shutdown()
     assert pool.status == on_ray.status == shipped.status == 0
