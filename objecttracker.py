@@ -21,7 +21,7 @@ import argparse
 import os
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NoReturn, Sequence
+from typing import TYPE_CHECKING, NoReturn, Sequence
 
 from pipeline.errors import (EXIT_BAD_INPUT, EXIT_SIGINT,  # light: nothing heavy
                              OneLineParser)
@@ -88,15 +88,15 @@ def _seconds(text: str) -> float:
 
 def load_effective_config(args: argparse.Namespace):  # -> pipeline.config.Config
     """The config file plus ``--set``, ``--source`` and ``--output`` overrides."""
-    from pipeline.config import load_config, parse_override
+    from pipeline.config import load_with_overrides
 
-    config = load_config(args.config if args.config is not None else DEFAULT_CONFIG)
-    overrides: dict[str, Any] = dict(parse_override(item) for item in args.overrides)
+    settings = list(args.overrides)
     if args.source is not None:
-        overrides["Source.Path"] = parse_override(f"Source.Path={args.source}")[1]
+        settings.append(f"Source.Path={args.source}")
     if args.output is not None:
-        overrides["Logger.Path"] = parse_override(f"Logger.Path={args.output}")[1]
-    return config.with_overrides(overrides)
+        settings.append(f"Logger.Path={args.output}")
+    return load_with_overrides(args.config if args.config is not None else DEFAULT_CONFIG,
+                               settings)
 
 
 def display_available() -> bool:

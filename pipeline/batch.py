@@ -54,10 +54,11 @@ from camera.sources import IMAGE_EXTENSIONS, VIDEO_EXTENSIONS
 from logger.folder import SUMMARY, OutputFolder, write_atomic, write_yaml
 from logger.progress import ProgressBar
 from pipeline.config import (DEFAULT_CONFIG, Config, flat_keys, is_device_index,
-                             load_config, parse_override)
+                             load_with_overrides)
 from pipeline.errors import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGINT, OneLineParser,
                              UserError)
 from pipeline.executor import Interrupt, interruptible, ray_initialised, run_jobs
+from pipeline.runner import usable_cores
 from pipeline.signals import STOP_SIGNALS, Interrupted, StopSignals
 
 PROG = "objecttracker batch"
@@ -389,7 +390,7 @@ def run_batch(sources: Sequence[BatchSource], config: Config, output: Path, *,
                 "complete already (--force runs it again)")
         else:
             todo.append(source)
-    cores = _usable_cores()
+    cores = usable_cores()
     workers = max(1, min(workers or cores, len(todo) or 1))
     on_ray = ray is not None or ray_initialised()
     if threads is None:
@@ -445,13 +446,6 @@ def _read_model(path: str) -> bytes:
     except OSError as exc:
         raise UserError(f"model not found or unreadable: {path} "
                         f"({exc.strerror or exc})") from None
-
-
-def _usable_cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
 
 
 def write_report(outcome: BatchOutcome, output: Path) -> None:
@@ -529,8 +523,7 @@ def main(argv: Sequence[str], signals: StopSignals) -> int:
         raise UserError("--workers and --ray exclude each other")
     if args.ship and not args.ray:
         raise UserError("--ship is for Ray workers (--ray): local workers share the files")
-    config = load_config(args.config if args.config else DEFAULT_CONFIG)
-    config = config.with_overrides(dict(parse_override(item) for item in args.overrides))
+    config = load_with_overrides(args.config or None, args.overrides)
     sources = expand_sources(args.sources)
     if not sources:
         raise UserError("no sources: the lists and folders given hold none")

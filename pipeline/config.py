@@ -437,6 +437,13 @@ def load_config(path: str | Path | None) -> Config:
     return Config(values, origin)
 
 
+def load_with_overrides(path: str | Path | None, settings: Iterable[str]) -> Config:
+    """The config file ``path`` (``None``: the shipped one) with the command line's
+    ``--set Section.Key=VALUE`` ``settings`` applied."""
+    config = load_config(path if path is not None else DEFAULT_CONFIG)
+    return config.with_overrides(dict(parse_override(item) for item in settings))
+
+
 def parse_override(text: str) -> tuple[str, Any]:
     """Parse ``Section.Key=value`` from the command line; the value is read as YAML."""
     name, sep, raw = text.partition("=")

@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence, TypeVar
 
 from pipeline.errors import UserError
-from pipeline.signals import SIGNAL_POLL, StopSignals
+from pipeline.signals import SIGNAL_POLL, Interrupted, StopSignals
 
 REPO = Path(__file__).resolve().parents[1]
 RAY_REQUIREMENT = "ray==2.61.0"
@@ -176,8 +176,6 @@ def _run_pool(function: Callable[[J], R], jobs: Sequence[J], workers: int,
 
 
 def _is_interrupt(exc: BaseException) -> bool:
-    from pipeline.signals import Interrupted
-
     return isinstance(exc, (KeyboardInterrupt, Interrupted))
 
 
