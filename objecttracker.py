@@ -7,15 +7,23 @@
 Runs the Camera, Network and Tracker threads over one source and writes, per input
 frame, ``OUT/frames/NNNNNN.yml``, the MOTChallenge rows in ``OUT/results.txt`` and a
 run summary in ``OUT/summary.yml``.  With ``GUI.Enabled``, a display and no
-``--no-gui`` it shows the PyQt5 window (:mod:`gui.app`); otherwise it runs headless, and
+``--no-gui`` it shows the PyQt5 window (:mod:`objecttracker.gui.app`); otherwise it runs headless, and
 then nothing from Qt is imported.  Exit status: 0 done, 2 bad input (one line on stderr), 130 interrupted
 (Ctrl-C), 143 terminated (SIGTERM), 1 internal error, a source that failed mid-run
 (corrupt image, truncated video: the frames before it are written) or a run whose every
-detection failed.  One run owns its output folder (:mod:`logger.folder`); signals stop
-it cleanly (:mod:`pipeline.signals`).
+detection failed.  One run owns its output folder (:mod:`objecttracker.logger.folder`); signals stop
+it cleanly (:mod:`objecttracker.pipeline.signals`).
 """
 
 from __future__ import annotations
+
+import os as _os
+
+# The repository root is this package's folder: the wheel ships this file as
+# objecttracker/__init__.py beside camera/, network/, ... (pyproject.toml), and from a
+# clone the same __path__ makes ``objecttracker.camera`` the clone's camera/.  Any module
+# with a __path__ is a package (the import system's rule), so both read the same code.
+__path__ = [_os.path.dirname(_os.path.abspath(__file__))]
 
 import argparse
 import os
@@ -23,11 +31,10 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn, Sequence
 
-from pipeline.errors import (EXIT_BAD_INPUT, EXIT_SIGINT,  # light: nothing heavy
-                             OneLineParser)
+from objecttracker.pipeline.exits import EXIT_BAD_INPUT, EXIT_SIGINT, OneLineParser
 
 if TYPE_CHECKING:
-    from pipeline.signals import StopSignals
+    from objecttracker.pipeline.signals import StopSignals
 
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")  # keep OpenCV's own warnings off stderr
 # ... and FFmpeg's ("[tcp @ 0x..] Connection refused", "[mjpeg @ 0x..] overread"): the
@@ -88,7 +95,7 @@ def _seconds(text: str) -> float:
 
 def load_effective_config(args: argparse.Namespace):  # -> pipeline.config.Config
     """The config file plus ``--set``, ``--source`` and ``--output`` overrides."""
-    from pipeline.config import load_with_overrides
+    from objecttracker.pipeline.config import load_with_overrides
 
     settings = list(args.overrides)
     if args.source is not None:
@@ -141,12 +148,12 @@ def run(args: argparse.Namespace, signals: StopSignals | None = None) -> int:
     """Run one pipeline (GUI or headless); raises ``UserError`` for bad input,
     ``Interrupted`` for a stop signal during start-up (acted on at the checkpoints
     between the start-up steps)."""
-    from pipeline.headless import run_headless
+    from objecttracker.pipeline.headless import run_headless
 
     config = load_effective_config(args)
     if config["GUI.Enabled"] and not args.no_gui:
         if display_available():
-            from gui.app import run_gui  # the only place Qt gets imported
+            from objecttracker.gui.app import run_gui  # the only place Qt gets imported
 
             return run_gui(config, args)
         if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
@@ -160,8 +167,8 @@ def run(args: argparse.Namespace, signals: StopSignals | None = None) -> int:
 def main(argv: Sequence[str] | None = None, *, exiting: bool = False) -> int:
     """Run the command and return its exit status (for callers in this process;
     ``exiting``: the process ends next, so the stop-signal handlers stay)."""
-    from pipeline.errors import UserError
-    from pipeline.signals import Interrupted, StopSignals
+    from objecttracker.core.errors import UserError
+    from objecttracker.pipeline.signals import Interrupted, StopSignals
 
     argv = list(sys.argv[1:] if argv is None else argv)
     # From the start: a signal never lands mid-import.
@@ -169,7 +176,7 @@ def main(argv: Sequence[str] | None = None, *, exiting: bool = False) -> int:
         try:
             try:
                 if argv[:1] == ["batch"]:
-                    from pipeline.batch import main as batch_main
+                    from objecttracker.pipeline.batch import main as batch_main
 
                     return batch_main(argv[1:], signals)
                 return run(build_parser().parse_args(argv), signals)

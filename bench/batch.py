@@ -4,7 +4,7 @@
 
 Cuts ``--sources`` clips of ``--frames`` frames from the demo video (PETS09-S2L1,
 768x576, consecutive segments) into a temporary folder, then runs the batch command's
-own code (:func:`pipeline.batch.run_batch`: spawned pool, one headless run per clip,
+own code (:func:`objecttracker.pipeline.batch.run_batch`: spawned pool, one headless run per clip,
 output written) once per worker count with interval 4 and MOSSE, the default
 ``Network.Threads`` (cores / workers).  Printed: wall time, speed-up against one worker,
 frames per second over the whole batch, the CPU time of the driver and its workers
@@ -12,7 +12,7 @@ frames per second over the whole batch, the CPU time of the driver and its worke
 already keeps nearly every core busy leaves little for a second one), and whether
 every clip's ``results.txt`` is
 byte-identical across worker counts and to a single run of the clip
-(:func:`pipeline.headless.run_headless`).  Needs the set-up assets.
+(:func:`objecttracker.pipeline.headless.run_headless`).  Needs the set-up assets.
 """
 
 from __future__ import annotations
@@ -26,9 +26,9 @@ from typing import Sequence
 
 import cv2
 
-from pipeline.batch import expand_sources, run_batch
-from pipeline.config import DEFAULTS_BASE, load_config
-from pipeline.headless import run_headless
+from objecttracker.pipeline.batch import expand_sources, run_batch
+from objecttracker.pipeline.config import DEFAULTS_BASE, load_config
+from objecttracker.pipeline.headless import run_headless
 
 DEMO = DEFAULTS_BASE / "assets" / "PETS09-S2L1.avi"
 SETTINGS = {"Tracker.Scheduler": "interval", "Tracker.Interval": 4, "Tracker.Type": "MOSSE"}

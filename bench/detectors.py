@@ -5,7 +5,7 @@
                               [--pets-step 5] [--no-int8] [--threads 0]
 
 For each shared COCO model (``../shared/models``) and, unless ``--no-int8``, its int8
-variants made on the fly in a temporary folder with :mod:`network.quantize` (dynamic,
+variants made on the fly in a temporary folder with :mod:`objecttracker.network.quantize` (dynamic,
 and static QDQ calibrated on 8 evenly spaced TUD-Campus frames), on each backend and
 input size the detector accepts:
 
@@ -14,11 +14,11 @@ input size the detector accepts:
   runs, with the p10–p90 spread; every detector stays open and the runs are
   interleaved (one run of each per round), so a busy spell of the machine spreads over
   all rows;
-- **person AP@0.5** (VOC all points, :mod:`evaluation.ap`, continuous IoU, NMS 0.45)
+- **person AP@0.5** (VOC all points, :mod:`objecttracker.evaluation.ap`, continuous IoU, NMS 0.45)
   on the 71 TUD-Campus frames, and on PETS09-S2L1 (every ``--pets-step``-th frame of
   ``assets/PETS09-S2L1.avi`` against ``../shared/data/mot15/PETS09-S2L1/gt/gt.txt``)
   when the video is there; twice from one inference pass: over the whole curve
-  (scores >= :data:`evaluation.ap.WHOLE_CURVE_FLOOR`, how the shared references were
+  (scores >= :data:`objecttracker.evaluation.ap.WHOLE_CURVE_FLOOR`, how the shared references were
   made) and at the model's stated deployment threshold (the curve ended there).
 
 The public detections (SORT's Faster R-CNN ``det.txt``, ``detections-file``) are
@@ -141,7 +141,7 @@ def _short(exc: BaseException, limit: int = 120) -> str:
 
 # ----------------------------------------------------------------------- data
 def load_data(pets_step: int) -> dict[str, Any]:
-    from evaluation.ap import iter_frames, load_gt
+    from objecttracker.evaluation.ap import iter_frames, load_gt
 
     if not (TUD / "img1").is_dir():
         raise BenchError(f"TUD-Campus frames not found: {TUD / 'img1'} (../shared holds them)")
@@ -183,7 +183,7 @@ def person_ap(detector: Any, frames: list, gt: dict,
               threshold: float | None = None) -> tuple[float, float]:
     """``(AP over the whole curve, AP at threshold)`` from one pass of ``detector``,
     which must have been built with a confidence at or below both."""
-    from evaluation.ap import above, average_precision, collect_detections
+    from objecttracker.evaluation.ap import above, average_precision, collect_detections
 
     detections = collect_detections(detector, frames)
     gt = {f: gt.get(f, np.zeros((0, 4))) for f in detections}
@@ -195,7 +195,7 @@ def person_ap(detector: Any, frames: list, gt: dict,
 
 def make_int8(model: Model, path: Path, work: Path) -> dict[str, Path | str]:
     """The int8 variants of ``path``: variant name -> file, or -> the reason it failed."""
-    from network.quantize import quantize
+    from objecttracker.network.quantize import quantize
 
     variants: dict[str, Path | str] = {}
     for name, kwargs in (("int8 dynamic", {}),
@@ -214,8 +214,8 @@ def make_int8(model: Model, path: Path, work: Path) -> dict[str, Path | str]:
 
 def bench_model(model: Model, args: argparse.Namespace, data: dict[str, Any],
                 work: Path) -> list[Row]:
-    from evaluation.ap import WHOLE_CURVE_FLOOR
-    from network.registry import available, create_detector
+    from objecttracker.evaluation.ap import WHOLE_CURVE_FLOOR
+    from objecttracker.network.registry import available, create_detector
 
     rows: list[Row] = []
     path = MODELS_DIR / model.file
@@ -303,8 +303,8 @@ def _score(row: Row, detector: Any, data: dict[str, Any], threshold: float) -> N
 
 def bench_public(data: dict[str, Any]) -> list[Row]:
     """SORT's Faster R-CNN public detections (every row, no NMS) scored the same way."""
-    import network.detections_file  # noqa: F401 - registers "detections-file"
-    from network.registry import create_detector
+    import objecttracker.network.detections_file  # noqa: F401 - registers "detections-file"
+    from objecttracker.network.registry import create_detector
 
     rows = []
     row = Row("SORT Faster R-CNN det.txt", "public", "detections-file", "—")
@@ -353,7 +353,7 @@ def table(rows: list[Row]) -> str:
 def report(args: argparse.Namespace, argv: Sequence[str], rows: list[Row],
            data: dict[str, Any], elapsed: float) -> str:
     from bench.pipeline_fps import core_count, cpu_model, load_average, versions
-    from evaluation.ap import WHOLE_CURVE_FLOOR
+    from objecttracker.evaluation.ap import WHOLE_CURVE_FLOOR
 
     import platform
 

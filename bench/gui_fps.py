@@ -6,7 +6,7 @@
 Runs the same configuration (``Tracker.Scheduler: interval``, ``--interval``, the
 visual tracker ``--tracker``; every other key at its default, so a batch run with the
 regime controller off) alternately headless (``Pipeline.run`` in this process, as
-``bench.pipeline_fps`` does) and with the GUI's main window open (:class:`gui.app.
+``bench.pipeline_fps`` does) and with the GUI's main window open (:class:`objecttracker.gui.app.
 MainWindow`, the pipeline on its worker thread, the views redrawn at the screen's
 pace), ``--repeat`` times each after one warm-up run of each kind, and prints a
 Markdown report: the pipeline FPS of every run (from the run's summary), the medians,
@@ -71,8 +71,8 @@ def cpu_seconds() -> float:
 
 
 def make_config(args: argparse.Namespace, out_dir: str | None):  # -> Config
-    from pipeline.config import load_config
-    from tracker.single import TRACKER_TYPES
+    from objecttracker.pipeline.config import load_config
+    from objecttracker.tracker.single import TRACKER_TYPES
 
     kind = args.tracker.strip().upper()
     overrides: dict[str, Any] = {
@@ -93,8 +93,8 @@ def make_config(args: argparse.Namespace, out_dir: str | None):  # -> Config
 
 
 def run_headless(config) -> dict[str, Any]:
-    from logger.writers import RunWriter
-    from pipeline.runner import Pipeline
+    from objecttracker.logger.writers import RunWriter
+    from objecttracker.pipeline.runner import Pipeline
 
     pipeline = Pipeline(config)
     writer = RunWriter(config["Logger.Path"], config["Logger.FrameFiles"]) \
@@ -110,8 +110,8 @@ def run_gui(config, app) -> tuple[dict[str, Any], dict[str, int], float]:
     and the display rate the window used."""
     from PyQt5.QtCore import QEventLoop, QTimer
 
-    from gui.app import MainWindow
-    from gui.worker import open_run
+    from objecttracker.gui.app import MainWindow
+    from objecttracker.gui.worker import open_run
 
     window = MainWindow(config, opened=open_run(config))
     window.show()
@@ -137,7 +137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if not os.environ.get("DISPLAY"):
         os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
-    from pipeline.errors import UserError
+    from objecttracker.core.errors import UserError
 
     try:
         for what, path in (("source", args.source), ("model", args.model)):

@@ -80,10 +80,10 @@ def make_1080p_folder(folder: Path, frames: int) -> Path:
 
 def run_case(name: str, frames: int | None) -> dict[str, Any]:
     """Run one case in this process; the figures as a JSON-able mapping."""
-    from evaluation.datasets import load_sequence
-    from evaluation.mot import evaluate_sequence
-    from pipeline.config import load_config
-    from pipeline.runner import Pipeline
+    from objecttracker.evaluation.datasets import load_sequence
+    from objecttracker.evaluation.mot import evaluate_sequence
+    from objecttracker.pipeline.config import load_config
+    from objecttracker.pipeline.runner import Pipeline
 
     sequence, realtime, overrides = CASES[name]
     values: dict[str, Any] = {"Network.Model": str(DEFAULT_MODEL), "Logger.Status": False,

@@ -4,11 +4,11 @@
                              [--source PATH] [--model PATH] [--tracker MEDIANFLOW]
                              [--interval 4] [--no-write] [--plot PNG | --no-plot]
 
-Runs :class:`pipeline.runner.Pipeline` headless in this process (interval scheduler,
+Runs :class:`objecttracker.pipeline.runner.Pipeline` headless in this process (interval scheduler,
 ``--tracker``, the regime controller off as for any batch run) over a source that
 loops the video: at its end the video is closed and opened again, so ``--frames``
 frames go through one run, one pipeline, one tracker and one writer.  By default the
-per-frame YAML files and ``results.txt`` are written (:class:`logger.writers.RunWriter`)
+per-frame YAML files and ``results.txt`` are written (:class:`objecttracker.logger.writers.RunWriter`)
 into a temporary folder, removed afterwards; ``--no-write`` measures without them.
 
 Every ``--sample`` output frames it records the resident set size (``/proc/self/statm``)
@@ -40,7 +40,7 @@ os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 import numpy as np  # noqa: E402
 
 from bench.pipeline_fps import core_count, cpu_model, load_average, versions  # noqa: E402
-from camera.sources import FrameSource, SourceInfo, open_source  # noqa: E402
+from objecttracker.camera.sources import FrameSource, SourceInfo, open_source  # noqa: E402
 from bench.common import (DEFAULT_MODEL, DEFAULT_SOURCE, EXIT_BAD_INPUT, EXIT_OK, REPO_ROOT,
                           positive_int)
 
@@ -190,13 +190,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> tuple[dict[str, Any], list[Sample], int]:
     """The long run; returns the pipeline summary, the samples and the loops made."""
-    from logger.writers import RunWriter
-    from pipeline.config import load_config
-    from pipeline.runner import Pipeline
+    from objecttracker.logger.writers import RunWriter
+    from objecttracker.pipeline.config import load_config
+    from objecttracker.pipeline.runner import Pipeline
 
     for what, path in (("source video", args.source), ("model", args.model)):
         if not Path(path).is_file():
-            from pipeline.errors import UserError
+            from objecttracker.core.errors import UserError
             raise UserError(f"{what} not found: {path} (run scripts/setup.sh)")
     config = load_config(None).with_overrides({
         "Source.Path": os.path.abspath(args.source),
@@ -279,7 +279,7 @@ def plot(samples: list[Sample], verdict: Verdict, warmup: int, path: Path,
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
-    from pipeline.errors import UserError
+    from objecttracker.core.errors import UserError
 
     load_before = load_average()
     started = time.monotonic()

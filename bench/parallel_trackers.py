@@ -6,7 +6,7 @@
 
 Loads ``--frames + 2`` real frames into memory (assets/PETS09-S2L1.avi, or the
 TUD-Campus images of ../shared when the video is absent), seeds a
-:class:`tracker.multi.MultiObjectTracker` with ``--objects`` detections on the first
+:class:`objecttracker.tracker.multi.MultiObjectTracker` with ``--objects`` detections on the first
 frame (the ground-truth boxes of frame 1 from ``gt.txt``; when there are fewer, copies
 of them shifted across the image) and times ``MultiObjectTracker.track(frame)`` on each
 following frame, once with ``workers=1`` and once with ``workers=2``.  Only ``track``
@@ -37,9 +37,10 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from bench.common import DEFAULT_SOURCE, SHARED  # noqa: E402
-from network.base import Detection  # noqa: E402
-from tracker.multi import MultiObjectTracker  # noqa: E402
-from tracker.single import TRACKER_TYPES, create_visual_tracker  # noqa: E402
+from objecttracker.core.types import Detection  # noqa: E402
+from objecttracker.tracker.multi import MultiObjectTracker  # noqa: E402
+from objecttracker.tracker.single import TRACKER_TYPES, create_visual_tracker  # noqa: E402
+from objecttracker.core.types import Box
 
 DEFAULT_VIDEO = DEFAULT_SOURCE
 FALLBACK_IMAGES = SHARED / "data" / "mot15" / "TUD-Campus" / "img1"
@@ -49,7 +50,6 @@ DEFAULT_TRACKERS = ["MOSSE", "MEDIANFLOW", "KCF", "CORRELATION", "CSRT"]
 WARMUP_FRAMES = 3
 PROG = "bench.parallel_trackers"
 
-Box = tuple[float, float, float, float]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -154,7 +154,7 @@ def cpu_model() -> str:
 
 
 def machine_info() -> list[str]:
-    from pipeline.runner import usable_cores
+    from objecttracker.pipeline.runner import usable_cores
 
     total, usable = os.cpu_count() or 0, usable_cores()
     try:

@@ -2,8 +2,8 @@
 
     python -m bench.peer [--source PATH] [--gt GT.txt] [--score 0.6] [--max-frames N]
 
-OpenCV decode (:func:`camera.sources.open_source`, the same reader the pipeline uses)
-→ YOLOX-nano on onnxruntime (the detector :func:`network.registry.create_detector`
+OpenCV decode (:func:`objecttracker.camera.sources.open_source`, the same reader the pipeline uses)
+→ YOLOX-nano on onnxruntime (the detector :func:`objecttracker.network.registry.create_detector`
 builds for ``objecttracker.yml``, so both pipelines see the same detections) →
 roboflow ``trackers`` ByteTrack (``trackers.ByteTrackTracker`` on
 ``supervision.Detections``), every frame, in one loop, no threads.
@@ -14,7 +14,7 @@ threshold (0.6, the value at which the issue measured the peer at its best MOTA)
 
 Prints one JSON object: per-stage mean times (decode, detect, track, in ms), FPS,
 per-frame latency (frame decoded → its tracks ready) p50/p95, peak RSS of this process,
-and, with ``--gt``, MOTA and IDF1 (:func:`evaluation.metrics.clear_metrics`).
+and, with ``--gt``, MOTA and IDF1 (:func:`objecttracker.evaluation.metrics.clear_metrics`).
 ``roboflow trackers`` is a benchmark-only dependency (``requirements-bench.txt``).
 """
 
@@ -67,8 +67,8 @@ def run_peer(source: str, model: str = str(DEFAULT_MODEL), *, gt: str | None = N
     import supervision as sv
     from trackers import ByteTrackTracker
 
-    from camera.sources import open_source
-    from network.registry import create_detector
+    from objecttracker.camera.sources import open_source
+    from objecttracker.network.registry import create_detector
 
     detector = create_detector("auto", model, confidence=score, nms=0.45, input_size=None,
                                classes=["person"], dataset="COCO", threads=threads)
@@ -126,7 +126,7 @@ def run_peer(source: str, model: str = str(DEFAULT_MODEL), *, gt: str | None = N
         "delay_max_frames": 0, "delay_p95_frames": 0, "dropped": 0,
     }
     if gt:
-        from evaluation.metrics import clear_metrics
+        from objecttracker.evaluation.metrics import clear_metrics
 
         with tempfile.TemporaryDirectory(prefix="objecttracker-peer-") as folder:
             results = Path(folder) / "results.txt"

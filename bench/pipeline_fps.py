@@ -3,7 +3,7 @@
     python -m bench.pipeline_fps [--source PATH] [--model PATH] [--tracker MEDIANFLOW]
                                  [--repeat N] [--max-frames N] [--write-frames]
 
-Runs :class:`pipeline.runner.Pipeline` in this process (no GUI, no progress bar, the
+Runs :class:`objecttracker.pipeline.runner.Pipeline` in this process (no GUI, no progress bar, the
 regime controller off as for any batch run over a file) for the schedulers
 ``every_frame``, ``interval`` 4, ``interval`` 2 and 8, and ``buffer``, each ``--repeat``
 times, and prints a Markdown report on stdout: the machine, the library versions, the
@@ -12,7 +12,7 @@ min-max of the pipeline FPS).  Progress goes to stderr, one line per run.
 
 By default ``Logger.Status`` is false, so the figures are those of the pipeline and not
 of the disk; ``--write-frames`` adds the per-frame YAML writer
-(:class:`logger.writers.RunWriter`) writing into a temporary folder.
+(:class:`objecttracker.logger.writers.RunWriter`) writing into a temporary folder.
 
 The repeats are interleaved (every configuration once, then again), so a slow spell
 of the machine spreads over all rows instead of spoiling one.  One short warm-up run,
@@ -125,7 +125,7 @@ def cpu_model() -> str:
 
 
 def core_count() -> str:
-    from pipeline.runner import usable_cores
+    from objecttracker.pipeline.runner import usable_cores
 
     total, usable = os.cpu_count() or 0, usable_cores()
     return f"{total}" if usable == total else f"{total} ({usable} usable by this process)"
@@ -156,8 +156,8 @@ def peak_rss_mib() -> float:
 
 # -------------------------------------------------------------------------- running
 def base_config(args: argparse.Namespace):  # -> pipeline.config.Config
-    from pipeline.config import load_config
-    from tracker.single import TRACKER_TYPES
+    from objecttracker.pipeline.config import load_config
+    from objecttracker.tracker.single import TRACKER_TYPES
 
     kind = args.tracker.strip().upper()
     lib = "dlib" if kind in TRACKER_TYPES["dlib"] else "opencv"
@@ -189,8 +189,8 @@ def run_once(config, write_frames: bool) -> dict[str, Any]:
 
 
 def _run_pipeline(config, write_frames: bool) -> dict[str, Any]:
-    from logger.writers import RunWriter
-    from pipeline.runner import Pipeline
+    from objecttracker.logger.writers import RunWriter
+    from objecttracker.pipeline.runner import Pipeline
 
     pipeline = Pipeline(config)
     if not write_frames:
@@ -306,7 +306,7 @@ def report(args: argparse.Namespace, argv: Sequence[str],
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
-    from pipeline.errors import UserError
+    from objecttracker.core.errors import UserError
 
     try:
         check_assets(args.source, args.model)

@@ -19,7 +19,7 @@ and measures end-to-end FPS, per-stage mean time (decode: the camera thread's
 work per frame, without its waits), per-frame latency p50/p95 (capture → result,
 ``FrameResult.latency_ms``), output delay (frames read by the camera but not yet
 delivered when a result reaches the consumer), peak RSS and MOTA/IDF1
-(:func:`evaluation.metrics.clear_metrics`).
+(:func:`objecttracker.evaluation.metrics.clear_metrics`).
 
 Then, on the first sequence: the heavy-detector regime (``--realtime`` at
 ``Source.Fps`` 30, YOLOX-nano at ``Network.InputSize`` 960, ~5-7× the cost of its own
@@ -120,7 +120,7 @@ def overlap_configs(sequence: str) -> list[dict[str, Any]]:
     """onnxruntime threads and spin-waiting against the other stages, on the two kinds
     of load: the detector back to back (every_frame) and a detection every 4th frame;
     then the tracker pool."""
-    from pipeline.runner import usable_cores
+    from objecttracker.pipeline.runner import usable_cores
 
     cores = usable_cores()
     threads = [(f"threads {cores}, spin", {"Network.Threads": cores, "Network.SpinWait": True}),
@@ -160,10 +160,10 @@ class TimedSource:
 
 
 def run_pipeline_config(cfg: dict[str, Any], model: str) -> dict[str, Any]:
-    from camera.sources import open_source
-    from logger.writers import mot_rows
-    from pipeline.config import load_config
-    from pipeline.runner import Pipeline, build_detector
+    from objecttracker.camera.sources import open_source
+    from objecttracker.logger.writers import mot_rows
+    from objecttracker.pipeline.config import load_config
+    from objecttracker.pipeline.runner import Pipeline, build_detector
 
     source_path, gt = sequence_paths(cfg["sequence"])
     values: dict[str, Any] = {"Source.Path": source_path, "Network.Model": model,
@@ -200,7 +200,7 @@ def run_pipeline_config(cfg: dict[str, Any], model: str) -> dict[str, Any]:
         latencies.append(result.latency_ms)
         rows.append(mot_rows(result))
 
-    from pipeline.buffer import StageStalled
+    from objecttracker.pipeline.buffer import StageStalled
 
     try:
         summary = pipeline.run([sink])
@@ -226,7 +226,7 @@ def run_pipeline_config(cfg: dict[str, Any], model: str) -> dict[str, Any]:
         "dropped": summary["frames_dropped"], "drop_reasons": drops,
         "buffer_size": config["Source.BufferSize"], "input_fps": fps_in,
     }
-    from evaluation.metrics import clear_metrics
+    from objecttracker.evaluation.metrics import clear_metrics
 
     with tempfile.TemporaryDirectory(prefix="objecttracker-suite-") as folder:
         results = Path(folder) / "results.txt"

@@ -6,7 +6,7 @@ it (:class:`SourceInfo`) and hands out the next frame on :meth:`FrameSource.read
 Every frame is a BGR ``uint8`` array of shape ``(H, W, 3)`` at the input's own
 resolution. Frame indices and timestamps are the caller's business.
 
-Bad input is reported as a one-line :class:`~pipeline.errors.UserError` from
+Bad input is reported as a one-line :class:`~objecttracker.core.errors.UserError` from
 :func:`open_source` itself (each source reads its first frame while opening), so a run
 never starts on a path that cannot deliver a single frame. A file that cannot be
 decoded in the middle of an image sequence raises :class:`SourceReadError` from
@@ -32,7 +32,7 @@ from types import TracebackType
 import cv2
 import numpy as np
 
-from pipeline.errors import UserError
+from objecttracker.core.errors import UserError
 
 log = logging.getLogger(__name__)
 

@@ -1,6 +1,6 @@
 """Accuracy of the tracker on a MOTChallenge sequence, per scheduler and visual tracker.
 
-    python -m evaluation.accuracy_table [--source PATH] [--gt GT.txt]
+    python -m objecttracker.evaluation.accuracy_table [--source PATH] [--gt GT.txt]
         [--trackers MEDIANFLOW KCF ...] [--intervals 1 2 4 8] [--set K=V ...]
 
 Runs the real pipeline headless (``interval`` scheduler; interval 1 is every frame)
@@ -16,11 +16,11 @@ import sys
 import tempfile
 from pathlib import Path
 
-from evaluation.metrics import clear_metrics
-from logger.writers import RunWriter
-from pipeline.config import load_config, parse_override
-from pipeline.errors import UserError
-from pipeline.runner import Pipeline
+from objecttracker.evaluation.metrics import clear_metrics
+from objecttracker.logger.writers import RunWriter
+from objecttracker.pipeline.config import load_config, parse_override
+from objecttracker.core.errors import UserError
+from objecttracker.pipeline.runner import Pipeline
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_SOURCE = REPO / "assets" / "PETS09-S2L1.avi"

@@ -10,7 +10,7 @@ precision/recall curve and AP); this is the same computation:
 3. precision and recall after each detection give the curve; AP is the area under its
    monotone envelope, interpolated at every recall point (VOC 2010+ "all points").
 
-Boxes are ``x, y, w, h`` in pixels (IoU from :func:`tracker.geometry.iou_matrix`).
+Boxes are ``x, y, w, h`` in pixels (IoU from :func:`objecttracker.tracker.geometry.iou_matrix`).
 Frames are any hashable keys; a frame in only one of the two mappings is a frame with
 no detections (its GT are misses) or no ground truth (its detections are false
 positives).
@@ -23,13 +23,13 @@ from typing import Any, Iterable, Iterator, Mapping
 
 import numpy as np
 
-from tracker.geometry import iou_matrix
+from objecttracker.tracker.geometry import iou_matrix
 
 
 def _detection_rows(detections: Any) -> np.ndarray:
     """One frame's detections as ``(N, 5)`` ``[x, y, w, h, score]``.
 
-    Accepts an array of such rows, or an iterable of :class:`network.base.Detection`
+    Accepts an array of such rows, or an iterable of :class:`objecttracker.network.base.Detection`
     (anything with ``.box`` and ``.score``) or of ``(x, y, w, h, score)`` tuples.
     """
     if isinstance(detections, np.ndarray):
@@ -207,7 +207,7 @@ WHOLE_CURVE_FLOOR = 0.05
 
 def collect_detections(detector: Any, frames: Iterable[tuple[int, np.ndarray]],
                        label: str | None = "person") -> dict[int, np.ndarray]:
-    """Run ``detector`` (a :class:`network.base.Detector`) over ``frames``.
+    """Run ``detector`` (a :class:`objecttracker.network.base.Detector`) over ``frames``.
 
     Returns ``{frame: (N, 5) [x, y, w, h, score]}`` of the detections labelled
     ``label`` (case-insensitive; ``None``: all), every given frame present.

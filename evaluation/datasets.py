@@ -25,7 +25,7 @@ Ground truth conventions (``gt/gt.txt``):
 The benchmark is told by the sequence name (``MOT16-``/``MOT17-``/``MOT20-``), else by
 the GT file (9 columns: MOT16+ style, else MOT15), or forced with ``benchmark=``.
 Frames are dictionaries ``{frame: (N, 6) array [id, x, y, w, h, score]}``, the form of
-:func:`evaluation.metrics.load_mot`.
+:func:`objecttracker.evaluation.metrics.load_mot`.
 """
 
 from __future__ import annotations
@@ -38,9 +38,9 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from camera.sources import VIDEO_EXTENSIONS
-from pipeline.errors import UserError
-from tracker.geometry import iou_matrix
+from objecttracker.camera.sources import VIDEO_EXTENSIONS
+from objecttracker.core.errors import UserError
+from objecttracker.tracker.geometry import iou_matrix
 
 Frames = dict[int, np.ndarray]
 

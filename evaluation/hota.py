@@ -4,8 +4,8 @@ TrackEval's own entry point reads a fixed folder layout (``gt/mot_challenge/...`
 ``trackers/mot_challenge/...``, seqmaps) and prints as it goes; here only its metric
 class is used: :func:`sequence_data` builds the per-frame input that
 ``trackeval.metrics.HOTA.eval_sequence`` expects (contiguous 0-based IDs, an IoU
-similarity matrix per frame from :func:`tracker.geometry.iou_matrix`) from frames that
-:func:`evaluation.datasets.prepare` has already filtered as the devkit does. TrackEval
+similarity matrix per frame from :func:`objecttracker.tracker.geometry.iou_matrix`) from frames that
+:func:`objecttracker.evaluation.datasets.prepare` has already filtered as the devkit does. TrackEval
 1.3.0 runs on numpy 2 this way (nothing of its file readers or plotting is touched).
 
 Reported values are TrackEval's: each metric averaged over the 19 localisation
@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.errors import UserError
-from tracker.geometry import iou_matrix
+from objecttracker.core.errors import UserError
+from objecttracker.tracker.geometry import iou_matrix
 
 #: The summary fields reported (means over the alpha thresholds).
 FIELDS = ("HOTA", "DetA", "AssA", "DetRe", "DetPr", "AssRe", "AssPr", "LocA")

@@ -2,7 +2,7 @@
 TrackEval, detection AP (VOC all points), and the run's speed.
 
 motmetrics 1.4's ``distances.iou_matrix`` calls ``np.asfarray``, which numpy 2
-removed, so the distance matrix comes from :func:`tracker.geometry.iou_matrix`
+removed, so the distance matrix comes from :func:`objecttracker.tracker.geometry.iou_matrix`
 (distance = 1 - IoU, ``nan`` where IoU is below the threshold, as motmetrics expects).
 
 Flat metric names (tables, CSV, JSON, ``evaluation.sweep --metric``):
@@ -26,7 +26,7 @@ from typing import Any, Iterable, Mapping
 import motmetrics as mm
 import numpy as np
 
-from tracker.geometry import iou_matrix
+from objecttracker.tracker.geometry import iou_matrix
 
 METRICS = ["mota", "motp", "idf1", "idp", "idr", "num_switches", "num_false_positives",
            "num_misses", "mostly_tracked", "partially_tracked", "mostly_lost",
@@ -80,11 +80,11 @@ def clear_metrics(gt_path: str | Path, results_path: str | Path,
                   iou_threshold: float = 0.5, benchmark: str | None = None) -> dict[str, float]:
     """MOTA, MOTP, IDF1, IDSW, FP, FN, MT/PT/ML… of one result file against its GT.
 
-    The GT is filtered as the MOTChallenge devkit does (:func:`evaluation.datasets.prepare`);
+    The GT is filtered as the MOTChallenge devkit does (:func:`objecttracker.evaluation.datasets.prepare`);
     ``benchmark`` (``MOT15``, ``MOT17``…) defaults to what the GT file looks like (9
     columns: MOT16+). Keys are motmetrics' names (``motp`` is its mean 1 - IoU).
     """
-    from evaluation.datasets import guess_benchmark, load_gt, load_results, prepare
+    from objecttracker.evaluation.datasets import guess_benchmark, load_gt, load_results, prepare
 
     bench = benchmark or guess_benchmark("", Path(gt_path))
     gt, hyp = prepare(load_gt(gt_path, bench), load_results(results_path), bench)
@@ -127,7 +127,7 @@ class SequenceScore:
 
 def _detection(det_rows: Mapping[Any, np.ndarray],
                gt_boxes: Mapping[Any, np.ndarray]) -> dict[str, float]:
-    from evaluation.ap import average_precision
+    from objecttracker.evaluation.ap import average_precision
 
     result = average_precision(det_rows, gt_boxes, iou=0.5)
     return {"ap": float(result["ap"]), "det_precision": float(result["precision"]),
@@ -137,8 +137,8 @@ def _detection(det_rows: Mapping[Any, np.ndarray],
 
 def score_sequence(name: str, gt: dict[int, np.ndarray], hyp: dict[int, np.ndarray],
                    iou_threshold: float = 0.5) -> SequenceScore:
-    """Score prepared frames (:func:`evaluation.datasets.prepare`) of one sequence."""
-    from evaluation import hota
+    """Score prepared frames (:func:`objecttracker.evaluation.datasets.prepare`) of one sequence."""
+    from objecttracker.evaluation import hota
 
     acc = accumulate(gt, hyp, iou_threshold)
     metrics = _clear_many([acc], [name])[name]
@@ -154,7 +154,7 @@ def score_sequence(name: str, gt: dict[int, np.ndarray], hyp: dict[int, np.ndarr
 def combine(scores: Iterable[SequenceScore]) -> dict[str, float]:
     """The metrics of several sequences together (motmetrics OVERALL, TrackEval
     COMBINED_SEQ, AP over the pooled boxes)."""
-    from evaluation import hota
+    from objecttracker.evaluation import hota
 
     scores = list(scores)
     if not scores:

@@ -1,12 +1,12 @@
 """Evaluate objecttracker on a MOTChallenge dataset: the thesis' detection table and the
 CLEAR / identity / HOTA tracking table, offline and as a live camera would see it.
 
-    python -m evaluation.mot --data DATASET_DIR [--seqs A B ...] [CONFIG]
+    python -m objecttracker.evaluation.mot --data DATASET_DIR [--seqs A B ...] [CONFIG]
         [--set K=V ...] [--output DIR] [--results DIR] [--realtime [--realtime-fps X]]
         [--video-dir DIR] [--source SEQ=PATH ...] [--benchmark MOT17] [--plots]
 
 For each sequence (``seqinfo.ini`` + ``img1/``, or a video: see
-:mod:`evaluation.datasets`) the real pipeline runs headless over it (``CONFIG``,
+:mod:`objecttracker.evaluation.datasets`) the real pipeline runs headless over it (``CONFIG``,
 default ``objecttracker.yml``, plus ``--set``), its MOTChallenge output goes to
 ``OUTPUT/results/SEQ.txt`` (with ``SEQ.summary.yml``) and is scored against
 ``gt/gt.txt``, filtered as the devkit does. ``--results DIR`` scores existing result
@@ -38,13 +38,14 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
-from evaluation.datasets import (Frames, Sequence, find_sequences, load_gt, load_results,
+from objecttracker.evaluation.datasets import (Frames, Sequence, find_sequences, load_gt, load_results,
                                  prepare, sequence_frames)
-from evaluation.metrics import SequenceScore, combine, combine_speed, score_sequence, speed
-from logger.folder import write_yaml
-from logger.writers import FrameResult, mot_rows, write_atomic
-from pipeline.config import DEFAULT_CONFIG, Config, load_config, parse_override
-from pipeline.errors import UserError
+from objecttracker.evaluation.metrics import SequenceScore, combine, combine_speed, score_sequence, speed
+from objecttracker.logger.folder import write_yaml
+from objecttracker.logger.writers import mot_rows, write_atomic
+from objecttracker.core.types import FrameResult
+from objecttracker.pipeline.config import DEFAULT_CONFIG, Config, load_config, parse_override
+from objecttracker.core.errors import UserError
 
 REPO = Path(__file__).resolve().parents[1]
 TOTAL = "COMBINED"
@@ -83,8 +84,8 @@ def run_sequence(seq: Sequence, config: Config, *, realtime: bool = False,
                  realtime_fps: float | None = None, results_path: Path | None = None,
                  progress: bool = True, label: str = "") -> RunOutput:
     """Run the pipeline over ``seq``; write ``results_path`` (+ ``.summary.yml``) if given."""
-    from logger.progress import ProgressBar
-    from pipeline.runner import Pipeline
+    from objecttracker.logger.progress import ProgressBar
+    from objecttracker.pipeline.runner import Pipeline
 
     cfg = sequence_config(seq, config, realtime=realtime, realtime_fps=realtime_fps)
     pipeline = Pipeline(cfg, realtime=realtime)
@@ -318,9 +319,9 @@ def report(result: Evaluation, output: Path, meta: Mapping[str, Any]) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m evaluation.mot", description=__doc__.split("\n\n")[0],
+        prog="python -m objecttracker.evaluation.mot", description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="example: python -m evaluation.mot --data ../shared/data/mot15 "
+        epilog="example: python -m objecttracker.evaluation.mot --data ../shared/data/mot15 "
                "--video-dir assets --output out/mot15 --realtime")
     parser.add_argument("config", nargs="?", default=None,
                         help=f"configuration file (default: {DEFAULT_CONFIG.name})")
@@ -388,7 +389,7 @@ def main(argv: list[str] | None = None) -> int:
                 "results": args.results, "realtime_fps": args.realtime_fps}
         print(report(result, output, meta))
         if args.plots:
-            from evaluation.plots import sequence_bars
+            from objecttracker.evaluation.plots import sequence_bars
 
             path = sequence_bars(result.offline, output / "plots" / "sequences.png",
                                  realtime=result.realtime or None)
@@ -396,7 +397,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\nwritten: {output}/detection.csv, tracking.csv"
               f"{', realtime.csv' if result.realtime else ''}, metrics.json")
     except UserError as exc:
-        print(f"evaluation.mot: error: {exc}", file=sys.stderr)
+        print(f"objecttracker.evaluation.mot: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130

@@ -1,17 +1,17 @@
 """Plots of evaluation results (matplotlib, PNG, no display needed).
 
-    python -m evaluation.plots bars OUT/metrics.json [--output PNG]
-    python -m evaluation.plots curve --data DATASET [--seqs ...] [CONFIG] [--set K=V ...]
+    python -m objecttracker.evaluation.plots bars OUT/metrics.json [--output PNG]
+    python -m objecttracker.evaluation.plots curve --data DATASET [--seqs ...] [CONFIG] [--set K=V ...]
         [--trackers MEDIANFLOW KCF MOSSE NONE] [--intervals 1 2 4 8] [--workers 1]
         [--video-dir DIR] [--ray ADDRESS] --output DIR
 
 ``bars``: per-sequence MOTA / IDF1 / HOTA bars from the ``metrics.json`` that
-``python -m evaluation.mot`` writes (``--plots`` there does the same), with the
+``python -m objecttracker.evaluation.mot`` writes (``--plots`` there does the same), with the
 real-time scores beside the offline ones when the run had ``--realtime``.
 
 ``curve``: accuracy versus speed: the pipeline runs over the sequences for every
 tracker type × detection interval (``interval`` scheduler, through the sweep machinery,
-:mod:`evaluation.sweep`), and MOTA and HOTA over all sequences are plotted against the
+:mod:`objecttracker.evaluation.sweep`), and MOTA and HOTA over all sequences are plotted against the
 pipeline's FPS, one line per tracker type, each point labelled with its interval.
 Writes ``DIR/accuracy_vs_fps.png`` and ``DIR/accuracy_vs_fps.csv``. The default is one
 worker, so the FPS measured are those of a machine running one pipeline at a time.
@@ -27,7 +27,7 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping
 
-from pipeline.errors import UserError
+from objecttracker.core.errors import UserError
 
 BAR_METRICS = [("MOTA", "mota"), ("IDF1", "idf1"), ("HOTA", "hota")]
 TOTAL = "COMBINED"
@@ -152,9 +152,9 @@ def _bars_main(args: argparse.Namespace) -> int:
 
 
 def _curve_main(args: argparse.Namespace) -> int:
-    from evaluation.mot import markdown, parse_sources, write_csv
-    from evaluation.sweep import SweepSpec, run_sweep
-    from pipeline.config import parse_override
+    from objecttracker.evaluation.mot import markdown, parse_sources, write_csv
+    from objecttracker.evaluation.sweep import SweepSpec, run_sweep
+    from objecttracker.pipeline.config import parse_override
 
     fixed = dict(parse_override(item) for item in args.overrides)
     fixed["Tracker.Scheduler"] = "interval"
@@ -185,7 +185,7 @@ def _curve_main(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
-    parser = argparse.ArgumentParser(prog="python -m evaluation.plots",
+    parser = argparse.ArgumentParser(prog="python -m objecttracker.evaluation.plots",
                                      description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     bars = sub.add_parser("bars", help="per-sequence MOTA/IDF1/HOTA bars from metrics.json")
@@ -209,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return _bars_main(args) if args.command == "bars" else _curve_main(args)
     except UserError as exc:
-        print(f"evaluation.plots: error: {exc}", file=sys.stderr)
+        print(f"objecttracker.evaluation.plots: error: {exc}", file=sys.stderr)
         return 2
 
 

@@ -1,6 +1,6 @@
 """Parameter sweeps: a grid of configurations × sequences, run in parallel, ranked.
 
-    python -m evaluation.sweep SWEEP.yml [--workers N] [--ray auto|local|ADDRESS]
+    python -m objecttracker.evaluation.sweep SWEEP.yml [--workers N] [--ray auto|local|ADDRESS]
         [--metric mota] [--threads T] [--output DIR]
 
 A sweep file (paths in it are relative to the file; examples in ``evaluation/sweeps/``)::
@@ -21,7 +21,7 @@ A sweep file (paths in it are relative to the file; examples in ``evaluation/swe
            Network.Model: ../../../shared/models/nanodet_m_320.onnx}
 
 Every (configuration, sequence) pair is one job: the pipeline runs headless over the
-sequence (:func:`evaluation.mot.run_sequence`) and is scored there; the jobs run on a
+sequence (:func:`objecttracker.evaluation.mot.run_sequence`) and is scored there; the jobs run on a
 local process pool (``--workers``, default: the number of cores) or on a Ray cluster
 (``--ray auto`` joins a running cluster, ``--ray local`` starts a private one, else an
 address such as ``ray://head:10001``; Ray is an optional extra). Every job's detector
@@ -29,7 +29,7 @@ gets ``--threads`` inference threads (default: cores / workers on the pool, 1 on
 unless the sweep sets ``Network.Threads`` itself.
 
 The configurations are printed ranked by ``--metric`` (any flat name of
-:mod:`evaluation.metrics`, or a speed such as ``fps_pipeline``), best first, with their
+:mod:`objecttracker.evaluation.metrics`, or a speed such as ``fps_pipeline``), best first, with their
 speed over all sequences; ties keep the grid's order. With the ``interval`` or
 ``every_frame`` scheduler a batch run is deterministic, so the ranking by an accuracy
 metric is the same on the pool and on Ray; speeds vary with the machine's load.
@@ -50,15 +50,15 @@ from typing import Any, Callable, Iterable
 
 import yaml
 
-from evaluation.datasets import Sequence, find_sequences
-from evaluation.metrics import (LOWER_IS_BETTER, METRIC_NAMES, SequenceScore, combine,
+from objecttracker.evaluation.datasets import Sequence, find_sequences
+from objecttracker.evaluation.metrics import (LOWER_IS_BETTER, METRIC_NAMES, SequenceScore, combine,
                                 combine_speed)
-from evaluation.mot import (DEFAULT_CONFIG, _jsonable, evaluate_sequence, markdown,
+from objecttracker.evaluation.mot import (DEFAULT_CONFIG, _jsonable, evaluate_sequence, markdown,
                             run_sequence, write_csv)
-from logger.progress import ProgressBar
-from pipeline.config import KEYS, load_config
-from pipeline.errors import UserError
-from pipeline.executor import run_jobs
+from objecttracker.logger.progress import ProgressBar
+from objecttracker.pipeline.config import KEYS, load_config
+from objecttracker.core.errors import UserError
+from objecttracker.pipeline.executor import run_jobs
 
 SPEED_KEYS = ("fps_pipeline", "fps_network", "fps_tracker")
 SHOWN = [("MOTA", "mota"), ("IDF1", "idf1"), ("HOTA", "hota"), ("AP", "ap"),
@@ -224,7 +224,7 @@ def run_job(job: Job) -> JobResult:
 
 def run_all(jobs: list[Job], *, workers: int, ray: str | None, threads: int,
             progress: bool = True) -> list[JobResult]:
-    """Every job on the pool or on Ray (:func:`pipeline.executor.run_jobs`), with a bar."""
+    """Every job on the pool or on Ray (:func:`objecttracker.pipeline.executor.run_jobs`), with a bar."""
     bar = ProgressBar(len(jobs), enabled=progress, desc="sweep", unit="run")
     try:
         results = []
@@ -359,7 +359,7 @@ def run_sweep(spec: SweepSpec, *, workers: int | None = None, ray: str | None = 
 
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
-    parser = argparse.ArgumentParser(prog="python -m evaluation.sweep",
+    parser = argparse.ArgumentParser(prog="python -m objecttracker.evaluation.sweep",
                                      description=__doc__.split("\n\n")[0])
     parser.add_argument("sweep", help="sweep file (YAML; see evaluation/sweeps/)")
     parser.add_argument("--workers", type=int, help="pool processes (default: cores)")
@@ -379,7 +379,7 @@ def main(argv: list[str] | None = None) -> int:
         outcome = run_sweep(spec, workers=args.workers, ray=args.ray, metric=args.metric,
                             threads=args.threads, progress=not args.no_progress)
     except UserError as exc:
-        print(f"evaluation.sweep: error: {exc}", file=sys.stderr)
+        print(f"objecttracker.evaluation.sweep: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130

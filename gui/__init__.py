@@ -2,7 +2,7 @@
 
 Four views (Input, Output, Network, Tracker), *Run now* / *Run continuous*, a status
 line, File → Open, a device index and a detector/tracker choice.  The pipeline runs on
-a worker thread (:mod:`gui.worker`, no Qt in it); the GUI thread only displays and
-commands (:mod:`gui.app`).  Importing this package imports nothing from Qt: headless
-runs never load it, and only :mod:`gui.app` and :mod:`gui.views` import PyQt5.
+a worker thread (:mod:`objecttracker.gui.worker`, no Qt in it); the GUI thread only displays and
+commands (:mod:`objecttracker.gui.app`).  Importing this package imports nothing from Qt: headless
+runs never load it, and only :mod:`objecttracker.gui.app` and :mod:`objecttracker.gui.views` import PyQt5.
 """

@@ -1,12 +1,12 @@
 """The main window (thesis Figure 4.4) and :func:`run_gui`, the command line's GUI mode.
 
-Threads: the pipeline runs in a :class:`~gui.worker.PipelineWorker` (its own thread plus
+Threads: the pipeline runs in a :class:`~objecttracker.gui.worker.PipelineWorker` (its own thread plus
 the Camera, Network and Tracker threads); this module runs in the GUI thread only.  A
 ``QTimer`` at the screen's refresh rate takes the latest
-:class:`~gui.worker.Snapshot` from the worker's mailbox and, when it is new, redraws
+:class:`~objecttracker.gui.worker.Snapshot` from the worker's mailbox and, when it is new, redraws
 the views: each frame is scaled to its view, the overlays are drawn on that copy, and
 the QImage is built from it with its row stride and deep-copied
-(:func:`gui.views.bgr_to_qimage`).  Frames the timer does not get to are simply not
+(:func:`objecttracker.gui.views.bgr_to_qimage`).  Frames the timer does not get to are simply not
 shown; the pipeline and its writer never wait for the display.
 """
 
@@ -27,14 +27,14 @@ from PyQt5.QtWidgets import (QAction, QApplication, QComboBox, QFileDialog, QGri
                              QHBoxLayout, QLabel, QMainWindow, QPushButton, QSpinBox,
                              QVBoxLayout, QWidget)
 
-from gui.render import draw_caption, draw_detections, draw_tracks, scaled
-from gui.views import FrameView, bgr_to_qimage
-from gui.worker import OpenedRun, PipelineWorker, Snapshot, Status, open_run
-from logger.writers import FrameResult
-from network.base import Detector
-from pipeline.config import Config
-from pipeline.errors import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGINT, EXIT_SIGTERM,
-                             UserError)
+from objecttracker.gui.render import draw_caption, draw_detections, draw_tracks, scaled
+from objecttracker.gui.views import FrameView, bgr_to_qimage
+from objecttracker.gui.worker import OpenedRun, PipelineWorker, Snapshot, Status, open_run
+from objecttracker.core.types import FrameResult
+from objecttracker.network.base import Detector
+from objecttracker.pipeline.config import Config
+from objecttracker.core.errors import UserError
+from objecttracker.pipeline.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGINT, EXIT_SIGTERM)
 
 
 #: Seconds to wait for a stopped pipeline's threads (a stream read may block for 5 s).
@@ -52,8 +52,8 @@ MODEL_FILTER = "ONNX models (*.onnx);;All files (*)"
 
 def tracker_choices() -> list[tuple[str, str, str]]:
     """(label, Tracker.Lib, Tracker.Type) for every tracker the registry offers."""
-    from tracker.multi import MOTION_ONLY
-    from tracker.single import TRACKER_TYPES
+    from objecttracker.tracker.multi import MOTION_ONLY
+    from objecttracker.tracker.single import TRACKER_TYPES
 
     choices = [(f"{kind} ({lib})", lib, kind)
                for lib, kinds in TRACKER_TYPES.items() for kind in kinds]
@@ -62,9 +62,9 @@ def tracker_choices() -> list[tuple[str, str, str]]:
 
 
 def detector_choices() -> list[str]:
-    """Detector architectures registered in :mod:`network.registry`, after ``auto``
+    """Detector architectures registered in :mod:`objecttracker.network.registry`, after ``auto``
     (the decoder chosen from the model's outputs) where the registry offers it."""
-    from network import registry
+    from objecttracker.network import registry
 
     names = registry.available()
     auto = getattr(registry, "AUTO", None)
@@ -96,10 +96,10 @@ def summary_line(summary: Mapping[str, Any], output: str | None) -> str:
 class MainWindow(QMainWindow):
     """Input, Output, Network and Tracker views, the two run buttons and the settings.
 
-    ``opened`` is a first run already built (:func:`gui.worker.open_run`); without it
+    ``opened`` is a first run already built (:func:`objecttracker.gui.worker.open_run`); without it
     the window builds one from ``config``.  ``continuous`` is the initial state of
     *Run continuous*.  ``extra_sinks`` receive every result in the worker thread
-    (tests), ``detector_factory`` replaces :func:`pipeline.runner.build_detector`.
+    (tests), ``detector_factory`` replaces :func:`objecttracker.pipeline.runner.build_detector`.
     ``screenshot`` is a PNG path written when the window closes.
     """
 

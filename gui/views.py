@@ -10,7 +10,7 @@ from PyQt5.QtCore import QRect, QSize, Qt
 from PyQt5.QtGui import QColor, QImage, QPalette, QPixmap
 from PyQt5.QtWidgets import QFrame, QLabel, QSizePolicy, QVBoxLayout, QWidget
 
-from gui.render import Size, fit
+from objecttracker.gui.render import Size, fit
 
 BACKGROUND = QColor(24, 24, 24)
 

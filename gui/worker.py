@@ -1,9 +1,9 @@
 """The pipeline on a worker thread, and the keep-latest mailbox the GUI thread reads.
 
 No Qt here.  :class:`PipelineWorker` owns one thread (``gui-pipeline``) that builds a
-:class:`~pipeline.runner.Pipeline` (unless given one), calls ``Pipeline.run`` with the
+:class:`~objecttracker.pipeline.runner.Pipeline` (unless given one), calls ``Pipeline.run`` with the
 run's writer and the :class:`Mailbox` as sinks, and closes the writer with the summary,
-exactly as a headless run does.  Every :class:`~logger.writers.FrameResult` reaches the
+exactly as a headless run does.  Every :class:`~objecttracker.logger.writers.FrameResult` reaches the
 writer, in that thread; the mailbox only keeps references to the *latest* results, so
 the GUI, which drains it on a timer at screen pace, drops display frames and never
 pipeline frames.  The GUI thread commands the pipeline only through the thread-safe
@@ -27,12 +27,14 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from camera.sources import FrameSource, open_source
-from logger.folder import OutputFolder
-from logger.writers import FrameResult, RunWriter
-from network.base import Detection, Detector
-from pipeline.config import Config
-from pipeline.errors import UserError
+from objecttracker.camera.sources import FrameSource, open_source
+from objecttracker.logger.folder import OutputFolder
+from objecttracker.logger.writers import RunWriter
+from objecttracker.core.types import FrameResult
+from objecttracker.network.base import Detector
+from objecttracker.core.types import Detection
+from objecttracker.pipeline.config import Config
+from objecttracker.core.errors import UserError
 
 #: Seconds of results the running FPS figures average over.
 RATE_WINDOW = 2.0
@@ -262,7 +264,7 @@ class OpenedRun:
 def open_run(config: Config, *, realtime: bool = False,
              detector_factory: Callable[[Config], Detector] | None = None) -> OpenedRun:
     """Build a pipeline and its writer as a headless run does (bad input: ``UserError``)."""
-    from pipeline.runner import Pipeline, build_detector, probe_detector
+    from objecttracker.pipeline.runner import Pipeline, build_detector, probe_detector
 
     # As headless: claim the output folder first, clear it only once the run can start.
     folder = OutputFolder(config["Logger.Path"], config["Logger.FrameFiles"]) \

@@ -7,7 +7,7 @@ The contract (``docs/reliability.md``, "The output folder"):
    writing, as NFS's emulation of ``flock`` needs; the kernel drops the lock when the
    process dies, SIGKILL included, so a lock is never stale, and the file is removed
    when the run releases the folder).  A second run into the same
-   folder is refused at once with a :class:`~pipeline.errors.UserError`, and nothing in
+   folder is refused at once with a :class:`~objecttracker.core.errors.UserError`, and nothing in
    the folder is touched.  The claim also checks, without changing anything, that
    every output file can be written (``results.txt`` that is a folder, a read-only file
    system: one line before the first frame).
@@ -16,7 +16,7 @@ The contract (``docs/reliability.md``, "The output folder"):
    frame files and leftovers (``results.txt.part``, ``*.tmp``).  From this moment until
    the run's own summary replaces the marker, the folder says that its run has not
    finished; after a crash or SIGKILL it keeps saying so, and the next run cleans it.
-3. **Publish.** :class:`~logger.writers.RunWriter` writes the frame files as it goes,
+3. **Publish.** :class:`~objecttracker.logger.writers.RunWriter` writes the frame files as it goes,
    gathers ``results.txt`` in ``results.txt.part`` and renames it at the end; the final
    ``summary.yml`` is written last.
 
@@ -36,7 +36,7 @@ from typing import Any, Mapping
 
 import yaml
 
-from pipeline.errors import UserError
+from objecttracker.core.errors import UserError
 
 RESULTS, SUMMARY, FRAMES, LOCK = "results.txt", "summary.yml", "frames", ".objecttracker.lock"
 RESULTS_PART = RESULTS + ".part"
@@ -85,7 +85,7 @@ class OutputFolder:
 
     ``frame_files``: the run writes ``frames/`` (so ``frames`` must be a folder).
     Release with :meth:`release` (or leave a ``with`` block); a
-    :class:`~logger.writers.RunWriter` given the folder releases it when it closes.
+    :class:`~objecttracker.logger.writers.RunWriter` given the folder releases it when it closes.
     """
 
     def __init__(self, path: str | Path, frame_files: bool = True) -> None:

@@ -4,66 +4,21 @@ Every file appears atomically (written beside its final name, then renamed), so 
 crash or a full disk never leaves a half-written file: ``frames/000042.yml`` either
 exists whole or not at all, and ``results.txt`` is assembled in ``results.txt.part``
 and renamed when the run closes (also after Ctrl-C).  Which run owns the folder, and
-how a folder says that its run did not finish, is :mod:`logger.folder`'s concern.
+how a folder says that its run did not finish, is :mod:`objecttracker.logger.folder`'s concern.
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from logger.folder import FRAMES, RESULTS, RESULTS_PART, SUMMARY, OutputFolder, \
+from objecttracker.logger.folder import FRAMES, RESULTS, RESULTS_PART, SUMMARY, OutputFolder, \
     dump_yaml, write_atomic, write_yaml
-from pipeline.errors import UserError
-from tracker.multi import TrackedObject
+from objecttracker.core.errors import UserError
+from objecttracker.core.types import FrameResult
 
 __all__ = ["FrameResult", "RunWriter", "mot_rows", "write_atomic"]
-
-
-@dataclass
-class FrameResult:
-    """The pipeline's verdict on one input frame: its objects, or that it was dropped."""
-
-    index: int
-    timestamp: float
-    source: str  # "network" | "tracker" | "dropped"
-    regime: str
-    buffer_len: int
-    latency_ms: float
-    objects: list[TrackedObject] = field(default_factory=list)
-    drop_reason: str | None = None
-    error: str | None = None
-    schedule: str = ""  # the scheduler's reason to detect on this frame, or not to
-    decisions: list[dict[str, Any]] = field(default_factory=list)  # policy inputs + outputs
-    image: Any = field(default=None, repr=False)  # the frame, for display sinks; not logged
-    captured_at: float = field(default=0.0, repr=False)  # monotonic capture time; not logged
-
-    def as_dict(self) -> dict[str, Any]:
-        record: dict[str, Any] = {
-            "frame": self.index,
-            "timestamp": round(self.timestamp, 4),
-            "source": self.source,
-            "regime": self.regime,
-            "buffer_len": self.buffer_len,
-            "latency_ms": round(self.latency_ms, 2),
-            "objects": [
-                {"id": o.id, "label": o.label, "score": round(float(o.score), 4),
-                 "box": [round(float(v), 2) for v in o.box]}
-                for o in self.objects
-            ],
-        }
-        if self.schedule:
-            record["schedule"] = {"detect": self.source == "network" or bool(
-                self.error), "reason": self.schedule}
-            if self.decisions:
-                record["schedule"]["decisions"] = self.decisions
-        if self.drop_reason:
-            record["drop_reason"] = self.drop_reason
-        if self.error:
-            record["error"] = self.error
-        return record
 
 
 def mot_rows(result: FrameResult) -> str:
@@ -77,7 +32,7 @@ def mot_rows(result: FrameResult) -> str:
 class RunWriter:
     """Writes one run's output folder: ``frames/``, ``results.txt``, ``summary.yml``.
 
-    ``out`` is a folder this process has claimed (:class:`~logger.folder.OutputFolder`,
+    ``out`` is a folder this process has claimed (:class:`~objecttracker.logger.folder.OutputFolder`,
     the command line claims it before loading the model) or a path, claimed here.
     Either way the writer begins the folder (an earlier run's output is cleared, the
     folder is marked incomplete) and releases it when it closes or is abandoned.

@@ -4,7 +4,7 @@ A decoder never talks to a runtime directly; it gets an :class:`InferenceBackend
 knows the model's input (name, the ``1x3xHxW`` shape it will be fed) and its outputs
 (names and concrete shapes, in the model's graph order) and turns a blob into the list
 of output arrays in that same order. Both backends report the same order, so a decoder
-(and the layout matcher in :mod:`network.layouts`) works unchanged on either.
+(and the layout matcher in :mod:`objecttracker.network.layouts`) works unchanged on either.
 
 ``Network.InputSize`` is handled here, because only the backend can change what the
 model accepts: OpenCV DNN takes any input size directly; for onnxruntime a model whose
@@ -14,7 +14,7 @@ output shapes no longer describe what the model produces (symbolic dimensions, o
 different input size) they are measured once by running a zero blob.
 
 Every problem the user can fix (unreadable file, unknown provider, a size the model
-cannot run at) is a one-line :class:`~pipeline.errors.UserError`.
+cannot run at) is a one-line :class:`~objecttracker.core.errors.UserError`.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from pipeline.errors import UserError
+from objecttracker.core.errors import UserError
 
 if TYPE_CHECKING:
     import onnxruntime as ort

@@ -4,23 +4,9 @@ from __future__ import annotations
 
 import abc
 import math
-from dataclasses import dataclass
-
 import numpy as np
 
-
-@dataclass(frozen=True)
-class Detection:
-    """One detected object.
-
-    ``box`` is ``(x, y, w, h)`` in pixels of the original frame (top-left corner,
-    width, height), so writers and trackers never need to know the network's input size.
-    """
-
-    box: tuple[float, float, float, float]
-    score: float
-    class_id: int
-    label: str
+from objecttracker.core.types import Detection
 
 
 class Detector(abc.ABC):

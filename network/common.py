@@ -4,9 +4,9 @@ Kept free of any one architecture's constants so each decoder only states its ow
 choices (canvas placement, pad value, normalisation, how its output rows read) and
 reuses the mechanics: letterbox/resize with the inverse mapping
 (:class:`InputTransform`), blob building, class filtering and candidate selection,
-class-aware NMS, and the conversion to :class:`~network.base.Detection`.
+class-aware NMS, and the conversion to :class:`~objecttracker.network.base.Detection`.
 :class:`NetworkDetector` ties them together around an
-:class:`~network.backends.InferenceBackend`.
+:class:`~objecttracker.network.backends.InferenceBackend`.
 """
 
 from __future__ import annotations
@@ -19,14 +19,15 @@ from typing import TYPE_CHECKING, ClassVar, Sequence
 import cv2
 import numpy as np
 
-from network.backends import BACKENDS, load_error
-from network.base import Detection, Detector
+from objecttracker.network.backends import BACKENDS, load_error
+from objecttracker.network.base import Detector
+from objecttracker.core.types import Detection
 
 if TYPE_CHECKING:
     import onnxruntime as ort
 
-    from network.backends import InferenceBackend
-    from network.layouts import LayoutMatch
+    from objecttracker.network.backends import InferenceBackend
+    from objecttracker.network.layouts import LayoutMatch
 
 
 def letterbox(
@@ -274,10 +275,10 @@ class NetworkDetector(Detector):
     """Base of the ONNX decoders: preprocess -> backend run -> decode -> NMS.
 
     A subclass names its output layout (``layout``, a key of
-    :data:`network.layouts.LAYOUTS`), its input side for dynamic-input models
+    :data:`objecttracker.network.layouts.LAYOUTS`), its input side for dynamic-input models
     (``default_input_size``), and implements :meth:`preprocess` and :meth:`decode`.
-    It is built by :func:`network.registry.create_detector` from an opened backend
-    and the :class:`~network.layouts.LayoutMatch` that says which output is which.
+    It is built by :func:`objecttracker.network.registry.create_detector` from an opened backend
+    and the :class:`~objecttracker.network.layouts.LayoutMatch` that says which output is which.
     """
 
     layout: ClassVar[str] = ""

@@ -25,10 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from network.base import Detection, Detector
-from network.common import nms as nms_indices
-from network.registry import register
-from pipeline.errors import UserError
+from objecttracker.network.base import Detector
+from objecttracker.core.types import Detection
+from objecttracker.network.common import nms as nms_indices
+from objecttracker.network.registry import register
+from objecttracker.core.errors import UserError
 
 NAME = "detections-file"
 LABEL = "person"
@@ -102,7 +103,7 @@ class DetectionsFileDetector(Detector):
         backend: str = "onnxruntime",
         threads: int = 0,
     ) -> None:
-        """Read ``model`` (the det.txt path); see :func:`network.registry.create_detector`.
+        """Read ``model`` (the det.txt path); see :func:`objecttracker.network.registry.create_detector`.
 
         ``input_size``, ``backend`` and ``threads`` do not apply and are ignored.
         """

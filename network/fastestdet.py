@@ -15,9 +15,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from network.common import (Candidates, InputTransform, NetworkDetector, center_to_corners,
+from objecttracker.network.common import (Candidates, InputTransform, NetworkDetector, center_to_corners,
                             fit_resize, to_blob)
-from network.registry import register
+from objecttracker.network.registry import register
 
 SCORE_WEIGHTS = (0.6, 0.4)  # obj ** 0.6 * cls ** 0.4, as in the source repository
 DEFAULT_INPUT_SIZE = 352

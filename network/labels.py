@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pipeline.errors import UserError
+from objecttracker.core.errors import UserError
 
 LABELS_DIR = Path(__file__).resolve().parent / "labels"
 

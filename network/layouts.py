@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
-from pipeline.errors import UserError
+from objecttracker.core.errors import UserError
 
 Shape = tuple[int, ...]
 HW = tuple[int, int]

@@ -8,7 +8,7 @@ of Generalized Focal Loss distributions (bins = ``reg_max + 1``, 8 for NanoDet-m
 softmax over the bins, integral (expected bin index), times the stride gives the
 distances left, top, right, bottom from the cell centre ``i * s + 0.5 * (s - 1)``
 (as in the source repository). The exported file's output *names* are scrambled, so
-:mod:`network.layouts` pairs the tensors by shape and this decoder never looks at
+:mod:`objecttracker.network.layouts` pairs the tensors by shape and this decoder never looks at
 names.
 """
 
@@ -19,8 +19,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from network.common import Candidates, InputTransform, NetworkDetector, fit_letterbox, to_blob
-from network.registry import register
+from objecttracker.network.common import Candidates, InputTransform, NetworkDetector, fit_letterbox, to_blob
+from objecttracker.network.registry import register
 
 MEAN = (103.53, 116.28, 123.675)
 STD = (57.375, 57.12, 58.395)
@@ -37,7 +37,7 @@ class NanoDetDetector(NetworkDetector):
     default_input_size = DEFAULT_INPUT_SIZE
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
-        """See :class:`~network.common.NetworkDetector`; builds the cell centres once."""
+        """See :class:`~objecttracker.network.common.NetworkDetector`; builds the cell centres once."""
         super().__init__(*args, **kwargs)
         height, width = self.input_hw
         centers, strides = [], []

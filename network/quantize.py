@@ -1,6 +1,6 @@
 """int8 quantization of an ONNX detector with onnxruntime's quantization tools.
 
-    python -m network.quantize MODEL OUT [--calibration IMAGES_DIR] [--arch yolox]
+    python -m objecttracker.network.quantize MODEL OUT [--calibration IMAGES_DIR] [--arch yolox]
                                [--max-images N] [--input-size S] [--ops conv|all]
                                [--method minmax|percentile|entropy] [--per-tensor]
 
@@ -42,9 +42,9 @@ from typing import Any, Iterator, Sequence
 
 import numpy as np
 
-from pipeline.errors import UserError
+from objecttracker.core.errors import UserError
 
-PROG = "network.quantize"
+PROG = "objecttracker.network.quantize"
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
 WEIGHT_OPS = ("Conv", "MatMul", "Gemm")
@@ -136,7 +136,7 @@ def preprocessor(arch: str, model: Path, input_size: int | None = None):  # -> c
     The detector is built on the float model with the COCO label list, as the
     pipeline would build it; only its preprocessing is used.
     """
-    from network.registry import create_detector
+    from objecttracker.network.registry import create_detector
 
     detector = create_detector(arch, model, confidence=0.5, nms=0.5, input_size=input_size,
                                classes=[], dataset="COCO")

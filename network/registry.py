@@ -2,18 +2,18 @@
 
 Architectures register themselves with :func:`register`; the configuration names one
 (``Network.Architecture: yolox``) or asks for ``auto``, and :func:`create_detector`
-turns the user's settings into a ready :class:`~network.base.Detector`, reporting
+turns the user's settings into a ready :class:`~objecttracker.network.base.Detector`, reporting
 every user mistake (unknown name, missing or unreadable model, a model whose outputs
 do not fit the architecture, unknown class) as a one-line :class:`UserError`.
 
 Two kinds of classes can be registered:
 
-* ONNX decoders, subclasses of :class:`network.common.NetworkDetector`: the factory
-  opens the model on the configured backend (:func:`network.backends.open_backend`),
-  matches the output shapes to the decoder's layout (:mod:`network.layouts`; with
+* ONNX decoders, subclasses of :class:`objecttracker.network.common.NetworkDetector`: the factory
+  opens the model on the configured backend (:func:`objecttracker.network.backends.open_backend`),
+  matches the output shapes to the decoder's layout (:mod:`objecttracker.network.layouts`; with
   ``auto`` the layout picks the decoder) and builds ``cls(backend, match, labels=,
   class_filter=, confidence=, nms=)``.
-* any other :class:`~network.base.Detector` (e.g. the detections-file replayer), built
+* any other :class:`~objecttracker.network.base.Detector` (e.g. the detections-file replayer), built
   as ``cls(model_path, *, labels, class_filter, confidence, nms, input_size, backend,
   threads)``; it may list the backends it accepts in a ``backends`` attribute.
 """
@@ -26,20 +26,19 @@ from typing import Callable, TypeVar
 
 from typing import Sequence
 
-from network.base import Detector
-from network.labels import load_labels, resolve_class_filter
-from pipeline.errors import UserError
+from objecttracker.network.base import Detector
+from objecttracker.network.labels import load_labels, resolve_class_filter
+from objecttracker.core.errors import UserError
 
 AUTO = "auto"
 
 _REGISTRY: dict[str, type[Detector]] = {}
 
 # Modules that register the built-in architectures; imported on first use so that
-# `import network.registry` stays cheap and there is no import cycle.
-_BUILTIN_MODULES: tuple[str, ...] = (
-    "network.yolox", "network.nanodet", "network.fastestdet", "network.yolo_generic",
-    "network.detections_file",
-)
+# `import objecttracker.network.registry` stays cheap and there is no import cycle.
+_BUILTIN_MODULES: tuple[str, ...] = tuple(
+    f"objecttracker.network.{name}"
+    for name in ("yolox", "nanodet", "fastestdet", "yolo_generic", "detections_file"))
 _builtins_loaded = False
 
 D = TypeVar("D", bound=type[Detector])
@@ -105,7 +104,7 @@ def create_detector(
     (with ``providers``, ``threads`` and ``spin_wait``) or ``opencv`` (with ``opencv_backend`` and
     ``opencv_target``). Raises :class:`UserError` for anything the user can fix.
     """
-    from network.common import NetworkDetector
+    from objecttracker.network.common import NetworkDetector
 
     names = available()
     key = architecture.strip().lower()
@@ -117,7 +116,7 @@ def create_detector(
         )
     decoder = cls is None or issubclass(cls, NetworkDetector)
     if decoder:
-        from network.backends import BACKENDS
+        from objecttracker.network.backends import BACKENDS
 
         backends: tuple[str, ...] = BACKENDS
     else:
@@ -179,8 +178,8 @@ def _create_decoder(
     opencv_target: str,
 ) -> Detector:
     """Open ``path`` on ``backend``, match its outputs, build decoder ``cls`` (``None``: auto)."""
-    from network.backends import DEFAULT_INPUT_SIZE, open_backend
-    from network.layouts import resolve_layout
+    from objecttracker.network.backends import DEFAULT_INPUT_SIZE, open_backend
+    from objecttracker.network.layouts import resolve_layout
 
     layout = None if cls is None else getattr(cls, "layout")
     fallback = getattr(cls, "default_input_size", DEFAULT_INPUT_SIZE)

@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from network.common import (Candidates, InputTransform, NetworkDetector, center_to_corners,
+from objecttracker.network.common import (Candidates, InputTransform, NetworkDetector, center_to_corners,
                             fit_letterbox, to_blob)
-from network.registry import register
+from objecttracker.network.registry import register
 
 PAD_VALUE = 114
 DEFAULT_INPUT_SIZE = 640

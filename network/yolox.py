@@ -14,9 +14,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from network.common import (Candidates, InputTransform, NetworkDetector, center_to_corners,
+from objecttracker.network.common import (Candidates, InputTransform, NetworkDetector, center_to_corners,
                             fit_letterbox, to_blob)
-from network.registry import register
+from objecttracker.network.registry import register
 
 STRIDES = (8, 16, 32)
 PAD_VALUE = 114
@@ -52,7 +52,7 @@ class YoloxDetector(NetworkDetector):
     default_input_size = DEFAULT_INPUT_SIZE
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
-        """See :class:`~network.common.NetworkDetector`; builds the grids for the input size."""
+        """See :class:`~objecttracker.network.common.NetworkDetector`; builds the grids for the input size."""
         super().__init__(*args, **kwargs)
         self._grids, self._strides = make_grids(self.input_hw, self.match.strides or STRIDES)
 

@@ -2,7 +2,7 @@
 
 Usage::
 
-    python -m pipeline.assets [--assets DIR] [--dest DIR]
+    python -m objecttracker.pipeline.assets [--assets DIR] [--dest DIR]
 
 * ``yolox_nano.onnx`` is copied from an offline folder (``--assets DIR`` or the
   ``OBJECTTRACKER_ASSETS`` environment variable) when it holds one, otherwise downloaded
@@ -284,7 +284,7 @@ def fetch_assets(dest: Path = ASSET_DIR, offline: Path | None = None) -> dict[st
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m pipeline.assets",
+        prog="python -m objecttracker.pipeline.assets",
         description="Fetch the default model and demo video once into assets/.",
     )
     parser.add_argument(

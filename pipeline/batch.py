@@ -8,14 +8,14 @@ SOURCES are video files, image folders, MOTChallenge sequence folders, folders o
 videos, MOTChallenge dataset folders (every sequence below them, ``train/`` and
 ``test/`` included), stream URLs, device indices, and text files (``.txt``, ``.lst``)
 listing any of these, one per line (``#`` comments; relative paths are relative to the
-list file).  Each source is one headless run (:func:`pipeline.headless.run_headless`,
+list file).  Each source is one headless run (:func:`objecttracker.pipeline.headless.run_headless`,
 exactly what ``objecttracker --no-gui`` does) into ``DIR/NAME`` (the file's stem, the
 folder's name, or the URL made a file name; ``-2``, ``-3`` … when two collide), with the
 same layout as a single run.  ``DIR/batch.yml`` and ``DIR/batch.csv`` list every source:
 status, frames, detections, FPS, end reason and its one-line error.
 
 Runs go to a local process pool (``--workers``, default: the cores) or to Ray
-(:mod:`pipeline.executor`); each run's detector gets ``--threads`` inference threads
+(:mod:`objecttracker.pipeline.executor`); each run's detector gets ``--threads`` inference threads
 (default: cores / workers on the pool, 1 on Ray; a single worker keeps
 ``Network.Threads``' own auto choice) unless the config sets ``Network.Threads``.  The configuration is loaded and validated once, by the driver, and
 travels with each job.  On a Ray cluster every node must see the model, the sources and
@@ -50,16 +50,16 @@ from typing import Any, Iterable, Sequence
 
 import yaml
 
-from camera.sources import IMAGE_EXTENSIONS, VIDEO_EXTENSIONS
-from logger.folder import SUMMARY, OutputFolder, write_atomic, write_yaml
-from logger.progress import ProgressBar
-from pipeline.config import (DEFAULT_CONFIG, Config, flat_keys, is_device_index,
+from objecttracker.camera.sources import IMAGE_EXTENSIONS, VIDEO_EXTENSIONS
+from objecttracker.logger.folder import SUMMARY, OutputFolder, write_atomic, write_yaml
+from objecttracker.logger.progress import ProgressBar
+from objecttracker.pipeline.config import (DEFAULT_CONFIG, Config, flat_keys, is_device_index,
                              load_with_overrides)
-from pipeline.errors import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGINT, OneLineParser,
-                             UserError)
-from pipeline.executor import Interrupt, interruptible, ray_initialised, run_jobs
-from pipeline.runner import usable_cores
-from pipeline.signals import STOP_SIGNALS, Interrupted, StopSignals
+from objecttracker.core.errors import UserError
+from objecttracker.pipeline.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGINT, OneLineParser)
+from objecttracker.pipeline.executor import Interrupt, interruptible, ray_initialised, run_jobs
+from objecttracker.pipeline.runner import usable_cores
+from objecttracker.pipeline.signals import STOP_SIGNALS, Interrupted, StopSignals
 
 PROG = "objecttracker batch"
 LIST_SUFFIXES = (".txt", ".lst")
@@ -218,7 +218,7 @@ def is_complete(out: Path, config: Config) -> bool:
         summary = yaml.safe_load((out / SUMMARY).read_text(encoding="utf-8"))
     except (OSError, yaml.YAMLError):
         return False
-    from pipeline.headless import judge
+    from objecttracker.pipeline.headless import judge
 
     if not isinstance(summary, dict) or summary.get("end_reason") != "end_of_stream":
         return False
@@ -257,7 +257,7 @@ def _run_source(job: SourceJob, signals: StopSignals) -> SourceResult:
 def _run_in(job: SourceJob, out: str, overrides: dict[str, Any],
             signals: StopSignals) -> SourceResult:
     """``job``'s run with its output in ``out`` and ``overrides`` on its configuration."""
-    from pipeline.headless import run_headless
+    from objecttracker.pipeline.headless import run_headless
 
     result = SourceResult(job.source.name, job.source.path, job.out, EXIT_FAILED, "")
     try:
@@ -328,7 +328,7 @@ def _publish(result: SourceResult) -> None:
 
 def unpack_output(archive: bytes, target: Path) -> None:
     """Publish a shipped run's output in ``target`` under the output-folder contract
-    (:mod:`logger.folder`: claimed, marked incomplete, ``summary.yml`` written last)."""
+    (:mod:`objecttracker.logger.folder`: claimed, marked incomplete, ``summary.yml`` written last)."""
     folder = OutputFolder(target)
     try:
         folder.begin()

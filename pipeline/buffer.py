@@ -9,8 +9,8 @@ output runs behind the input and every input frame leaves the buffer exactly onc
 
 This module owns the frames, the lock and every wait; nothing else in the pipeline is
 shared between threads.  Which frames are key frames is not decided here: the buffer
-builds an :class:`~pipeline.policies.Observation` under its lock and asks the
-scheduling policy (:mod:`pipeline.policies`, pure, no locks), then records the
+builds an :class:`~objecttracker.pipeline.policies.Observation` under its lock and asks the
+scheduling policy (:mod:`objecttracker.pipeline.policies`, pure, no locks), then records the
 observation and the decision on the frame.
 
 Back-pressure: a batch source blocks in :meth:`DelayedRealTimeBuffer.put` while
@@ -35,8 +35,8 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from network.base import Detection
-from pipeline.policies import (ARRIVAL, NETWORK_FREE, RUN_NOW, TRACKER_ALARM, Decision,
+from objecttracker.core.types import Detection
+from objecttracker.pipeline.policies import (ARRIVAL, NETWORK_FREE, RUN_NOW, TRACKER_ALARM, Decision,
                                IntervalPolicy, Observation, SchedulingPolicy)
 
 COST_SMOOTHING = 0.2  # weight of a new cost measurement in the running means
@@ -181,7 +181,7 @@ class DelayedRealTimeBuffer:
             thumb: np.ndarray | None = None) -> bool:
         """Append a frame.  Blocks while full (batch); returns ``False`` once aborted.
 
-        ``thumb`` (:func:`pipeline.policies.thumbnail`) feeds policies that measure
+        ``thumb`` (:func:`objecttracker.pipeline.policies.thumbnail`) feeds policies that measure
         scene change.
         """
         with self._cond:

@@ -21,9 +21,9 @@ from typing import Any, Callable, Iterable, Mapping
 
 import yaml
 
-from camera.sources import MAX_FPS, MIN_FPS
-from network.backends import BACKENDS, OPENCV_BACKENDS, OPENCV_TARGETS
-from pipeline.errors import ConfigError
+from objecttracker.camera.sources import MAX_FPS, MIN_FPS
+from objecttracker.network.backends import BACKENDS, OPENCV_BACKENDS, OPENCV_TARGETS
+from objecttracker.core.errors import ConfigError
 
 TRACKER_LIBS = ("opencv", "dlib")
 MAX_BUFFER_SIZE = 256  # frames: 256 1080p frames are 1.6 GB

@@ -1,6 +1,6 @@
 """Run many independent jobs on a local process pool or a Ray cluster: one code path.
 
-Used by ``objecttracker batch`` (:mod:`pipeline.batch`, one job per source) and by
+Used by ``objecttracker batch`` (:mod:`objecttracker.pipeline.batch`, one job per source) and by
 ``evaluation.sweep`` (one job per configuration and sequence).  A job's failure (it
 raises, or its worker dies) becomes its result through ``on_error``; it never stops the
 other jobs.  A job is a picklable
@@ -8,13 +8,13 @@ value; ``function(job)`` runs it in a worker and returns a picklable result.
 
 * **Pool** (default): spawned worker processes (no forked threads), ``workers`` of them.
   Idle workers ignore SIGINT; a job that wants a clean stop installs
-  :class:`~pipeline.signals.StopSignals` itself (:func:`interruptible`).
+  :class:`~objecttracker.pipeline.signals.StopSignals` itself (:func:`interruptible`).
 * **Ray** (``ray``: ``auto`` joins a running cluster, ``local`` starts a private one,
   else an address such as ``ray://head:10001``; an already initialised Ray is used as it
   is): one task per job with ``threads`` CPUs.  Workers import this repository: every
   node needs it, its virtual environment and the data at the same paths.
 
-On Ctrl-C / SIGTERM in the driver (:class:`~pipeline.signals.Interrupted` from the
+On Ctrl-C / SIGTERM in the driver (:class:`~objecttracker.pipeline.signals.Interrupted` from the
 driver's ``signals``, checked while it waits, or ``KeyboardInterrupt``) no new job starts, the running jobs are asked to
 stop (SIGINT to the pool's workers, ``ray.cancel`` on Ray) and are waited for, their
 results are kept, and the interrupt is re-raised with :attr:`Interrupt.results`.
@@ -31,8 +31,8 @@ from multiprocessing import active_children, get_context
 from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence, TypeVar
 
-from pipeline.errors import UserError
-from pipeline.signals import SIGNAL_POLL, Interrupted, StopSignals
+from objecttracker.core.errors import UserError
+from objecttracker.pipeline.signals import SIGNAL_POLL, Interrupted, StopSignals
 
 REPO = Path(__file__).resolve().parents[1]
 RAY_REQUIREMENT = "ray==2.61.0"

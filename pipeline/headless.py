@@ -2,7 +2,7 @@
 
 :func:`run_headless` claims the output folder, builds the pipeline, writes the output
 and returns the exit status with the one line that reports the run, so that the command
-line (:mod:`objecttracker`) and the batch workers (:mod:`pipeline.batch`) cannot differ
+line (:mod:`objecttracker`) and the batch workers (:mod:`objecttracker.pipeline.batch`) cannot differ
 in what they write or how they judge a run.
 """
 
@@ -11,14 +11,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from logger.folder import OutputFolder
-from logger.progress import ProgressBar
-from logger.writers import RunWriter
-from pipeline.buffer import StageStalled
-from pipeline.config import Config
-from pipeline.errors import EXIT_FAILED, EXIT_OK, EXIT_SIGINT, UserError
-from pipeline.runner import Pipeline
-from pipeline.signals import Interrupted, StopSignals
+from objecttracker.logger.folder import OutputFolder
+from objecttracker.logger.progress import ProgressBar
+from objecttracker.logger.writers import RunWriter
+from objecttracker.pipeline.buffer import StageStalled
+from objecttracker.pipeline.config import Config
+from objecttracker.core.errors import UserError
+from objecttracker.pipeline.exits import EXIT_FAILED, EXIT_OK, EXIT_SIGINT
+from objecttracker.pipeline.runner import Pipeline
+from objecttracker.pipeline.signals import Interrupted, StopSignals
 
 
 @dataclass

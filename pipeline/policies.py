@@ -4,7 +4,7 @@ A policy is a pure strategy object: it holds its settings and nothing else, and 
 one :class:`Observation` — the frame index, the frames since the last detection, the
 measured stage costs, the buffer's state and the tracker's report — into one
 :class:`Decision`.  No locks, no threads, no clock: the buffer
-(:mod:`pipeline.buffer`) owns all of that, builds the observation under its lock, asks
+(:mod:`objecttracker.pipeline.buffer`) owns all of that, builds the observation under its lock, asks
 the policy, and records both in the frame's result.  The frame files therefore hold
 every input of every decision (``schedule.decisions``), so a run's schedule can be
 replayed and checked decision by decision without frames, threads or timing

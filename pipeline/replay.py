@@ -1,9 +1,9 @@
 """Replay a recorded run's schedule: does the policy reproduce every decision?
 
-    python -m pipeline.replay OUT_DIR [--set Tracker.Interval=2 ...]
+    python -m objecttracker.pipeline.replay OUT_DIR [--set Tracker.Interval=2 ...]
 
 Every frame file of a run holds, under ``schedule.decisions``, each observation the
-scheduling policy was given and what it decided (:mod:`pipeline.policies`).  This
+scheduling policy was given and what it decided (:mod:`objecttracker.pipeline.policies`).  This
 rebuilds the policy from the run's ``summary.yml`` (its configuration, whether it was
 live, the source's frame rate), feeds it every recorded observation — no frames, no
 threads, no clock — and reports the decisions that come out differently.  With no
@@ -21,12 +21,12 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
-from logger.folder import INCOMPLETE
-from pipeline.config import flat_keys, load_config, parse_override
-from pipeline.errors import UserError
-from pipeline.policies import Decision, SchedulingPolicy, make_policy, replay
+from objecttracker.logger.folder import INCOMPLETE
+from objecttracker.pipeline.config import flat_keys, load_config, parse_override
+from objecttracker.core.errors import UserError
+from objecttracker.pipeline.policies import Decision, SchedulingPolicy, make_policy, replay
 
-PROG = "pipeline.replay"
+PROG = "objecttracker.pipeline.replay"
 
 
 @dataclass

@@ -1,5 +1,5 @@
 """The pipeline: builds the stages from a config and runs the Camera, Network and Tracker
-threads around one :class:`~pipeline.buffer.DelayedRealTimeBuffer`.
+threads around one :class:`~objecttracker.pipeline.buffer.DelayedRealTimeBuffer`.
 
 The calling thread is the consumer: it receives every frame's result, in order, and
 hands it to the sinks (writers, progress bar, later the GUI).  Each worker thread
@@ -20,19 +20,19 @@ from typing import Any, Callable
 
 import numpy as np
 
-from camera.sources import FrameSource, SourceReadError, open_source
-from network.base import Detector, sanitize_detections
-from network.registry import create_detector
-from pipeline.buffer import NOTHING_YET, DelayedRealTimeBuffer, FrameSlot, StageStalled
-from pipeline.config import Config
-from pipeline.errors import ConfigError, UserError
-from pipeline.lookahead import LookaheadBridge
-from pipeline.policies import make_policy, thumbnail
-from pipeline.regime import Regime, RegimeController
-from pipeline.signals import SIGNAL_POLL, Interrupted, StopSignals
-from logger.writers import FrameResult
-from tracker.multi import MOTION_ONLY, MultiObjectTracker, VisualFactory
-from tracker.single import validate_tracker
+from objecttracker.camera.sources import FrameSource, SourceReadError, open_source
+from objecttracker.network.base import Detector, sanitize_detections
+from objecttracker.network.registry import create_detector
+from objecttracker.pipeline.buffer import NOTHING_YET, DelayedRealTimeBuffer, FrameSlot, StageStalled
+from objecttracker.pipeline.config import Config
+from objecttracker.core.errors import ConfigError, UserError
+from objecttracker.tracker.lookahead import LookaheadBridge
+from objecttracker.pipeline.policies import make_policy, thumbnail
+from objecttracker.pipeline.regime import Regime, RegimeController
+from objecttracker.pipeline.signals import SIGNAL_POLL, Interrupted, StopSignals
+from objecttracker.core.types import FrameResult
+from objecttracker.tracker.multi import MOTION_ONLY, MultiObjectTracker, VisualFactory
+from objecttracker.tracker.single import validate_tracker
 
 ResultSink = Callable[[FrameResult], None]
 #: Seconds the stages get to finish their frame after the run ends or is stopped, after
@@ -369,7 +369,7 @@ class Pipeline:
             signals: StopSignals | None = None) -> dict[str, Any]:
         """Run to the end of the source (or an interrupt); return the summary.
 
-        An interrupt (``KeyboardInterrupt``, or :class:`~pipeline.signals.Interrupted`
+        An interrupt (``KeyboardInterrupt``, or :class:`~objecttracker.pipeline.signals.Interrupted`
         from ``signals``, checked between two frames) stops every stage;
         the results the sinks already received stay written, results still queued are
         discarded, and the interrupt is re-raised after the stages have ended.  Joins

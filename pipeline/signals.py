@@ -24,7 +24,7 @@ import signal
 import threading
 from types import FrameType
 
-from pipeline.errors import EXIT_SIGINT, EXIT_SIGTERM
+from objecttracker.pipeline.exits import EXIT_SIGINT, EXIT_SIGTERM
 
 SIGNAL_POLL = 0.1  # seconds between two checks while waiting
 

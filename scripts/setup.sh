@@ -2,7 +2,7 @@
 # Idempotent set-up for a fresh Debian/Ubuntu machine (safe to run again):
 #   1. system libraries for PyQt5 (xcb platform), OpenCV and Xvfb, when root with apt-get;
 #   2. a virtual environment in .venv (python3.11 preferred) with the pinned requirements;
-#   3. the default assets in assets/ (python -m pipeline.assets).
+#   3. the default assets in assets/ (python -m objecttracker.pipeline.assets).
 #
 # Usage: bash scripts/setup.sh [--assets DIR]
 #   --assets DIR  offline folder holding yolox_nano.onnx (and optionally PETS09-S2L1.avi or
@@ -95,4 +95,4 @@ fi
 echo "setup: python packages ok ($("$PY" --version 2>&1) in .venv)"
 
 # --- 3. assets ---------------------------------------------------------------------------
-"$PY" -m pipeline.assets ${ASSET_ARGS[@]+"${ASSET_ARGS[@]}"}
+"$PY" -m objecttracker.pipeline.assets ${ASSET_ARGS[@]+"${ASSET_ARGS[@]}"}

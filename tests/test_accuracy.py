@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import pytest
 
-from evaluation.accuracy_table import evaluate
+from objecttracker.evaluation.accuracy_table import evaluate
 from tests.conftest import shared_path
 
 # (interval, look-ahead) -> (MOTA floor, IDF1 floor) with the default Tracker.IouBuffer

@@ -8,10 +8,11 @@ import cv2
 import numpy as np
 import yaml
 
-from logger.writers import FrameResult, RunWriter
-from pipeline.buffer import DelayedRealTimeBuffer
-from pipeline.policies import ARRIVAL, TRACKER_ALARM, AdaptivePolicy, Decision, thumbnail
-from pipeline.runner import Pipeline
+from objecttracker.logger.writers import RunWriter
+from objecttracker.core.types import FrameResult
+from objecttracker.pipeline.buffer import DelayedRealTimeBuffer
+from objecttracker.pipeline.policies import ARRIVAL, TRACKER_ALARM, AdaptivePolicy, Decision, thumbnail
+from objecttracker.pipeline.runner import Pipeline
 from tests.test_pipeline import assert_every_frame_once, make_config
 from tests.test_policies import observation
 

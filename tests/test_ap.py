@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from evaluation.ap import (WHOLE_CURVE_FLOOR, above, average_precision, collect_detections,
+from objecttracker.evaluation.ap import (WHOLE_CURVE_FLOOR, above, average_precision, collect_detections,
                            detector_ap, iter_frames, load_gt, voc_ap)
-from network.base import Detection
-from network.registry import create_detector
+from objecttracker.core.types import Detection
+from objecttracker.network.registry import create_detector
 from tests.conftest import shared_path
 
 # --------------------------------------------------------------------------- hand-computed
@@ -231,7 +231,7 @@ def test_yolox_nano_meets_reference_at_its_stated_threshold(tud_gt) -> None:
 
 def test_public_detections_ap() -> None:
     """SORT's Faster R-CNN public detections scored the same way (a sanity anchor)."""
-    import network.detections_file  # noqa: F401 - registers "detections-file"
+    import objecttracker.network.detections_file  # noqa: F401 - registers "detections-file"
 
     sequence = shared_path("data", "mot15", "TUD-Campus")
     detector = create_detector("detections-file", sequence / "det" / "det.txt",

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from pipeline import assets
+from objecttracker.pipeline import assets
 from tests.conftest import shared_path
 
 

@@ -30,7 +30,8 @@ import cv2
 import numpy as np
 import pytest
 
-from network.base import Detection, Detector
+from objecttracker.network.base import Detector
+from objecttracker.core.types import Detection
 from tests.conftest import REPO_ROOT, shared_path
 from tests.test_cli import (assert_bad_input, frame_files, model_args, read_yaml, run_cli,
                             signal_after_frames, start_cli)
@@ -196,7 +197,7 @@ CATALOG: tuple[Case, ...] = (
          f"{BAD}: cannot write output folder ...: File exists; the file is untouched"),
     Case("output-in-proc", "Logger.Path in /proc (not writable, even for root)",
          f"{BAD}: cannot write output folder"),
-    Case("disk-full-injected", "ENOSPC on the 12th frame file (pipeline.faults.faulty_sink)",
+    Case("disk-full-injected", "ENOSPC on the 12th frame file (tests.faults.faulty_sink)",
          f"{BAD}: cannot write output in ...: No space left on device; frames 1-11 whole, "
          "no results.txt(.part), summary.yml says end_reason incomplete, no *.tmp"),
     Case("disk-full-pipeline", "ENOSPC from a sink, Pipeline API",
@@ -760,8 +761,8 @@ class GarbageDetector(Detector):
     pytest.param("nan-scores", "nan", id="nan-scores")])
 def test_garbage_detections(case_id: str, kind: str, tmp_path: Path, tud_campus: Path,
                             yolox_model: Path) -> None:
-    from logger.writers import RunWriter
-    from pipeline.runner import Pipeline, build_detector
+    from objecttracker.logger.writers import RunWriter
+    from objecttracker.pipeline.runner import Pipeline, build_detector
     from tests.test_pipeline import assert_every_frame_once, make_config
 
     case_ids(case_id)
@@ -804,8 +805,8 @@ def run_main(*argv: str) -> int:
 @pytest.mark.parametrize("case_id", case_ids("disk-full-injected", "rerun-disk-full"))
 def test_disk_full_injected(case_id: str, tmp_path: Path, tud_campus: Path, monkeypatch,
                             capfd) -> None:
-    from logger.writers import RunWriter
-    from pipeline.faults import Fault, faulty_sink
+    from objecttracker.logger.writers import RunWriter
+    from tests.faults import Fault, faulty_sink
 
     out = tmp_path / "out"
     if case_id == "rerun-disk-full":
@@ -831,7 +832,7 @@ def test_disk_full_injected(case_id: str, tmp_path: Path, tud_campus: Path, monk
 @pytest.mark.parametrize("case_id", case_ids("disk-full-at-close"))
 def test_disk_full_at_close(case_id: str, tmp_path: Path, tud_campus: Path, monkeypatch,
                             capfd) -> None:
-    from logger.writers import RunWriter
+    from objecttracker.logger.writers import RunWriter
 
     class FullAtClose:
         """results.txt.part whose final flush fails (the real file is closed first)."""
@@ -1007,7 +1008,7 @@ def test_extreme_model_outputs(case_id: str, tmp_path: Path, tud_campus: Path) -
     every RuntimeWarning an error."""
     import warnings
 
-    from network.registry import create_detector
+    from objecttracker.network.registry import create_detector
 
     model = tmp_path / "extreme.onnx"
     extreme_yolox_onnx(model)
@@ -1234,7 +1235,7 @@ def test_model_that_cannot_run_is_refused_before_the_run(case_id: str, tmp_path:
 def test_run_whose_every_detection_fails_does_not_succeed(case_id: str, tmp_path: Path,
                                                           tud_campus: Path, monkeypatch,
                                                           capfd) -> None:
-    from network.yolox import YoloxDetector
+    from objecttracker.network.yolox import YoloxDetector
 
     detect = YoloxDetector.detect
 

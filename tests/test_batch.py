@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.batch import BatchSource, expand_sources, run_batch
-from pipeline.config import load_config
-from pipeline.errors import UserError
+from objecttracker.pipeline.batch import BatchSource, expand_sources, run_batch
+from objecttracker.pipeline.config import load_config
+from objecttracker.core.errors import UserError
 from tests.conftest import demo_video
 from tests.test_bad_inputs import folder_state, stderr_lines, write_avi
 from tests.test_cli import model_args, read_yaml, run_cli, start_cli
@@ -228,7 +228,7 @@ def _dies_on_two(job: int) -> int:
 
 
 def test_a_dead_worker_fails_its_jobs_not_the_run(tmp_path: Path) -> None:
-    from pipeline.executor import run_jobs
+    from objecttracker.pipeline.executor import run_jobs
 
     results = list(run_jobs(_dies_on_two, [1, 2, 3], workers=1,
                             on_error=lambda job, exc: (job, type(exc).__name__)))

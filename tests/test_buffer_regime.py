@@ -7,9 +7,9 @@ import threading
 import numpy as np
 import pytest
 
-from pipeline.buffer import DelayedRealTimeBuffer, StageStalled
-from pipeline.policies import IntervalPolicy, NetworkFreePolicy
-from pipeline.regime import Regime, RegimeController
+from objecttracker.pipeline.buffer import DelayedRealTimeBuffer, StageStalled
+from objecttracker.pipeline.policies import IntervalPolicy, NetworkFreePolicy
+from objecttracker.pipeline.regime import Regime, RegimeController
 
 FRAME = np.zeros((4, 4, 3), np.uint8)
 

@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from pipeline.config import KEYS, SCHEMA, Config, ConfigError, defaults, load_config, \
+from objecttracker.pipeline.config import KEYS, SCHEMA, Config, ConfigError, defaults, load_config, \
     parse_override
-from pipeline.errors import UserError
+from objecttracker.core.errors import UserError
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = REPO_ROOT / "objecttracker.yml"
@@ -53,7 +53,7 @@ def test_schema_names_are_unique_and_dotted() -> None:
 
 
 def test_schema_defaults_pass_their_own_checks() -> None:
-    from pipeline.config import validate_value
+    from objecttracker.pipeline.config import validate_value
 
     for key in SCHEMA:
         assert validate_value(key.name, key.default, "<schema>") == key.default
@@ -356,7 +356,7 @@ NUMERIC = [key for key in SCHEMA if (int in key.types or float in key.types) and
 @pytest.mark.parametrize("key", NUMERIC, ids=lambda key: key.name)
 @pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf"), 1e308, 10**12])
 def test_every_numeric_key_is_finite_and_bounded(key, value) -> None:
-    from pipeline.config import validate_value
+    from objecttracker.pipeline.config import validate_value
 
     with pytest.raises(ConfigError, match=re.escape(f"'{key.name}'")):
         validate_value(key.name, value, "<test>")

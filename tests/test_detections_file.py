@@ -7,16 +7,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from network.base import Detection
+from objecttracker.core.types import Detection
 # Importing the module registers "detections-file" (it is also in the registry's builtins).
-from network.detections_file import DetectionsFileDetector, read_mot_detections
-from network.labels import load_labels
-from network.registry import available, create_detector
-from pipeline.config import load_config
-from pipeline.errors import UserError
-from pipeline.runner import Pipeline
+from objecttracker.network.detections_file import DetectionsFileDetector, read_mot_detections
+from objecttracker.network.labels import load_labels
+from objecttracker.network.registry import available, create_detector
+from objecttracker.pipeline.config import load_config
+from objecttracker.core.errors import UserError
+from objecttracker.pipeline.runner import Pipeline
 from tests.conftest import shared_path
-from tracker.geometry import iou_matrix
+from objecttracker.tracker.geometry import iou_matrix
 
 SEQUENCES = ("TUD-Campus", "PETS09-S2L1")
 # Counted independently with awk over the files: rows, rows with score >= 0.9, frames.

@@ -17,18 +17,18 @@ import cv2
 import numpy as np
 import pytest
 
-from network.backends import open_backend
-from network.base import Detection
-from network.common import NetworkDetector
-from network.fastestdet import FastestDetDetector
-from network.layouts import LAYOUTS, LayoutMatch, cells, detect_layouts, match_layout
-from network.nanodet import NanoDetDetector
-from network.registry import create_detector
-from network.yolo_generic import YoloV5Detector, YoloV8Detector
-from network.yolox import YoloxDetector
-from pipeline.config import load_config
-from pipeline.errors import UserError
-from pipeline.runner import Pipeline
+from objecttracker.network.backends import open_backend
+from objecttracker.core.types import Detection
+from objecttracker.network.common import NetworkDetector
+from objecttracker.network.fastestdet import FastestDetDetector
+from objecttracker.network.layouts import LAYOUTS, LayoutMatch, cells, detect_layouts, match_layout
+from objecttracker.network.nanodet import NanoDetDetector
+from objecttracker.network.registry import create_detector
+from objecttracker.network.yolo_generic import YoloV5Detector, YoloV8Detector
+from objecttracker.network.yolox import YoloxDetector
+from objecttracker.pipeline.config import load_config
+from objecttracker.core.errors import UserError
+from objecttracker.pipeline.runner import Pipeline
 from tests.conftest import shared_path
 from tests.test_cli import assert_bad_input, run_cli
 
@@ -207,7 +207,7 @@ def test_input_size_a_graph_cannot_take(backend: str) -> None:
 
 
 def test_unavailable_provider_falls_back_with_one_warning(caplog) -> None:
-    with caplog.at_level(logging.WARNING, logger="network.backends"):
+    with caplog.at_level(logging.WARNING, logger="objecttracker.network.backends"):
         detector = make("yolox", model_path("yolox"),
                         providers=["CUDAExecutionProvider", "tensorrt"])
     warnings = [r for r in caplog.records if r.levelno >= logging.WARNING]
@@ -222,7 +222,7 @@ def test_unavailable_provider_falls_back_with_one_warning(caplog) -> None:
 
 
 def test_unavailable_opencv_target_falls_back_with_one_warning(caplog) -> None:
-    with caplog.at_level(logging.WARNING, logger="network.backends"):
+    with caplog.at_level(logging.WARNING, logger="objecttracker.network.backends"):
         backend = open_backend(model_path("fastestdet"), "opencv",
                                opencv_backend="cuda", opencv_target="cuda_fp16")
     assert len([r for r in caplog.records if r.levelno >= logging.WARNING]) == 1
@@ -454,7 +454,7 @@ def test_pipeline_runs_each_architecture(arch: str, backend: str, yolov5_model: 
     ("interval", True, True), ("every_frame", False, False)])
 def test_spin_wait_reaches_the_onnxruntime_session(yolox_model: Path, scheduler: str,
                                                    setting, expected: bool) -> None:
-    from pipeline.runner import build_detector, spin_wait
+    from objecttracker.pipeline.runner import build_detector, spin_wait
 
     config = load_config(None).with_overrides({
         "Network.Model": str(yolox_model), "Tracker.Scheduler": scheduler,
@@ -471,7 +471,7 @@ def test_spin_wait_reaches_the_onnxruntime_session(yolox_model: Path, scheduler:
 
 
 def test_auto_inference_threads_leave_a_core_unless_detecting_every_frame() -> None:
-    from pipeline.runner import inference_threads, usable_cores
+    from objecttracker.pipeline.runner import inference_threads, usable_cores
 
     base = load_config(None)
     every = base.with_overrides({"Tracker.Scheduler": "every_frame"})

@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from evaluation import mot
-from evaluation.datasets import (find_sequences, load_gt, load_results, load_sequence,
+from objecttracker.evaluation import mot
+from objecttracker.evaluation.datasets import (find_sequences, load_gt, load_results, load_sequence,
                                  prepare)
-from evaluation.metrics import combine, score_sequence
+from objecttracker.evaluation.metrics import combine, score_sequence
 from tests.conftest import REPO_ROOT, shared_path
 
 REFERENCE_SEQS = ["TUD-Campus", "TUD-Stadtmitte"]
@@ -188,7 +188,7 @@ def test_mot17_filtering_equals_trackeval_reading_the_files(tmp_path: Path) -> N
 
 
 def test_detection_table_is_voc_ap_of_the_output_boxes() -> None:
-    from evaluation.ap import average_precision
+    from objecttracker.evaluation.ap import average_precision
 
     gt = {1: np.array([[1, 0, 0, 10, 10, 1]]), 2: np.array([[1, 0, 0, 10, 10, 1]])}
     hyp = {1: np.array([[5, 0, 0, 10, 10, 0.9], [6, 50, 50, 10, 10, 0.8]]),

@@ -11,12 +11,13 @@ import time
 
 import pytest
 
-from camera.sources import open_source
-from logger.writers import FrameResult, RunWriter
-from pipeline.buffer import StageStalled
-from pipeline.faults import (Fault, FaultyDetector, FaultySource, faulty_sink,
+from objecttracker.camera.sources import open_source
+from objecttracker.logger.writers import RunWriter
+from objecttracker.core.types import FrameResult
+from objecttracker.pipeline.buffer import StageStalled
+from tests.faults import (Fault, FaultyDetector, FaultySource, faulty_sink,
                              faulty_visual_factory)
-from pipeline.runner import Pipeline, build_detector
+from objecttracker.pipeline.runner import Pipeline, build_detector
 from tests.conftest import REPO_ROOT
 from tests.test_pipeline import STAGE_NAMES, TUD_FRAMES, assert_every_frame_once, make_config
 
@@ -140,7 +141,7 @@ def test_cli_reports_a_stall_in_one_line(tmp_path, tud_campus, yolox_model):
         "import sys, time\n"
         f"sys.path.insert(0, {str(REPO_ROOT)!r})\n"
         "import objecttracker\n"
-        "from network import yolox\n"
+        "from objecttracker.network import yolox\n"
         "# stalls on the run's frames (the start-up probe, frame 0, passes)\n"
         "yolox.YoloxDetector.detect = lambda self, frame, frame_index=None: (\n"
         "    time.sleep(60) if frame_index else [])\n"

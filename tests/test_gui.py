@@ -35,11 +35,11 @@ pytest.importorskip("pytestqt")
 
 from PyQt5.QtCore import Qt  # noqa: E402
 
-from gui.app import MainWindow, format_status  # noqa: E402
-from gui.render import draw_tracks, scaled  # noqa: E402
-from gui.views import bgr_to_qimage  # noqa: E402
-from gui.worker import Status  # noqa: E402
-from pipeline.config import load_config  # noqa: E402
+from objecttracker.gui.app import MainWindow, format_status  # noqa: E402
+from objecttracker.gui.render import draw_tracks, scaled  # noqa: E402
+from objecttracker.gui.views import bgr_to_qimage  # noqa: E402
+from objecttracker.gui.worker import Status  # noqa: E402
+from objecttracker.pipeline.config import load_config  # noqa: E402
 
 PIPELINE_THREADS = ("camera", "network", "tracker", "gui-pipeline")
 STATUS_RE = re.compile(

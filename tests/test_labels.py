@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from network.labels import LABELS_DIR, available_datasets, load_labels, resolve_class_filter
-from pipeline.errors import UserError
+from objecttracker.network.labels import LABELS_DIR, available_datasets, load_labels, resolve_class_filter
+from objecttracker.core.errors import UserError
 
 SIZES = {"coco": 80, "voc": 20, "kitti": 8, "openimages": 601, "pet": 37}
 

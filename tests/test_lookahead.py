@@ -7,15 +7,15 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from pipeline.lookahead import LookaheadBridge, interpolate
-from pipeline.runner import Pipeline
+from objecttracker.tracker.lookahead import LookaheadBridge, interpolate
+from objecttracker.pipeline.runner import Pipeline
 from tests.test_pipeline import assert_every_frame_once, make_config, run_collect
-from tracker.multi import TrackedObject
+from objecttracker.core.types import TrackedObject
 
 
 @dataclass
 class Result:
-    """The fields of :class:`logger.writers.FrameResult` the bridge reads and writes."""
+    """The fields of :class:`objecttracker.logger.writers.FrameResult` the bridge reads and writes."""
 
     index: int
     source: str = "tracker"

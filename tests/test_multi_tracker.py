@@ -17,11 +17,12 @@ import cv2
 import numpy as np
 import pytest
 
-from network.base import Detection
-from tracker.geometry import iou
-from tracker.multi import MultiObjectTracker, TrackedObject, match
+from objecttracker.core.types import Detection
+from objecttracker.tracker.geometry import iou
+from objecttracker.tracker.multi import MultiObjectTracker, match
+from objecttracker.core.types import TrackedObject
+from objecttracker.core.types import Box
 
-Box = tuple[float, float, float, float]
 
 HEIGHT, WIDTH = 480, 640
 PATCH_W, PATCH_H = 48, 96

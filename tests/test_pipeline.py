@@ -9,11 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from logger.writers import FrameResult
-from network.base import Detection, Detector
-from pipeline.config import Config, load_config
-from pipeline.faults import Fault, faulty_visual_factory
-from pipeline.runner import Pipeline, build_detector, lookahead_horizon
+from objecttracker.core.types import FrameResult
+from objecttracker.network.base import Detector
+from objecttracker.core.types import Detection
+from objecttracker.pipeline.config import Config, load_config
+from tests.faults import Fault, faulty_visual_factory
+from objecttracker.pipeline.runner import Pipeline, build_detector, lookahead_horizon
 
 STAGE_NAMES = {"camera", "network", "tracker"}
 TUD_FRAMES = 71

@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import pytest
 
-from logger.writers import RunWriter
-from pipeline.errors import UserError
-from pipeline.policies import (ARRIVAL, NETWORK_FREE, AdaptivePolicy, Decision,
+from objecttracker.logger.writers import RunWriter
+from objecttracker.core.errors import UserError
+from objecttracker.pipeline.policies import (ARRIVAL, NETWORK_FREE, AdaptivePolicy, Decision,
                                IntervalPolicy, LatencyFirstPolicy, NetworkFreePolicy,
                                Observation)
-from pipeline.replay import load_frames, replay_run
-from pipeline.runner import Pipeline
+from objecttracker.pipeline.replay import load_frames, replay_run
+from objecttracker.pipeline.runner import Pipeline
 from tests.test_pipeline import assert_every_frame_once, make_config
 
 TUD_FRAMES = 40

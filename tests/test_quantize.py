@@ -10,11 +10,11 @@ import numpy as np
 import onnx
 import pytest
 
-from evaluation.ap import detector_ap, iter_frames, load_gt
-from network.quantize import calibration_images, main, quantize
-from network.registry import create_detector
+from objecttracker.evaluation.ap import detector_ap, iter_frames, load_gt
+from objecttracker.network.quantize import calibration_images, main, quantize
+from objecttracker.network.registry import create_detector
 from tests.conftest import shared_path
-from tracker.geometry import iou_matrix
+from objecttracker.tracker.geometry import iou_matrix
 
 # yolox_nano person boxes on bus.jpg (x1, y1, x2, y2, score) at score >= 0.3, NMS 0.45.
 BUS = [(50, 395, 216, 898, 0.86), (220, 402, 347, 855, 0.81), (685, 454, 810, 874, 0.70)]
@@ -108,7 +108,7 @@ def test_calibration_images_evenly_spaced(tmp_path: Path) -> None:
 def _fails_with(capsys, argv: list[str], text: str) -> None:
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("network.quantize: error: ") and "\n" not in err, err
+    assert err.startswith("objecttracker.network.quantize: error: ") and "\n" not in err, err
     assert text in err, err
 
 

@@ -23,9 +23,9 @@ import cv2
 import numpy as np
 import pytest
 
-from pipeline.errors import UserError
-from tracker.geometry import iou
-from tracker.single import (
+from objecttracker.core.errors import UserError
+from objecttracker.tracker.geometry import iou
+from objecttracker.tracker.single import (
     TRACKER_TYPES,
     DlibCorrelationTracker,
     OpenCVTracker,
@@ -36,8 +36,8 @@ from tracker.single import (
     psr_to_confidence,
     validate_tracker,
 )
+from objecttracker.core.types import Box
 
-Box = tuple[float, float, float, float]
 
 WINDOW_STARTS = (1, 30, 50)  # each window: init on its first frame, then 10 updates
 UPDATES = 10

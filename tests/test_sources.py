@@ -10,8 +10,8 @@ import cv2
 import numpy as np
 import pytest
 
-from camera.sources import FrameSource, SourceInfo, SourceReadError, open_source
-from pipeline.errors import UserError
+from objecttracker.camera.sources import FrameSource, SourceInfo, SourceReadError, open_source
+from objecttracker.core.errors import UserError
 
 VIDEO_FRAMES = 10
 VIDEO_FPS = 12.0
@@ -270,7 +270,7 @@ def test_mot_without_frames(tmp_path: Path) -> None:
 # -- non-ASCII digits, extreme rates, oversized images, VFR (issue 15) -----------------------
 
 def test_only_ascii_digits_sort_as_numbers() -> None:
-    from camera.sources import _natural_key
+    from objecttracker.camera.sources import _natural_key
 
     names = ["img10.jpg", "img2.jpg", "frame_²³.jpg", "٠١٢.jpg", "img٣.jpg"]
     ordered = sorted((Path(n) for n in names), key=_natural_key)

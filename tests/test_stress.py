@@ -27,11 +27,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from camera.sources import open_source
-from logger.writers import FrameResult
-from network.base import Detection, Detector
-from pipeline.faults import Fault, FaultyDetector, FaultySource, faulty_visual_factory
-from pipeline.runner import Pipeline, build_detector
+from objecttracker.camera.sources import open_source
+from objecttracker.core.types import FrameResult
+from objecttracker.network.base import Detector
+from objecttracker.core.types import Detection
+from tests.faults import Fault, FaultyDetector, FaultySource, faulty_visual_factory
+from objecttracker.pipeline.runner import Pipeline, build_detector
 from tests.test_pipeline import STAGE_NAMES, make_config
 
 DEFAULT_RUNS = 24
@@ -253,8 +254,8 @@ FAULT_WRAPPER = """\
 import random, sys
 sys.path.insert(0, {repo!r})
 import objecttracker
-from pipeline import runner
-from pipeline.faults import Fault, FaultyDetector, FaultySource, faulty_visual_factory
+from objecttracker.pipeline import runner
+from tests.faults import Fault, FaultyDetector, FaultySource, faulty_visual_factory
 
 fault, seed, at = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 sys.argv[1:] = sys.argv[4:]

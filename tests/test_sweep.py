@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from evaluation import sweep
+from objecttracker.evaluation import sweep
 from tests.conftest import REPO_ROOT, shared_path
 
 EXAMPLE = REPO_ROOT / "evaluation" / "sweeps" / "tud_trackers.yml"

@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from logger.folder import SAFE_DUMPER, dump_yaml
-from logger.writers import RunWriter
-from pipeline.runner import Pipeline
+from objecttracker.logger.folder import SAFE_DUMPER, dump_yaml
+from objecttracker.logger.writers import RunWriter
+from objecttracker.pipeline.runner import Pipeline
 from tests.test_pipeline import make_config
 
 

@@ -8,11 +8,11 @@ import cv2
 import numpy as np
 import pytest
 
-from network.base import Detection
-from network.common import letterbox, nms
-from network.labels import load_labels, resolve_class_filter
-from network.registry import available, create_detector
-from pipeline.errors import UserError
+from objecttracker.core.types import Detection
+from objecttracker.network.common import letterbox, nms
+from objecttracker.network.labels import load_labels, resolve_class_filter
+from objecttracker.network.registry import available, create_detector
+from objecttracker.core.errors import UserError
 from tests.conftest import shared_path
 
 # Person boxes (x1, y1, x2, y2, score) from yolox_nano at score >= 0.3, NMS 0.45.

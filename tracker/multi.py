@@ -1,6 +1,6 @@
 """Multi-object tracking by detection: strong identities, visual trackers between detections.
 
-Every track has a constant-velocity Kalman filter (:mod:`tracker.kalman`) and a visual
+Every track has a constant-velocity Kalman filter (:mod:`objecttracker.tracker.kalman`) and a visual
 single-object tracker (``Tracker.Type``) that carries its box through the frames the
 detector does not see.  The visual tracker starts lazily, from the detection frame, when
 the first frame without detections needs it: frames passed in are kept by reference
@@ -44,26 +44,14 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from network.base import Detection
-from tracker.geometry import buffered, iou_matrix
-from tracker.kalman import BoxKalman
-from tracker.single import TrackerUpdate, VisualTracker, create_visual_tracker
+from objecttracker.core.types import Box, Detection, TrackedObject
+from objecttracker.tracker.geometry import buffered, iou_matrix
+from objecttracker.tracker.kalman import BoxKalman
+from objecttracker.tracker.single import TrackerUpdate, VisualTracker, create_visual_tracker
 
-Box = tuple[float, float, float, float]
 VisualFactory = Callable[..., VisualTracker]  # (lib, kind, *, psr_threshold) -> tracker
 MOTION_ONLY = "NONE"
 _VISUAL_NOISE = 2.0  # a visual tracker's box counts as a measurement 2x noisier than a detection
-
-
-@dataclass(frozen=True)
-class TrackedObject:
-    """One object in one output frame."""
-
-    id: int
-    box: Box  # x, y, w, h in original frame pixels
-    score: float  # last detection score, decayed while bridged
-    class_id: int
-    label: str
 
 
 class TrackState(str, Enum):
@@ -98,7 +86,7 @@ def match(tracks: list[Box], detections: list[Box], min_iou: float,
     """Optimal one-to-one assignment on IoU, pairs below ``min_iou`` refused.
 
     ``buffer`` > 0 compares the boxes grown by that fraction of their size on each
-    side (:func:`tracker.geometry.buffered`). Returns ``(pairs of (track, detection)
+    side (:func:`objecttracker.tracker.geometry.buffered`). Returns ``(pairs of (track, detection)
     indices, unmatched tracks, unmatched detections)``.  Either side may be empty.
     """
     if not tracks or not detections:

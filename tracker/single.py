@@ -26,9 +26,9 @@ from typing import Any, Callable
 import cv2
 import numpy as np
 
-from pipeline.errors import UserError
+from objecttracker.core.errors import UserError
+from objecttracker.core.types import Box
 
-Box = tuple[float, float, float, float]
 
 #: Tracker types per library, in the order shown to the user.
 TRACKER_TYPES: dict[str, tuple[str, ...]] = {

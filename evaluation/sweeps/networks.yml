@@ -3,7 +3,7 @@
 # the network's own (the tracker only carries the boxes' IDs).
 # The shared models have fixed input sizes (416, 320, 352): Network.InputSize only
 # applies to models exported with a dynamic input.
-#   python -m evaluation.sweep evaluation/sweeps/networks.yml
+#   python -m objecttracker.evaluation.sweep evaluation/sweeps/networks.yml
 data: ../../../shared/data/mot15
 seqs: [TUD-Campus]
 metric: ap

@@ -1,7 +1,7 @@
 # Visual tracker x detection interval on PETS09-S2L1 (795 frames, 7 fps): 16 runs, the
-# data of the accuracy-vs-FPS curve (python -m evaluation.plots curve does the same and
+# data of the accuracy-vs-FPS curve (python -m objecttracker.evaluation.plots curve does the same and
 # draws it). The frames are assets/PETS09-S2L1.avi (scripts/setup.sh fetches it).
-#   python -m evaluation.sweep evaluation/sweeps/pets_intervals.yml --workers 1
+#   python -m objecttracker.evaluation.sweep evaluation/sweeps/pets_intervals.yml --workers 1
 # (one worker: the FPS columns are then those of one pipeline on the machine)
 data: ../../../shared/data/mot15
 video_dir: ../../assets

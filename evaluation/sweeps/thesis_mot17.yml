@@ -3,7 +3,7 @@
 # docs/evaluation.md. Edit 'data' to where MOT17 (or MOT17Det) is unpacked.
 # The thesis let the network run whenever it was free (buffer scheduler); the interval
 # scheduler used here makes the ranking reproducible.
-#   python -m evaluation.sweep evaluation/sweeps/thesis_mot17.yml --metric ap
+#   python -m objecttracker.evaluation.sweep evaluation/sweeps/thesis_mot17.yml --metric ap
 data: ../../data/MOT17        # holds train/MOT17-05-FRCNN/... (or MOT17Det/train/MOT17-05)
 seqs: [MOT17-09-FRCNN, MOT17-11-FRCNN, MOT17-05-FRCNN]
 metric: ap

@@ -1,7 +1,7 @@
-"""Errors that mean "the user's input is wrong", as opposed to a bug.
+"""The command line's exit statuses and its one-line argument errors.
 
-The command line prints a :class:`UserError` as one line (no traceback) and exits
-with status 2; every module raises it for bad paths, bad models and bad settings.
+Errors themselves live in :mod:`objecttracker.core.errors`; this module is where the
+commands map them to a status.
 """
 
 from __future__ import annotations
@@ -12,14 +12,6 @@ from typing import NoReturn
 #: The command's exit statuses: done; failed (internal error, a source that broke
 #: mid-run, a stall, every detection failed); bad input; Ctrl-C; SIGTERM.
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_SIGINT, EXIT_SIGTERM = 0, 1, 2, 130, 143
-
-
-class UserError(Exception):
-    """A problem with the user's input (file, model, setting); shown as one line, exit 2."""
-
-
-class ConfigError(UserError):
-    """An invalid configuration key or value; the message names the key and the file."""
 
 
 class OneLineParser(argparse.ArgumentParser):

@@ -24,9 +24,10 @@ from typing import Any, Callable, Collection
 
 import numpy as np
 
-from camera.sources import FrameSource
-from network.base import Detection, Detector
-from tracker.single import VisualTracker, create_visual_tracker
+from objecttracker.camera.sources import FrameSource
+from objecttracker.network.base import Detector
+from objecttracker.core.types import Detection
+from objecttracker.tracker.single import VisualTracker, create_visual_tracker
 
 
 class InjectedFault(RuntimeError):

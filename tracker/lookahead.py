@@ -13,7 +13,7 @@ Tracks not detected again keep their bridged boxes.
 
 It costs no computation, only delay: a frame leaves the tracker once the next
 detection frame has, or once ``max_held`` frames wait behind it (the scheduler's
-longest gap, capped at ``Source.BufferSize``: :func:`pipeline.runner.lookahead_horizon`;
+longest gap, capped at ``Source.BufferSize``: :func:`objecttracker.pipeline.runner.lookahead_horizon`;
 it also bounds the delay while detection is switched off in the GUI), uncorrected.
 In a live run ``max_wait`` (``Live.MaxLatency``) bounds the delay in time as well: a
 result leaves, uncorrected, as soon as holding it for one more frame period would take
@@ -25,11 +25,11 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Protocol
 
-from tracker.multi import Box, TrackedObject
+from objecttracker.core.types import Box, TrackedObject
 
 
 class BridgedResult(Protocol):
-    """What the bridge needs of a frame's result (:class:`logger.writers.FrameResult`)."""
+    """What the bridge needs of a frame's result (:class:`objecttracker.logger.writers.FrameResult`)."""
 
     index: int
     source: str
@@ -70,7 +70,7 @@ class LookaheadBridge:
         """Add one frame's result; return the results that may leave now, in order.
 
         ``detected`` (for a detection frame) are the tracks its detections placed,
-        tentative ones included (:attr:`tracker.multi.MultiObjectTracker.detected`);
+        tentative ones included (:attr:`objecttracker.tracker.multi.MultiObjectTracker.detected`);
         ``None`` means a frame without detections, which is held. ``now`` (monotonic
         seconds) is needed with ``max_wait``.
         """
