@@ -18,7 +18,6 @@ import subprocess
 import sys
 import textwrap
 import threading
-import time
 import zlib
 from pathlib import Path
 
@@ -39,7 +38,9 @@ from objecttracker.gui.app import MainWindow, format_status  # noqa: E402
 from objecttracker.gui.render import draw_tracks, scaled  # noqa: E402
 from objecttracker.gui.views import bgr_to_qimage  # noqa: E402
 from objecttracker.gui.worker import Status  # noqa: E402
+from objecttracker.network.base import Detector  # noqa: E402
 from objecttracker.pipeline.config import load_config  # noqa: E402
+from objecttracker.pipeline.runner import build_detector  # noqa: E402
 
 PIPELINE_THREADS = ("camera", "network", "tracker", "gui-pipeline")
 STATUS_RE = re.compile(
@@ -62,15 +63,88 @@ class Recorder:
 
     def __init__(self) -> None:
         self.rows: list[tuple[int, str, list[int]]] = []
+        self.buffer_lens: dict[int, int] = {}  # frame index -> the result's buffer_len
         self.frames: list[tuple[object, int]] = []
 
     def __call__(self, result) -> None:
+        self.buffer_lens[result.index] = result.buffer_len
         self.rows.append((result.index, result.source, [o.id for o in result.objects]))
         if result.image is not None and len(self.frames) < 200:
             self.frames.append((result.image, zlib.crc32(result.image.tobytes())))
 
     def untouched(self) -> bool:
         return all(zlib.crc32(image.tobytes()) == crc for image, crc in self.frames)
+
+
+class Gate:
+    """Holds the first detection after :meth:`arm` until the test calls :meth:`open`.
+
+    ``factory`` is a ``detector_factory``: the real detector, wrapped.  ``entered`` is
+    set when the held detection reaches the gate (``index``: its frame), ``done`` when
+    that detection has returned.  The wait is bounded (``HOLD_LIMIT``) so a broken run
+    cannot hang the suite; ``timed_out`` then says the test never opened the gate.
+    """
+
+    HOLD_LIMIT = 30.0
+
+    def __init__(self) -> None:
+        self.armed = threading.Event()
+        self.entered = threading.Event()
+        self.released = threading.Event()
+        self.done = threading.Event()
+        self.index: int | None = None
+        self.thread: str | None = None  # the thread the held detection ran on
+        self.timed_out = False
+
+    def arm(self) -> None:
+        self.armed.set()
+
+    def open(self) -> None:
+        self.released.set()
+
+    def factory(self, config) -> Detector:
+        gate = self
+
+        class Gated(Detector):
+            def __init__(self, inner: Detector) -> None:
+                self.inner = inner
+
+            def detect(self, frame, frame_index=None):
+                if not gate.armed.is_set() or gate.entered.is_set():
+                    return self.inner.detect(frame, frame_index)
+                gate.index, gate.thread = frame_index, threading.current_thread().name
+                gate.entered.set()
+                gate.timed_out = not gate.released.wait(gate.HOLD_LIMIT)
+                try:
+                    return self.inner.detect(frame, frame_index)
+                finally:
+                    gate.done.set()
+
+            def close(self) -> None:
+                self.inner.close()
+
+        return Gated(build_detector(config))
+
+
+class HoldAt:
+    """A sink that blocks the pipeline's output at frame ``index`` until released, so
+    the window's status line can be read while that frame is the latest result."""
+
+    def __init__(self, index: int | None = None) -> None:
+        self.index = index
+        self.reached = threading.Event()
+        self.released = threading.Event()
+
+    def __call__(self, result) -> None:
+        if self.index is not None and result.index == self.index:
+            self.reached.set()
+            self.released.wait(Gate.HOLD_LIMIT)
+
+
+def camera_index(window: MainWindow) -> int:
+    """The index of the newest frame the camera thread has read (0: none yet)."""
+    camera = window.worker.mailbox.snapshot().camera
+    return camera.index if camera else 0
 
 
 def pipeline_threads() -> list[str]:
@@ -84,9 +158,9 @@ def open_window(qtbot):
     pipeline running) and checks that no pipeline thread is left."""
     windows: list[MainWindow] = []
 
-    def factory(config, **kwargs) -> tuple[MainWindow, Recorder]:
+    def factory(config, sinks=(), **kwargs) -> tuple[MainWindow, Recorder]:
         recorder = Recorder()
-        window = MainWindow(config, extra_sinks=[recorder], **kwargs)
+        window = MainWindow(config, extra_sinks=[recorder, *sinks], **kwargs)
         qtbot.addWidget(window)
         windows.append(window)
         window.show()
@@ -195,19 +269,32 @@ def test_continuous_off_no_detections_while_frames_flow(qtbot, open_window, tud_
 
 def test_run_now_triggers_exactly_one_detection(qtbot, open_window, tud_campus, yolox_model,
                                                 tmp_path) -> None:
+    """*Run now* runs one detection, on a frame after the click, and the tracks carry on
+    from it.  The click returns while that detection is still held at a gate: a GUI
+    thread that waited for the detection would only get back from the click once the
+    gate gave up (``Gate.HOLD_LIMIT``), with the detection done."""
     config = make_config(tud_campus, yolox_model, tmp_path / "out", Source_Fps=15,
                          Source_MaxFrames=45)
-    window, recorder = open_window(config, realtime=True, continuous=False)
-    qtbot.waitUntil(lambda: len(recorder.rows) >= 6, timeout=30_000)
-    assert window.worker.mailbox.detections == 0
-    started = time.perf_counter()
-    qtbot.mouseClick(window.run_now_button, Qt.LeftButton)
-    assert time.perf_counter() - started < 0.2  # the GUI thread does not wait for it
+    gate = Gate()
+    window, recorder = open_window(config, realtime=True, continuous=False,
+                                   detector_factory=gate.factory)
+    try:
+        qtbot.waitUntil(lambda: len(recorder.rows) >= 6, timeout=30_000)
+        assert window.worker.mailbox.detections == 0
+        gate.arm()
+        qtbot.mouseClick(window.run_now_button, Qt.LeftButton)
+        assert not gate.done.is_set() and not gate.timed_out  # the click did not wait
+        qtbot.waitUntil(gate.entered.is_set, timeout=30_000)
+        assert window.worker.mailbox.detections == 0
+    finally:
+        gate.open()
     qtbot.waitUntil(lambda: not window.worker.alive, timeout=60_000)
+    assert not gate.timed_out and gate.thread == "network"
     assert window.worker.mailbox.detections == 1
     keyed = [n for n, (_, src, _) in enumerate(recorder.rows) if src == "network"]
     assert len(keyed) == 1
     key_index, _, key_ids = recorder.rows[keyed[0]]
+    assert key_index == gate.index
     assert key_index > 6 and key_ids  # on a frame after the click, people found
     following = [row for row in recorder.rows[keyed[0] + 1:] if row[1] != "dropped"][:5]
     assert len(following) == 5
@@ -220,21 +307,42 @@ def test_run_now_triggers_exactly_one_detection(qtbot, open_window, tud_campus, 
 
 def test_status_line_shows_running_figures(qtbot, open_window, tud_campus, yolox_model,
                                            tmp_path) -> None:
+    """While the run goes on, the status line shows the latest result's figures; its
+    *buffer* is that result's ``buffer_len``.  The order of events makes the figure
+    known: one detection (*Run now*) is held at a gate until the camera has put
+    ``BEHIND`` more frames into the buffer, so the key frame leaves the buffer with at
+    least ``BEHIND`` frames behind it, and the output is then held at that frame while
+    the status line is read.  Catches a status line that shows another count (or none)
+    as *buffer*, or figures of another frame than the one it names."""
+    behind = 4
     config = make_config(tud_campus, yolox_model, tmp_path / "out", Source_Fps=15,
                          Source_MaxFrames=40)
-    window, _ = open_window(config, realtime=True)
-
-    def running() -> bool:
+    gate, hold = Gate(), HoldAt()
+    window, recorder = open_window(config, realtime=True, continuous=False,
+                                   detector_factory=gate.factory, sinks=[hold])
+    try:
+        qtbot.waitUntil(lambda: len(recorder.rows) >= 10, timeout=30_000)
+        gate.arm()
+        window.run_now()
+        qtbot.waitUntil(gate.entered.is_set, timeout=30_000)
+        key = hold.index = gate.index
+        # Frame key + behind + 1 read: frames key+1 .. key+behind are in the buffer.
+        qtbot.waitUntil(lambda: camera_index(window) > key + behind, timeout=30_000)
+        gate.open()
+        qtbot.waitUntil(hold.reached.is_set, timeout=30_000)
+        qtbot.waitUntil(lambda: (status_figures(window) or {}).get("frame") == str(key),
+                        timeout=30_000)
         figures = status_figures(window)
-        return bool(figures and figures["state"] == "running" and int(figures["frame"]) >= 10
-                    and int(figures["det"]) >= 1 and float(figures["net"]) > 0)
-
-    qtbot.waitUntil(running, timeout=30_000)
-    figures = status_figures(window)
-    assert figures["total"] == "40"
-    assert float(figures["pipe"]) > 1 and float(figures["trk"]) > 1
+    finally:
+        gate.open()
+        hold.released.set()
+    assert figures["state"] == "running" and figures["total"] == "40"
+    assert figures["det"] == "1" and float(figures["net"]) > 0
+    assert int(figures["buffer"]) == recorder.buffer_lens[key] >= behind
+    # Rates over the last 2 s: the held frame arrived just before the read, so > 0.
+    assert float(figures["pipe"]) > 0 and float(figures["trk"]) > 0
     assert figures["regime"] == "normal" and figures["dropped"] == "0"
-    assert int(figures["buffer"]) >= 0
+    assert [src for i, src, _ in recorder.rows if i == key] == ["network"]
 
 
 def test_closing_stops_every_thread_and_writes_the_logs(qtbot, open_window, tud_campus, yolox_model,
