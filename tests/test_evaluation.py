@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from objecttracker.evaluation import mot
 from objecttracker.evaluation.datasets import (find_sequences, load_gt, load_results, load_sequence,
@@ -188,17 +189,28 @@ def test_mot17_filtering_equals_trackeval_reading_the_files(tmp_path: Path) -> N
 
 
 def test_detection_table_is_voc_ap_of_the_output_boxes() -> None:
-    from objecttracker.evaluation.ap import average_precision
+    """AP@0.5 of the output boxes, worked out by hand (VOC all points).
 
-    gt = {1: np.array([[1, 0, 0, 10, 10, 1]]), 2: np.array([[1, 0, 0, 10, 10, 1]])}
-    hyp = {1: np.array([[5, 0, 0, 10, 10, 0.9], [6, 50, 50, 10, 10, 0.8]]),
-           2: np.zeros((0, 6))}
+    GT: frame 1 A, frame 2 B (both at 0,0 10x10), frame 3 C (0,0) and D (100,100): 4.
+    Detections by score: 0.9 on A (IoU 1: TP); 0.8 in frame 2 shifted by 5 px
+    (IoU 50/150 = 1/3 < 0.5: FP); 0.7 on B (TP); 0.6 on C (TP); D is missed.
+    After each: precision 1, 1/2, 2/3, 3/4; recall 1/4, 1/4, 2/4, 3/4.
+    Envelope (best precision at this recall or above): 1 up to recall 1/4, then 3/4
+    up to 3/4, 0 beyond.  AP = 1/4 * 1 + (3/4 - 1/4) * 3/4 = 1/4 + 3/8 = 5/8.
+    (The raw curve, without the envelope, would give (1 + 2/3 + 3/4) / 4 = 29/48; the
+    11-point VOC 2007 AP (3 * 1 + 5 * 3/4) / 11 = 27/44.)
+    """
+    box = [0, 0, 10, 10]
+    gt = {1: np.array([[1, *box, 1]]), 2: np.array([[2, *box, 1]]),
+          3: np.array([[3, *box, 1], [4, 100, 100, 10, 10, 1]])}
+    hyp = {1: np.array([[5, *box, 0.9]]),
+           2: np.array([[6, 5, 0, 10, 10, 0.8], [7, *box, 0.7]]),
+           3: np.array([[8, *box, 0.6]])}
     m = score_sequence("s", gt, hyp).metrics
-    ap = average_precision({1: hyp[1][:, 1:6], 2: hyp[2][:, 1:6]},
-                           {1: gt[1][:, 1:5], 2: gt[2][:, 1:5]})
-    assert m["ap"] == pytest.approx(ap["ap"]) == pytest.approx(0.5)
-    assert (m["det_tp"], m["det_fp"], m["det_gt"]) == (1, 1, 2)
-    assert m["det_precision"] == 0.5 and m["det_recall"] == 0.5
+    assert m["ap"] == pytest.approx(5 / 8)
+    assert (m["det_tp"], m["det_fp"], m["det_gt"]) == (3, 1, 4)
+    assert m["det_precision"] == pytest.approx(3 / 4)
+    assert m["det_recall"] == pytest.approx(3 / 4)
 
 
 # --------------------------------------------------------------------------- datasets
@@ -271,11 +283,16 @@ def test_results_mode_prints_tables_and_writes_csv_json(tmp_path: Path, capsys) 
 
 
 def test_cli_runs_the_pipeline_offline_and_realtime(tmp_path: Path, capsys) -> None:
+    """Offline and real-time runs, scored.  The real-time replay cannot drop a frame:
+    its 24 frames never fill the 32-frame buffer (``buffer_full``) and the regime
+    controller is off (no ``slow_regime``), so every frame must be tracked and the
+    summary must say 0 dropped (catches frames lost or miscounted as dropped)."""
     data = shared_path("data", "mot15")
     model = shared_path("models", "yolox_nano.onnx")
     out = tmp_path / "out"
     code = mot.main(["--data", str(data), "--seqs", "TUD-Campus", "--output", str(out),
                      "--set", f"Network.Model={model}", "--set", "Source.MaxFrames=24",
+                     "--set", "Source.BufferSize=32", "--set", "Tracker.Regime.Enabled=false",
                      "--realtime", "--realtime-fps", "30", "--no-progress"])
     assert code == 0
     printed = capsys.readouterr().out
@@ -285,10 +302,13 @@ def test_cli_runs_the_pipeline_offline_and_realtime(tmp_path: Path, capsys) -> N
     assert offline["det_gt"] == live["det_gt"] > 0  # scored on the 24 frames run
     assert offline["frames_out"] == live["frames_out"] == 24
     assert offline["mota"] > 0.3 and offline["fps_network"] > 0
-    assert live["latency_ms_mean"] > 0 and live["frames_dropped"] >= 0
+    assert live["latency_ms_mean"] > 0
     rows = (out / "results" / "TUD-Campus.txt").read_text().splitlines()
     assert rows and all(int(r.split(",")[0]) <= 24 for r in rows)
-    assert (out / "results-realtime" / "TUD-Campus.summary.yml").is_file()
+    live_summary = yaml.safe_load(
+        (out / "results-realtime" / "TUD-Campus.summary.yml").read_text())
+    assert live_summary["live"] is True and live_summary["frames_in"] == 24
+    assert live_summary["frames_dropped"] == 0 == live["frames_dropped"]
     # the written results score the same again with --results
     again = tmp_path / "again"
     assert mot.main(["--data", str(data), "--seqs", "TUD-Campus", "--results",
