@@ -10,7 +10,6 @@ import yaml
 
 from objecttracker.pipeline.config import KEYS, SCHEMA, Config, ConfigError, defaults, load_config, \
     parse_override
-from objecttracker.core.errors import UserError
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = REPO_ROOT / "objecttracker.yml"
@@ -91,8 +90,39 @@ def test_every_key_is_documented() -> None:
 
 # -- loading: errors -------------------------------------------------------------------
 
-def test_config_error_is_a_user_error() -> None:
-    assert issubclass(ConfigError, UserError)
+@pytest.mark.parametrize("text, extra, fragments", [
+    # load_config: a key the schema does not have
+    ("Tracker:\n  Typo: 1\n", [], ["Tracker.Typo"]),
+    # valid keys, inconsistent together: refused by the pipeline before the run
+    ("Tracker:\n  Regime:\n    SlowFps: 30\n", [],
+     ["'Tracker.Regime.SlowFps' must be below 'Tracker.Regime.FastFps'"]),
+    # --set: a value out of range
+    ("", ["--set", "Tracker.Interval=0"], ["--set", "Tracker.Interval"]),
+])
+def test_config_errors_are_bad_input_of_the_command(tmp_path: Path, capsys, tud_campus: Path,
+                                                     yolox_model: Path, text: str,
+                                                     extra: list[str],
+                                                     fragments: list[str]) -> None:
+    """A config error, wherever it is found (reading the file, a ``--set``, the
+    pipeline's cross-key checks), reaches the command's bad-input path: exit 2, one
+    line on stderr naming where and what, no output folder.  Catches a
+    :class:`ConfigError` that escapes as a crash (traceback, exit 1)."""
+    import objecttracker
+
+    config = write(tmp_path, text)
+    out = tmp_path / "out"
+    status = objecttracker.main([str(config), "--no-gui", "--source", str(tud_campus),
+                                 "--output", str(out), "--set",
+                                 f"Network.Model={yolox_model}", *extra])
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert status == 2 and len(lines) == 1, err
+    assert lines[0].startswith("objecttracker: error: ") and "Traceback" not in err
+    if not extra:
+        assert str(config) in lines[0], lines[0]
+    for fragment in fragments:
+        assert fragment in lines[0], lines[0]
+    assert not out.exists() or not any(out.iterdir())
 
 
 def test_unknown_key_names_key_and_file(tmp_path: Path) -> None:
@@ -186,8 +216,81 @@ def test_binary_config_file(tmp_path: Path) -> None:
 
 # -- loading: defaults and partial files -------------------------------------------------
 
-def test_no_path_gives_defaults() -> None:
-    assert load_config(None).flat() == defaults()
+def documented_defaults() -> dict[str, str]:
+    """``key -> default`` as docs/configuration.md's tables print them (the text inside
+    the backticks of each row's *default* column)."""
+    found: dict[str, str] = {}
+    columns: list[str] | None = None
+    for line in CONFIG_DOC.read_text(encoding="utf-8").splitlines():
+        if not line.startswith("|"):
+            columns = None
+            continue
+        cells = [cell.strip() for cell in line.strip().strip("|").split("|")]
+        if columns is None:
+            columns = cells
+            continue
+        if "key" not in columns or "default" not in columns or set(cells[0]) <= {"-", " "}:
+            continue
+        key = cells[columns.index("key")].strip("`")
+        default = cells[columns.index("default")]
+        assert key not in found, f"{key} documented twice"
+        assert default.startswith("`") and default.endswith("`"), (key, default)
+        found[key] = default[1:-1]
+    return found
+
+
+def test_documented_defaults_are_the_shipped_files_values() -> None:
+    """Every key's default in docs/configuration.md, read as YAML, is the value the
+    shipped objecttracker.yml gives it (type included: ``7.0`` is not ``7``), and the
+    docs document exactly the shipped keys.  Catches a default changed in the shipped
+    file (or the schema, which the shipped file must equal) but not in the docs."""
+    if not CONFIG_DOC.exists():
+        pytest.skip(f"{CONFIG_DOC.relative_to(REPO_ROOT)} not written yet")
+    shipped = flatten(yaml.safe_load(SHIPPED.read_text(encoding="utf-8")))
+    documented = documented_defaults()
+    assert set(documented) == set(shipped), (
+        f"only in the docs: {sorted(set(documented) - set(shipped))}; "
+        f"only in objecttracker.yml: {sorted(set(shipped) - set(documented))}")
+    for key, text in documented.items():
+        value = yaml.safe_load(text)
+        assert value == shipped[key] and type(value) is type(shipped[key]), \
+            f"{key}: docs say {text!r}, objecttracker.yml has {shipped[key]!r}"
+
+
+def test_defaults_reach_the_detector_and_the_scheduler(tud_campus: Path,
+                                                       yolox_model: Path) -> None:
+    """A run configured by ``load_config(None)`` (only source and model set) uses the
+    documented defaults: key frames every ``Tracker.Interval: 4`` frames (1, 5, 9), and
+    the detector keeps only ``Network.Classes: [person]`` at ``Network.Confidence: 0.3``
+    or more (on these frames YOLOX-nano also finds benches, bags and people below 0.3).
+    Catches a default that does not reach its component."""
+    from objecttracker.network.base import Detector
+    from objecttracker.pipeline.runner import Pipeline, build_detector
+
+    class Recording(Detector):
+        def __init__(self, inner: Detector) -> None:
+            self.inner, self.found = inner, []
+
+        def detect(self, frame, frame_index=None):
+            detections = self.inner.detect(frame, frame_index)
+            if frame_index:  # not the probe on a blank frame
+                self.found += detections
+            return detections
+
+        def close(self) -> None:
+            self.inner.close()
+
+    config = load_config(None).with_overrides(
+        {"Source.Path": str(tud_campus), "Network.Model": str(yolox_model),
+         "Source.MaxFrames": 12}, origin="test")
+    detector = Recording(build_detector(config))
+    results: list = []
+    Pipeline(config, detector=detector).run([results.append])
+    assert [r.index for r in results] == list(range(1, 13))
+    assert [r.index for r in results if r.source == "network"] == [1, 5, 9]
+    assert len(detector.found) > 10
+    assert {d.label for d in detector.found} == {"person"}
+    assert min(d.score for d in detector.found) >= 0.3
 
 
 @pytest.mark.parametrize("text", ["", "\n", "# only a comment\n", "---\n"])
