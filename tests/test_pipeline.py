@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from pathlib import Path
@@ -9,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from objecttracker.camera.sources import FrameSource, open_source
 from objecttracker.core.types import FrameResult
 from objecttracker.network.base import Detector
 from objecttracker.core.types import Detection
@@ -37,6 +39,75 @@ class SlowedDetector(Detector):
     def detect(self, frame: np.ndarray, frame_index: int | None = None) -> list[Detection]:
         self.calls += 1
         time.sleep(self.delay)
+        return self.inner.detect(frame, frame_index)
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+#: Longest a test's gate waits for the event it is ordered after; reached only when the
+#: order is broken (the test then fails on ``timed_out``), never in a passing run.
+GATE_LIMIT = 30.0
+
+
+class OrderedSource(FrameSource):
+    """TUD-Campus (its first ``frames`` frames) as a *live* source whose arrivals are
+    ordered by events, not by a clock.
+
+    ``lockstep``: frame *i* is read only once the result of frame *i - 1* has reached
+    the sink (:meth:`result` is that sink), so every frame arrives with the network
+    free and nothing in the buffer.  ``all_read`` is set when the camera asks for the
+    frame after the last, i.e. once every frame is in the buffer.  ``fps`` is the rate
+    the source claims (the live frame period the policies budget against).
+    """
+
+    def __init__(self, folder: Path, frames: int, *, fps: float, live: bool,
+                 lockstep: bool = False) -> None:
+        self.inner = open_source(folder)
+        self.info = dataclasses.replace(self.inner.info, fps=fps, is_live=live,
+                                        frame_count=frames)
+        self.frames, self.lockstep = frames, lockstep
+        self.read_count = 0
+        self.all_read = threading.Event()
+        self.timed_out = False
+        self._emitted = 0
+        self._cond = threading.Condition()
+        self.results: list[FrameResult] = []
+
+    def read(self) -> np.ndarray | None:
+        if self.read_count >= self.frames:
+            self.all_read.set()
+            return None
+        if self.lockstep:
+            with self._cond:
+                if not self._cond.wait_for(lambda: self._emitted >= self.read_count,
+                                           GATE_LIMIT):
+                    self.timed_out = True
+        self.read_count += 1
+        return self.inner.read()
+
+    def result(self, result: FrameResult) -> None:
+        self.results.append(result)
+        with self._cond:
+            self._emitted += 1
+            self._cond.notify_all()
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+class GatedDetector(Detector):
+    """The real detector; its first call on a frame waits until ``gate`` is set."""
+
+    def __init__(self, inner: Detector, gate: threading.Event) -> None:
+        self.inner, self.gate = inner, gate
+        self.timed_out = False
+        self._waited = False
+
+    def detect(self, frame: np.ndarray, frame_index: int | None = None) -> list[Detection]:
+        if frame_index and not self._waited:
+            self._waited = True
+            self.timed_out = not self.gate.wait(GATE_LIMIT)
         return self.inner.detect(frame, frame_index)
 
     def close(self) -> None:
@@ -115,58 +186,108 @@ def test_slowed_detector_widens_the_interval_without_losing_frames(
                    if d["event"] == "arrival" and d.get("since_key") is not None)
 
 
-def test_slow_tracking_enters_the_slow_regime_and_drops_frames(tud_campus, yolox_model):
-    """Tracking alone slower than the camera: the slow regime drops non-key frames
-    while newer ones wait (``slow_regime``); key frames are never dropped."""
+def test_slow_regime_drops_waiting_frames_but_never_key_frames(tud_campus, yolox_model):
+    """In the slow regime the tracker drops each non-key frame that has newer frames
+    waiting behind it (``slow_regime``); key frames are always processed, and a frame
+    with nothing behind it is tracked.
+
+    No clock decides the outcome.  The first detection is held until every one of the
+    20 frames is in the buffer (a batch run with a 32-frame buffer, regime on), so
+    from frame 2 on every frame but the last has frames waiting.  Every tracked frame
+    costs at least 2 ms (a 2 ms sleep per visual update), so the measured capacity
+    is at most 500 FPS, below ``SlowFps`` 5000: one sample (after frame 2, sample
+    period 1 us) makes the regime slow.  Catches dropping key frames, dropping with
+    nothing waiting, or never dropping in the slow regime."""
+    frames = 20
     config = make_config(tud_campus, yolox_model, **{
-        "Tracker.Interval": 4, "Tracker.Type": "MOSSE", "Tracker.Regime.SamplePeriod": 0.1,
-        "Tracker.Regime.FpsBuffer": 2, "Tracker.Regime.SlowCount": 1,
-        "Source.BufferSize": 64})
-    slow = Fault("slow", probability=1.0, seconds=0.03)  # per visual tracker update
-    pipeline = Pipeline(config, realtime=True, visual_factory=faulty_visual_factory(slow))
+        "Tracker.Interval": 4, "Tracker.Regime.Enabled": True,
+        "Tracker.Regime.SamplePeriod": 1e-6, "Tracker.Regime.FpsBuffer": 1,
+        "Tracker.Regime.SlowCount": 1, "Tracker.Regime.SlowFps": 5000,
+        "Tracker.Regime.FastFps": 10000, "Source.BufferSize": 32})
+    source = OrderedSource(tud_campus, frames, fps=25.0, live=False)
+    detector = GatedDetector(build_detector(config), source.all_read)
+    slow = Fault("slow", probability=1.0, seconds=0.002)  # per visual tracker update
+    pipeline = Pipeline(config, source=source, detector=detector,
+                        visual_factory=faulty_visual_factory(slow))
+    assert not pipeline.live
     results, summary = run_collect(pipeline)
-    assert_every_frame_once(results, summary, TUD_FRAMES)
+    assert not detector.timed_out
+    assert_every_frame_once(results, summary, frames)
+    keys = list(range(1, frames + 1, 4))  # 1, 5, 9, 13, 17: a batch run's schedule
+    expected = {1: "network", 2: "tracker", frames: "tracker"}
+    for r in results[2:-1]:
+        expected[r.index] = "network" if r.index in keys else "dropped"
+    assert [(r.index, r.source) for r in results] == sorted(expected.items())
+    assert [r.regime for r in results[:2]] == ["normal", "normal"]
+    assert all(r.regime == "slow" for r in results[2:])
     dropped = [r for r in results if r.source == "dropped"]
-    assert any(r.regime == "slow" for r in results)
-    assert any(r.drop_reason == "slow_regime" for r in dropped)
-    assert not any(r.schedule and any(d["detect"] for d in r.decisions) for r in dropped
-                   if r.drop_reason == "slow_regime")
+    assert len(dropped) == 13 and {r.drop_reason for r in dropped} == {"slow_regime"}
+    assert all(r.buffer_len > 0 for r in dropped) and results[-1].buffer_len == 0
 
 
 def test_fast_regime_spends_spare_capacity_on_detections(tud_campus, yolox_model):
     """Live with a network that keeps up: once fast, every frame the network is free
-    for is detected (``spare_capacity``), and no frame waits behind another."""
+    for is detected (``spare_capacity``), and no frame waits behind another.
+
+    No clock decides the outcome: the live source delivers each frame only once the
+    previous result is out (the network is free at every arrival), and the budgets
+    are too wide to miss: ``FastFps`` 0.01 (a frame busy for less than 100 s), a
+    10 s frame period and ``Live.MaxLatency`` 60 s.  The regime is fast after the
+    first sample (frame 2; sample period 1 us), so frame 1 is the first detection,
+    frame 2 is tracked and frames 3 to 30 are all detected.  Catches a fast regime
+    that does not detect frames the network is free for, or detects outside it."""
+    frames = 30
     config = make_config(tud_campus, yolox_model, **{
-        "Tracker.Type": "MOSSE", "Tracker.Interval": 8, "Source.Fps": 5.0,
-        "Source.MaxFrames": 30, "Tracker.Regime.SamplePeriod": 0.1,
-        "Tracker.Regime.FpsBuffer": 1, "Tracker.Regime.SlowFps": 0.5,
-        "Tracker.Regime.FastFps": 1, "Live.MaxLatency": 1000})
-    results, summary = run_collect(Pipeline(config, realtime=True))
-    assert_every_frame_once(results, summary, 30)
-    assert summary["frames_dropped"] == 0
-    fast = [r for r in results if r.regime == "fast"]
-    assert len(fast) > 20
-    # Once the regime is fast (seen by the frame after), every frame is a key frame.
-    later = results[results.index(fast[0]) + 1:]
-    assert all(r.source == "network" for r in later)
-    assert "spare_capacity" in {r.schedule for r in later}
-    assert all(r.buffer_len == 0 for r in later)
+        "Tracker.Type": "MOSSE", "Tracker.Interval": 8, "Tracker.Lookahead": False,
+        "Tracker.Regime.SamplePeriod": 1e-6, "Tracker.Regime.FpsBuffer": 1,
+        "Tracker.Regime.SlowFps": 0.005, "Tracker.Regime.FastFps": 0.01,
+        "Live.MaxLatency": 60_000})
+    source = OrderedSource(tud_campus, frames, fps=0.1, live=True, lockstep=True)
+    pipeline = Pipeline(config, source=source)
+    assert pipeline.live and pipeline.regime_enabled
+    summary = pipeline.run([source.result])
+    results = source.results
+    assert not source.timed_out
+    assert_every_frame_once(results, summary, frames)
+    assert [r.source for r in results] == ["network", "tracker"] + ["network"] * (frames - 2)
+    assert [r.regime for r in results] == ["normal"] * 2 + ["fast"] * (frames - 2)
+    assert results[1].schedule == "between_detections"
+    assert {r.schedule for r in results[2:]} == {"spare_capacity"}
+    assert all(r.buffer_len == 0 for r in results)
+
+
+#: Regime settings that make any run fast at its first FPS sample (after frame 2): a
+#: capacity above 0.01 FPS is a frame busy for less than 100 s.
+FAST_AT_ONCE = {"Tracker.Regime.SamplePeriod": 1e-6, "Tracker.Regime.FpsBuffer": 1,
+                "Tracker.Regime.SlowFps": 0.005, "Tracker.Regime.FastFps": 0.01}
 
 
 def test_batch_runs_keep_the_configured_schedule(tud_campus, yolox_model):
-    """Latency-first is for live runs only: a batch run detects exactly every N-th frame."""
+    """Latency-first is for live runs only: a batch run detects exactly every N-th
+    frame, even in the fast regime (which it is in from frame 3)."""
     config = make_config(tud_campus, yolox_model, **{
-        "Tracker.Regime.Enabled": True, "Tracker.Regime.FastFps": 1,
-        "Tracker.Regime.SlowFps": 0.5})
+        "Tracker.Regime.Enabled": True, **FAST_AT_ONCE})
     results, summary = run_collect(Pipeline(config))
+    assert [r.regime for r in results] == ["normal"] * 2 + ["fast"] * (TUD_FRAMES - 2)
     assert [r.index for r in results if r.source == "network"] == list(range(1, 72, 4))
 
 
-def test_regime_can_be_enabled_for_batch_runs(tud_campus, yolox_model):
-    config = make_config(tud_campus, yolox_model, **{"Tracker.Regime.Enabled": True})
-    assert Pipeline(config).regime_enabled
-    config = make_config(tud_campus, yolox_model)
-    assert not Pipeline(config).regime_enabled
+@pytest.mark.parametrize("enabled, realtime, controlled", [
+    ("auto", False, False), (True, False, True), ("auto", True, True), (False, True, False)])
+def test_regime_control_follows_the_setting(tud_campus, yolox_model, enabled, realtime,
+                                            controlled):
+    """``Tracker.Regime.Enabled``: ``auto`` is off for a batch run and on for a live
+    (``--realtime``) one; ``true`` and ``false`` force it.  With settings that make a
+    controlled run fast at its first sample, a controlled run's frames are fast from
+    frame 3 on, an uncontrolled run's all normal.  Catches the setting not reaching
+    the tracker thread, or ``auto`` resolved the wrong way."""
+    config = make_config(tud_campus, yolox_model, **{
+        "Tracker.Regime.Enabled": enabled, "Source.MaxFrames": 12, **FAST_AT_ONCE})
+    results, summary = run_collect(Pipeline(config, realtime=realtime))
+    assert_every_frame_once(results, summary, 12)
+    expected = ["normal"] * 2 + ["fast"] * 10 if controlled else ["normal"] * 12
+    assert [r.regime for r in results] == expected
+    assert summary["regime_enabled"] is controlled
 
 
 def test_max_frames_stops_early(tud_campus, yolox_model):
