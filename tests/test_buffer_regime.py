@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import sys
 import threading
+from typing import Callable
 
 import numpy as np
 import pytest
@@ -17,6 +19,45 @@ FRAME = np.zeros((4, 4, 3), np.uint8)
 def fill(buffer: DelayedRealTimeBuffer, first: int, last: int) -> None:
     for index in range(first, last + 1):
         assert buffer.put(index, index / 10, FRAME)
+
+
+#: Polls (of 1 ms) before :func:`blocked_in` gives up: reached only when the thread
+#: never blocks, a failing run.
+POLLS = 10_000
+
+
+class Stage(threading.Thread):
+    """Runs ``call`` on its own thread between two events: ``reached`` is set just
+    before the call, ``passed`` once it has returned (``value``: what it returned)."""
+
+    def __init__(self, call: Callable[[], object]) -> None:
+        super().__init__(daemon=True)
+        self.call = call
+        self.reached, self.passed = threading.Event(), threading.Event()
+        self.value: object = None
+
+    def run(self) -> None:
+        self.reached.set()
+        self.value = self.call()
+        self.passed.set()
+
+
+def blocked_in(stage: Stage, method: str) -> bool:
+    """Whether ``stage`` is blocked inside ``DelayedRealTimeBuffer.<method>``, waiting on
+    its condition.  Waits until the stage has either returned (``False``) or sits in
+    ``threading.Condition.wait`` called from ``method`` (``True``): it then stays there
+    until notified, so the answer does not depend on how fast the thread ran."""
+    assert stage.reached.wait(POLLS / 1000), "the stage thread never started"
+    for _ in range(POLLS):
+        if stage.passed.is_set():
+            return False
+        frame = sys._current_frames().get(stage.ident)
+        if frame is not None and frame.f_code.co_name == "wait" \
+                and frame.f_code.co_filename == threading.__file__ \
+                and frame.f_back is not None and frame.f_back.f_code.co_name == method:
+            return True
+        stage.passed.wait(0.001)
+    return False
 
 
 def test_interval_marks_key_frames_on_arrival():
@@ -35,39 +76,47 @@ def test_interval_marks_key_frames_on_arrival():
 
 
 def test_tracker_waits_at_a_key_frame_until_its_detections_arrive():
+    """The tracker blocks in ``next_frame`` at key frame 1 until its detections are
+    posted (ordered by events: it is seen waiting on the buffer's condition, and has
+    not returned), then gets frame 1.  Catches a tracker handed a key frame before
+    its detections."""
     buffer = DelayedRealTimeBuffer(capacity=20, policy=IntervalPolicy(2))
     fill(buffer, 1, 3)
     job = buffer.next_detection_job()
     assert job.index == 1
-    taken: list[int] = []
-
-    def tracker() -> None:
-        slot, _, _ = buffer.next_frame()
-        taken.append(slot.index)
-
-    worker = threading.Thread(target=tracker)
-    worker.start()
-    worker.join(0.2)
-    assert worker.is_alive() and taken == []  # blocked on frame 1's detections
-    buffer.post_detections(job, [])
-    worker.join(5)
-    assert taken == [1]
+    tracker = Stage(lambda: buffer.next_frame()[0])
+    tracker.start()
+    try:
+        assert blocked_in(tracker, "next_frame")  # blocked on frame 1's detections
+        assert not tracker.passed.is_set()
+    finally:
+        buffer.post_detections(job, [])
+    assert tracker.passed.wait(POLLS / 1000)
+    assert tracker.value.index == 1 and tracker.value.detections == []
     slot, _, backlog = buffer.next_frame()
     assert slot.index == 2 and not slot.key and backlog == 1
 
 
 def test_batch_put_blocks_at_capacity_until_the_tracker_releases():
+    """A batch put into a full buffer blocks (seen waiting on the buffer's condition,
+    not returned) until the tracker releases a frame, then stores its frame.  Catches
+    a put that overfills the buffer or drops the frame."""
     buffer = DelayedRealTimeBuffer(capacity=2, policy=IntervalPolicy(5))
     fill(buffer, 1, 2)
-    blocked = threading.Thread(target=buffer.put, args=(3, 0.3, FRAME))
-    blocked.start()
-    blocked.join(0.2)
-    assert blocked.is_alive()
+    camera = Stage(lambda: buffer.put(3, 0.3, FRAME))
+    camera.start()
+    assert blocked_in(camera, "put")
+    assert not camera.passed.is_set() and len(buffer) == 2
     buffer.post_detections(buffer.next_detection_job(), [])
     slot, _, _ = buffer.next_frame()
+    assert slot.index == 1 and not camera.passed.is_set()  # taken, not yet released
     buffer.release(slot)
-    blocked.join(5)
-    assert not blocked.is_alive() and len(buffer) == 2
+    assert camera.passed.wait(POLLS / 1000) and camera.value is True
+    assert len(buffer) == 2
+    buffer.finish()
+    rest = [buffer.next_frame()[0] for _ in range(2)]
+    assert [(s.index, s.image is FRAME, s.drop_reason) for s in rest] == [
+        (2, True, None), (3, True, None)]
 
 
 def test_live_put_never_blocks_and_marks_overflow_dropped():
@@ -119,21 +168,22 @@ def test_buffer_scheduler_gives_the_network_the_newest_frame_when_it_is_free():
 
 
 def test_abort_wakes_every_waiting_stage():
+    """Each stage is first seen blocked on the buffer's condition (network, tracker,
+    consumer); one abort wakes them all with ``None``.  Catches a stage an abort
+    leaves waiting (it would not return)."""
     buffer = DelayedRealTimeBuffer(capacity=2)
-    outcomes: dict[str, object] = {}
-    waiters = [
-        threading.Thread(target=lambda: outcomes.update(job=buffer.next_detection_job())),
-        threading.Thread(target=lambda: outcomes.update(frame=buffer.next_frame()[0])),
-        threading.Thread(target=lambda: outcomes.update(result=buffer.next_result())),
-    ]
-    for waiter in waiters:
-        waiter.start()
+    stages = {"next_detection_job": Stage(buffer.next_detection_job),
+              "next_frame": Stage(lambda: buffer.next_frame()[0]),
+              "next_result": Stage(buffer.next_result)}
+    for stage in stages.values():
+        stage.start()
+    for method, stage in stages.items():
+        assert blocked_in(stage, method), method
     buffer.abort("interrupted")
     buffer.close_output()  # the tracker stage does this when it returns
-    for waiter in waiters:
-        waiter.join(5)
-        assert not waiter.is_alive()
-    assert outcomes == {"job": None, "frame": None, "result": None}
+    for method, stage in stages.items():
+        assert stage.passed.wait(POLLS / 1000), method
+        assert stage.value is None, method
     assert buffer.put(1, 0.0, FRAME) is False
     assert buffer.end_reason == "interrupted"
 
@@ -155,7 +205,8 @@ def test_watchdog_names_a_key_frame_no_stage_will_detect():
     buffer._pending.clear()  # the bug: frame 1's job vanishes before the network takes it
     tracker = threading.Thread(target=buffer.next_frame, daemon=True)
     tracker.start()
-    with pytest.raises(StageStalled, match=r"the tracker has waited 0\.\d s for the "
+    # (however long it waited: the figure is only a number)
+    with pytest.raises(StageStalled, match=r"the tracker has waited \d+\.\d s for the "
                        r"detections of frame 1, which no stage is working on"):
         buffer.next_result(watchdog=0.2)
     buffer.abort("stalled")
