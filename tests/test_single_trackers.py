@@ -5,10 +5,12 @@ The real-data test seeds each tracker with the ground-truth box of a pedestrian 
 measures IoU with the ground truth over the next 10 frames.  The objects are fixed
 by one rule, the same for every tracker: every pedestrian present and at least 90 %
 inside the image in all 11 frames of the windows starting at frames 1, 30 and 50
-(15 objects).  A tracker *keeps* an object when IoU stays >= 0.5 on all 10 frames.
-KCF, CSRT, MEDIANFLOW and CORRELATION must keep the majority; the other four are
-exercised and recorded.  Pedestrians cross and occlude each other here, so no
-tracker keeps all of them.  Run with ``-s`` for the table; it is also in ``RESULTS``
+(14 objects).  A tracker *keeps* an object when IoU stays >= 0.5 on all 10 frames.
+KCF, CSRT, MEDIANFLOW and CORRELATION must keep the majority; MOSSE, the bridging
+tracker of the pipeline, keeps 7 of 14 here and must keep more than a third, and the
+updates it reports ``ok`` must all be on target (IoU >= 0.5; measured: 77 of 140
+updates ok, the lowest at IoU 0.565); the other three are exercised and recorded.
+Pedestrians cross and occlude each other here, so no tracker keeps all of them.  Run with ``-s`` for the table; it is also in ``RESULTS``
 and in each test's ``record_property`` entries (junit XML).
 """
 
@@ -47,7 +49,10 @@ SHORT_HORIZON = 1  # updates checked on every object: catches box-convention bug
 FIRST_FRAME = WINDOW_STARTS[0]
 
 ALL_KINDS = [(lib, kind) for lib, kinds in TRACKER_TYPES.items() for kind in kinds]
-ASSERTED = ["KCF", "CSRT", "MEDIANFLOW", "CORRELATION"]
+#: kind -> the fraction of objects it must keep (more than this); measured on these
+#: frames: KCF 10/14, CSRT 8/14, MEDIANFLOW 9/14, CORRELATION 9/14, MOSSE 7/14 (so
+#: MOSSE's bound, 1/3, is 5 objects: a margin of two).
+ASSERTED = {"KCF": 0.5, "CSRT": 0.5, "MEDIANFLOW": 0.5, "CORRELATION": 0.5, "MOSSE": 1 / 3}
 
 #: kind -> {"kept": [objects], "min_iou": {object: float}}; filled as tests run.
 RESULTS: dict[str, dict] = {}
@@ -149,8 +154,23 @@ def test_tracks_real_pedestrians(lib: str, kind: str, tud_campus: Path, record_p
         for obj, steps in runs.items():
             early = [round(v, 2) for _, v in steps[:SHORT_HORIZON]]
             assert min(early) >= IOU_KEEP, f"{kind} {obj}: IoU {early} in the first updates"
-        assert len(kept) > len(min_iou) / 2, \
+        assert len(kept) > len(min_iou) * ASSERTED[kind], \
             f"{kind} kept IoU >= {IOU_KEEP} on only {len(kept)} of {len(min_iou)} objects"
+
+
+def test_mosse_ok_means_on_target(tud_campus: Path) -> None:
+    """MOSSE's ``ok`` (its PSR test) is what lets the pipeline bridge on its box or fall
+    back to the motion model, so it must be trustworthy: every update it reports ok
+    overlaps the ground truth with IoU >= 0.5 (measured: the lowest is 0.565), and it
+    does report ok on a good share of the 140 updates (measured 77; bound 50), so
+    the first check cannot pass by MOSSE never claiming success."""
+    runs = _track("opencv", "MOSSE", str(tud_campus))
+    steps = [(update.ok, value, obj) for obj, run in runs.items() for update, value in run]
+    assert len(steps) == len(runs) * UPDATES >= 140
+    claimed = [(round(value, 3), obj) for ok, value, obj in steps if ok]
+    assert len(claimed) >= 50, f"MOSSE reported ok on only {len(claimed)} of {len(steps)}"
+    off_target = [c for c in claimed if c[0] < IOU_KEEP]
+    assert not off_target, f"MOSSE reported ok off target: {off_target}"
 
 
 def test_instances_are_independent_across_threads(tud_campus: Path) -> None:
