@@ -7,7 +7,6 @@ import re
 import subprocess
 import sys
 import threading
-import time
 
 import pytest
 
@@ -71,63 +70,92 @@ def test_writer_error_stops_the_run_without_partial_files(tud_campus, yolox_mode
     assert not [t for t in threading.enumerate() if t.name in STAGE_NAMES and t.is_alive()]
 
 
-def assert_stall_names(pipeline: Pipeline, pattern: str) -> None:
-    """The run stops with one line naming the stuck stage and frame, before the stall ends."""
-    started = time.monotonic()
-    with pytest.raises(StageStalled) as stalled:
-        run(pipeline)
-    assert time.monotonic() - started < STALL_S  # reported before the stalled call returns
+class HeldStall(Fault):
+    """A stall that lasts until the test lets it go: the call numbered in ``calls``
+    sets ``held`` and blocks until ``release`` (at most ``HOLD_LIMIT`` s, so a broken
+    watchdog fails the test instead of hanging it); ``returned`` once it has."""
+
+    HOLD_LIMIT = 60.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.held, self.release, self.returned = (threading.Event() for _ in range(3))
+
+    def strike(self) -> None:
+        self.count += 1
+        if self.count in self.calls:
+            self.held.set()
+            self.release.wait(self.HOLD_LIMIT)
+            self.returned.set()
+
+
+def assert_stall_names(pipeline: Pipeline, stall: HeldStall, pattern: str) -> None:
+    """The run stops with one line naming the stuck stage and frame, while the stalled
+    call is still stuck (ordered by events: it has not returned, nor been let go).
+    ``pattern``'s one group is the time the message reports: never under the limit."""
+    try:
+        with pytest.raises(StageStalled) as stalled:
+            run(pipeline)
+        assert stall.held.is_set() and not stall.returned.is_set()
+    finally:
+        stall.release.set()  # let the stuck stage finish, for later tests
     message = str(stalled.value)
-    assert re.fullmatch(pattern, message), message
+    match = re.fullmatch(pattern, message)
+    assert match, message
+    assert float(match.group(1)) >= 1.0, message  # Watchdog.Seconds: 1
     assert "\n" not in message and message == pipeline.summary()["end_reason"]
-    for thread in threading.enumerate():  # let the stuck stage finish, for later tests
+    assert stall.returned.wait(30)
+    for thread in threading.enumerate():
         if thread.name in STAGE_NAMES:
             thread.join(30)
 
 
-STALL_S = 5.0
-
-
 def test_stalled_detector_is_reported_by_the_watchdog(tud_campus, yolox_model):
     config = make_config(tud_campus, yolox_model, **{"Watchdog.Seconds": 1})
-    stall = Fault("stall", calls=[3], seconds=STALL_S)  # the third key frame: frame 9
+    stall = HeldStall("stall", calls=[3])  # the third key frame: frame 9
     pipeline = Pipeline(config, detector=FaultyDetector(build_detector(config), stall))
-    assert_stall_names(pipeline, r"pipeline stalled: the network stage has been detecting "
-                       r"frame 9 for 1\.\d s \(the tracker waits for it\) "
+    assert_stall_names(pipeline, stall, r"pipeline stalled: the network stage has been "
+                       r"detecting frame 9 for (\d+\.\d) s \(the tracker waits for it\) "
                        r"\(Watchdog.Seconds: 1\)")
 
 
 def test_stalled_visual_tracker_is_blamed_on_the_tracker(tud_campus, yolox_model):
     config = make_config(tud_campus, yolox_model, **{"Watchdog.Seconds": 1})
-    stall = Fault("stall", calls=[20], seconds=STALL_S)
+    stall = HeldStall("stall", calls=[20])
     pipeline = Pipeline(config, visual_factory=faulty_visual_factory(stall))
-    assert_stall_names(pipeline, r"pipeline stalled: the tracker stage has been tracking "
-                       r"frame \d+ for 1\.\d s \(Watchdog.Seconds: 1\)")
+    assert_stall_names(pipeline, stall, r"pipeline stalled: the tracker stage has been "
+                       r"tracking frame \d+ for (\d+\.\d) s \(Watchdog.Seconds: 1\)")
 
 
 def test_stalled_source_read_is_blamed_on_the_camera(tud_campus, yolox_model):
     config = make_config(tud_campus, yolox_model, **{"Watchdog.Seconds": 1})
-    source = FaultySource(open_source(str(tud_campus)), Fault("stall", calls=[6],
-                                                              seconds=STALL_S))
+    stall = HeldStall("stall", calls=[6])
+    source = FaultySource(open_source(str(tud_campus)), stall)
     pipeline = Pipeline(config, source=source)
-    assert_stall_names(pipeline, r"pipeline stalled: the camera stage has been waiting "
-                       r"1\.\d s for frame \d+ from the source \(Watchdog.Seconds: 1\)")
+    assert_stall_names(pipeline, stall, r"pipeline stalled: the camera stage has been "
+                       r"waiting (\d+\.\d) s for frame \d+ from the source "
+                       r"\(Watchdog.Seconds: 1\)")
 
 
 def test_a_slow_paced_source_never_trips_the_watchdog(tud_campus, yolox_model):
-    """A 1 fps camera with a 0.3 s watchdog: seconds without output, and no stall."""
+    """A 1 fps camera with a 0.6 s watchdog: the stages idle about 1 s between frames
+    (the pacing makes that a lower bound), and no stall.  Catches a watchdog that
+    counts waiting as work; only a frame's real work above 0.6 s (30 times the usual)
+    could trip it."""
     config = make_config(tud_campus, yolox_model, **{
-        "Watchdog.Seconds": 0.3, "Source.Fps": 1.0, "Source.MaxFrames": 4})
+        "Watchdog.Seconds": 0.6, "Source.Fps": 1.0, "Source.MaxFrames": 4})
     results, summary = run(Pipeline(config, realtime=True))
     assert_every_frame_once(results, summary, 4)
     assert summary["end_reason"] == "end_of_stream"
 
 
 def test_output_held_by_the_look_ahead_never_trips_the_watchdog(tud_campus, yolox_model):
-    """Live, one detection only, a look-ahead allowed to hold 10 s: 32 frames (1.3 s of
-    the 25 fps source) are held back on purpose, far beyond the 0.3 s watchdog."""
+    """Live, one detection only, a look-ahead allowed to hold 10 s: 32 frames (at least
+    1.28 s of the paced 25 fps source) are held back on purpose, beyond the 0.8 s
+    watchdog.  Catches a watchdog that counts held output as a stall; only a frame's
+    real work above 0.8 s could trip it."""
     config = make_config(tud_campus, yolox_model, **{
-        "Watchdog.Seconds": 0.3, "Tracker.Interval": 1000, "Tracker.MaxAge": 1000,
+        "Watchdog.Seconds": 0.8, "Tracker.Interval": 1000, "Tracker.MaxAge": 1000,
         "Live.MaxLatency": 10000, "Tracker.Regime.Enabled": False})
     results, summary = run(Pipeline(config, realtime=True))
     assert_every_frame_once(results, summary, TUD_FRAMES)
