@@ -262,10 +262,15 @@ def signal_after_frames(args: list[str], out: Path, signum: int, frames: int = 3
 ])
 def test_signal_mid_run(tmp_path: Path, tud_campus: Path, signum: int, status: int,
                         reason: str) -> None:
+    """A signal after 3 frames stops the run cleanly.  The run cannot end first: it
+    replays the 71 frames at 2 FPS (``--realtime``), so it lasts at least 35 s,
+    whatever the machine, while the signal follows the third frame file (about
+    1 s in).  Catches a signal that kills the run, leaves partial files or a summary
+    that disagrees with the frames written."""
     out = tmp_path / "out"
     frames_dir = out / "frames"
     returncode, stderr = signal_after_frames(
-        ["--source", str(tud_campus), "--set", "Tracker.Type=CSRT",
+        ["--source", str(tud_campus), "--realtime", "--set", "Source.Fps=2",
          "--set", "Tracker.Scheduler=every_frame"], out, signum)
     assert returncode == status, stderr
     assert "Traceback" not in stderr
