@@ -1,18 +1,31 @@
 """objecttracker: real-time multi-object detection and identity-preserving tracking.
 
-    python objecttracker.py [CONFIG] [--no-gui] [--source S] [--output DIR]
-                            [--set Section.Key=VALUE ...] [--realtime]
-                            [--screenshot PNG] [--quit-after SECONDS]
+As a library (``docs/library.md``)::
 
-Runs the Camera, Network and Tracker threads over one source and writes, per input
+    from objecttracker import Detection, Tracker
+    with Tracker(kind="MOSSE") as tracker:
+        objects = tracker.update(frame, [Detection((x, y, w, h), 0.9, 0, "person")])
+        objects = tracker.track(next_frame)  # between detections
+
+``run(config)`` runs the whole threaded pipeline headless, ``Pipeline`` gives its
+results frame by frame.  As a command::
+
+    objecttracker [CONFIG] [--no-gui] [--source S] [--output DIR]
+                  [--set Section.Key=VALUE ...] [--realtime]
+                  [--screenshot PNG] [--quit-after SECONDS]
+    objecttracker batch SOURCES... --output DIR
+    objecttracker fetch-assets [--from DIR]
+
+It runs the Camera, Network and Tracker threads over one source and writes, per input
 frame, ``OUT/frames/NNNNNN.yml``, the MOTChallenge rows in ``OUT/results.txt`` and a
 run summary in ``OUT/summary.yml``.  With ``GUI.Enabled``, a display and no
-``--no-gui`` it shows the PyQt5 window (:mod:`objecttracker.gui.app`); otherwise it runs headless, and
-then nothing from Qt is imported.  Exit status: 0 done, 2 bad input (one line on stderr), 130 interrupted
-(Ctrl-C), 143 terminated (SIGTERM), 1 internal error, a source that failed mid-run
-(corrupt image, truncated video: the frames before it are written) or a run whose every
-detection failed.  One run owns its output folder (:mod:`objecttracker.logger.folder`); signals stop
-it cleanly (:mod:`objecttracker.pipeline.signals`).
+``--no-gui`` it shows the PyQt5 window (:mod:`objecttracker.gui.app`); otherwise it runs
+headless, and then nothing from Qt is imported.  Exit status: 0 done, 2 bad input (one
+line on stderr), 130 interrupted (Ctrl-C), 143 terminated (SIGTERM), 1 internal error, a
+source that failed mid-run (corrupt image, truncated video: the frames before it are
+written) or a run whose every detection failed.  One run owns its output folder
+(:mod:`objecttracker.logger.folder`); signals stop it cleanly
+(:mod:`objecttracker.pipeline.signals`).
 """
 
 from __future__ import annotations
@@ -26,23 +39,82 @@ import os as _os
 __path__ = [_os.path.dirname(_os.path.abspath(__file__))]
 
 import argparse
+import importlib
+import importlib.util
 import os
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, NoReturn, Sequence
+from typing import TYPE_CHECKING, Any, NoReturn, Sequence
 
 from objecttracker.pipeline.exits import EXIT_BAD_INPUT, EXIT_SIGINT, OneLineParser
 
 if TYPE_CHECKING:
+    from objecttracker.core.errors import ConfigError, UserError
+    from objecttracker.core.types import Box, Detection, FrameResult, RunSummary, TrackedObject
+    from objecttracker.network.base import Detector
+    from objecttracker.pipeline.config import Config, load_config
+    from objecttracker.pipeline.runner import Pipeline, build_detector
     from objecttracker.pipeline.signals import StopSignals
+    from objecttracker.tracker.multi import MultiObjectTracker as Tracker
 
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")  # keep OpenCV's own warnings off stderr
 # ... and FFmpeg's ("[tcp @ 0x..] Connection refused", "[mjpeg @ 0x..] overread"): the
 # one-line error names the problem; set OPENCV_FFMPEG_LOGLEVEL=24 to see them again.
 os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
-REPO_ROOT = Path(__file__).resolve().parent
-DEFAULT_CONFIG = REPO_ROOT / "objecttracker.yml"
+__version__ = "0.2.0"
+
+#: The public API: each name is imported on first use (PEP 562), so ``import
+#: objecttracker`` stays light and a headless program never loads Qt.
+_PUBLIC = {
+    "Box": "objecttracker.core.types",
+    "Detection": "objecttracker.core.types",
+    "TrackedObject": "objecttracker.core.types",
+    "FrameResult": "objecttracker.core.types",
+    "RunSummary": "objecttracker.core.types",
+    "Tracker": "objecttracker.tracker.multi:MultiObjectTracker",
+    "Detector": "objecttracker.network.base",
+    "build_detector": "objecttracker.pipeline.runner",
+    "Pipeline": "objecttracker.pipeline.runner",
+    "Config": "objecttracker.pipeline.config",
+    "load_config": "objecttracker.pipeline.config",
+    "UserError": "objecttracker.core.errors",
+    "ConfigError": "objecttracker.core.errors",
+}
+__all__ = [*_PUBLIC, "run", "main", "cli", "__version__"]
+
+
+def __getattr__(name: str) -> Any:
+    """The public names of :data:`_PUBLIC`, imported when first asked for."""
+    where = _PUBLIC.get(name)
+    if where is None:
+        raise AttributeError(f"module 'objecttracker' has no attribute {name!r}")
+    module, _, attribute = where.partition(":")
+    value = getattr(importlib.import_module(module), attribute or name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
+
+def run(config: Config | str | os.PathLike[str] | None = None, *,
+        realtime: bool = False, progress: bool = False) -> RunSummary:
+    """Run the pipeline headless over ``config``'s source and write its output.
+
+    ``config``: a :class:`Config`, a config file, or ``None`` for the shipped one.  The
+    output goes where ``Logger.*`` says (``Logger.Status: false`` writes nothing).
+    Returns the run's summary (``end_reason`` says how it ended); bad input raises
+    :class:`UserError` before anything is written.  ``realtime`` replays a file at its
+    frame rate like a camera; ``progress`` shows a bar on a terminal.
+    """
+    from objecttracker.pipeline.config import Config, load_with_overrides
+    from objecttracker.pipeline.headless import run_headless
+
+    if not isinstance(config, Config):
+        config = load_with_overrides(config, [])
+    return run_headless(config, realtime=realtime, progress=progress).summary
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,12 +129,13 @@ def build_parser() -> argparse.ArgumentParser:
                "  objecttracker my.yml --source 0 --realtime   # webcam 0\n"
                "  objecttracker batch videos/ list.txt --output out   # many sources, "
                "see 'objecttracker batch --help'\n"
+               "  objecttracker fetch-assets --from DIR   # the default model and demo "
+               "video into the asset cache\n"
                "Exit status: 0 ok, 2 bad input, 130 Ctrl-C, 143 SIGTERM, 1 internal error\n"
                "or source failed mid-run.",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("config", nargs="?", default=None,
-                        help=f"configuration file (default: {DEFAULT_CONFIG.name} beside "
-                             "this script)")
+                        help="configuration file (default: the shipped objecttracker.yml)")
     parser.add_argument("--source", metavar="S",
                         help="override Source.Path: video, image folder, pattern "
                              "(img/%%06d.jpg), MOT sequence folder, device index or URL")
@@ -102,8 +175,12 @@ def load_effective_config(args: argparse.Namespace):  # -> pipeline.config.Confi
         settings.append(f"Source.Path={args.source}")
     if args.output is not None:
         settings.append(f"Logger.Path={args.output}")
-    return load_with_overrides(args.config if args.config is not None else DEFAULT_CONFIG,
-                               settings)
+    return load_with_overrides(args.config, settings)
+
+
+def gui_installed() -> bool:
+    """Whether PyQt5 (the ``gui`` extra) is installed; nothing is imported."""
+    return importlib.util.find_spec("PyQt5") is not None
 
 
 def display_available() -> bool:
@@ -144,7 +221,7 @@ def _x_server_answers(display: str) -> bool:
     return True
 
 
-def run(args: argparse.Namespace, signals: StopSignals | None = None) -> int:
+def run_command(args: argparse.Namespace, signals: StopSignals | None = None) -> int:
     """Run one pipeline (GUI or headless); raises ``UserError`` for bad input,
     ``Interrupted`` for a stop signal during start-up (acted on at the checkpoints
     between the start-up steps)."""
@@ -152,7 +229,12 @@ def run(args: argparse.Namespace, signals: StopSignals | None = None) -> int:
 
     config = load_effective_config(args)
     if config["GUI.Enabled"] and not args.no_gui:
-        if display_available():
+        if not gui_installed():
+            from objecttracker.core.extras import install_hint
+
+            print(f"objecttracker: the GUI needs PyQt5 ({install_hint('PyQt5')}); "
+                  "running headless", file=sys.stderr)
+        elif display_available():
             from objecttracker.gui.app import run_gui  # the only place Qt gets imported
 
             return run_gui(config, args)
@@ -179,7 +261,11 @@ def main(argv: Sequence[str] | None = None, *, exiting: bool = False) -> int:
                     from objecttracker.pipeline.batch import main as batch_main
 
                     return batch_main(argv[1:], signals)
-                return run(build_parser().parse_args(argv), signals)
+                if argv[:1] == ["fetch-assets"]:
+                    from objecttracker.core.assets import main as fetch_main
+
+                    return fetch_main(argv[1:])
+                return run_command(build_parser().parse_args(argv), signals)
             except UserError:
                 # A step that failed after a stop signal (a stream open cut short) is
                 # reported as the signal: the user asked to stop.

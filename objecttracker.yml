@@ -1,11 +1,12 @@
 # objecttracker configuration. Every key is documented in docs/configuration.md.
-# Relative paths resolve against this file's folder. Override any key on the
-# command line with --set Section.Key=value (for example --set Tracker.Type=KCF).
+# Relative paths in a config resolve against its folder (in this shipped one: the
+# current folder); asset:NAME is NAME in the asset cache (docs/usage.md). Override any
+# key on the command line with --set Section.Key=value (for example --set Tracker.Type=KCF).
 
 Source:
   # Video file, image folder, printf pattern (img1/%06d.jpg), MOTChallenge sequence
   # folder (seqinfo.ini + img1/), camera device index (0) or stream URL (rtsp://...).
-  Path: assets/PETS09-S2L1.avi
+  Path: asset:PETS09-S2L1.avi  # the demo video (objecttracker fetch-assets)
   Fps: null            # frame rate override; null = what the source says
   MaxFrames: null      # stop after N frames; null = the whole source
   BufferSize: 32       # most frames held between camera and tracker (memory, delay), 2..256
@@ -13,7 +14,7 @@ Source:
 Network:
   Architecture: auto   # auto (from the model's output shapes) | yolox | nanodet | fastestdet
                        # | yolov5 | yolov8 | detections-file
-  Model: assets/yolox_nano.onnx
+  Model: asset:yolox_nano.onnx
   Backend: onnxruntime # onnxruntime | opencv (OpenCV DNN) | openvino (OpenVINO CPU, float32)
   Threads: 0           # inference threads (onnxruntime, openvino); 0 = auto (every core for
                        # every_frame, else one core fewer: the others need one)

@@ -26,11 +26,12 @@ from typing import Sequence
 
 import cv2
 
+from bench.common import DEFAULT_SOURCE
 from objecttracker.pipeline.batch import expand_sources, run_batch
-from objecttracker.pipeline.config import DEFAULTS_BASE, load_config
+from objecttracker.pipeline.config import load_config
 from objecttracker.pipeline.headless import run_headless
 
-DEMO = DEFAULTS_BASE / "assets" / "PETS09-S2L1.avi"
+DEMO = DEFAULT_SOURCE
 SETTINGS = {"Tracker.Scheduler": "interval", "Tracker.Interval": 4, "Tracker.Type": "MOSSE"}
 
 

@@ -5,10 +5,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from objecttracker.core.assets import MODEL_NAME, VIDEO_NAME, asset_dir
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED = REPO_ROOT.parent / "shared"
-DEFAULT_SOURCE = REPO_ROOT / "assets" / "PETS09-S2L1.avi"  # from scripts/setup.sh
-DEFAULT_MODEL = REPO_ROOT / "assets" / "yolox_nano.onnx"
+DEFAULT_SOURCE = asset_dir() / VIDEO_NAME  # objecttracker fetch-assets (scripts/setup.sh)
+DEFAULT_MODEL = asset_dir() / MODEL_NAME
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
 
 

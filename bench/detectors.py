@@ -50,6 +50,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+
 from bench.common import DEFAULT_SOURCE, EXIT_BAD_INPUT, EXIT_OK, REPO_ROOT, SHARED, BenchError
 
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
@@ -352,10 +353,10 @@ def table(rows: list[Row]) -> str:
 
 def report(args: argparse.Namespace, argv: Sequence[str], rows: list[Row],
            data: dict[str, Any], elapsed: float) -> str:
+    import platform
+
     from bench.pipeline_fps import core_count, cpu_model, load_average, versions
     from objecttracker.evaluation.ap import WHOLE_CURVE_FLOOR
-
-    import platform
 
     pets = (f"{len(data['pets'][0])} frames of {PETS_VIDEO.name} (every {args.pets_step}th, "
             f"from frame 1) against {PETS_GT.relative_to(SHARED.parent)}"

@@ -38,9 +38,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from bench.common import (DEFAULT_MODEL, DEFAULT_SOURCE, EXIT_BAD_INPUT, EXIT_OK, REPO_ROOT, SHARED,
+                          BenchError, positive_int)
 from bench.long_run import rss_mib
-from bench.common import (DEFAULT_MODEL, DEFAULT_SOURCE, EXIT_BAD_INPUT, EXIT_OK, REPO_ROOT,
-                          SHARED, BenchError, positive_int)
 
 PROG = "bench.live"
 MOT15 = SHARED / "data" / "mot15"

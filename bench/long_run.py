@@ -39,10 +39,10 @@ os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
 import numpy as np  # noqa: E402
 
-from bench.pipeline_fps import core_count, cpu_model, load_average, versions  # noqa: E402
-from objecttracker.camera.sources import FrameSource, SourceInfo, open_source  # noqa: E402
 from bench.common import (DEFAULT_MODEL, DEFAULT_SOURCE, EXIT_BAD_INPUT, EXIT_OK, REPO_ROOT,
                           positive_int)
+from bench.pipeline_fps import core_count, cpu_model, load_average, versions  # noqa: E402
+from objecttracker.camera.sources import FrameSource, SourceInfo, open_source  # noqa: E402
 
 DEFAULT_PLOT = REPO_ROOT / "docs" / "img" / "long_run.png"
 TOLERANCE = 0.05  # ±5 % of the reference RSS

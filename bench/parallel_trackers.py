@@ -38,9 +38,9 @@ import numpy as np  # noqa: E402
 
 from bench.common import DEFAULT_SOURCE, SHARED  # noqa: E402
 from objecttracker.core.types import Detection  # noqa: E402
+from objecttracker.core.types import Box
 from objecttracker.tracker.multi import MultiObjectTracker  # noqa: E402
 from objecttracker.tracker.single import TRACKER_TYPES, create_visual_tracker  # noqa: E402
-from objecttracker.core.types import Box
 
 DEFAULT_VIDEO = DEFAULT_SOURCE
 FALLBACK_IMAGES = SHARED / "data" / "mot15" / "TUD-Campus" / "img1"
@@ -136,7 +136,7 @@ def time_run(kind: str, workers: int, frames: list[np.ndarray],
             start = time.perf_counter()
             mot.track(frame)
             elapsed += time.perf_counter() - start
-        followed = sum(1 for t in mot._tracks if t.visual is not None)
+        followed = mot.followed_visually
     finally:
         mot.close()
     return elapsed / max(len(frames) - 2, 1), followed

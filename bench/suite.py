@@ -48,7 +48,7 @@ from typing import Any, Sequence
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 
 from bench.common import DEFAULT_MODEL, DEFAULT_SOURCE, REPO_ROOT, SHARED  # noqa: E402
-from bench.peer import percentile, peak_rss_mib, run_peer, truncated_gt  # noqa: E402
+from bench.peer import peak_rss_mib, percentile, run_peer, truncated_gt  # noqa: E402
 from bench.pipeline_fps import core_count, cpu_model, load_average, versions  # noqa: E402
 
 MOT15 = SHARED / "data" / "mot15"
@@ -174,18 +174,7 @@ def run_pipeline_config(cfg: dict[str, Any], model: str) -> dict[str, Any]:
     config = load_config(None).with_overrides(values, origin=PROG)
     source = TimedSource(open_source(config["Source.Path"], fps=config["Source.Fps"]))
     detector = build_detector(config)
-    track_time = [0.0, 0]
-
-    class Timed(Pipeline):
-        def _process(self, mot, slot, regime, backlog):
-            started = time.perf_counter()
-            result = super()._process(mot, slot, regime, backlog)
-            if result.source != "dropped":
-                track_time[0] += time.perf_counter() - started
-                track_time[1] += 1
-            return result
-
-    pipeline = Timed(config, realtime=bool(cfg.get("realtime")), detector=detector,
+    pipeline = Pipeline(config, realtime=bool(cfg.get("realtime")), detector=detector,
                      source=source)
     latencies: list[float] = []
     delays: list[int] = []
@@ -215,7 +204,8 @@ def run_pipeline_config(cfg: dict[str, Any], model: str) -> dict[str, Any]:
         "fps": summary["fps_pipeline"],
         "decode_ms": 1000 * source.seconds / max(source.frames_read, 1),
         "detect_ms": 1000 / summary["fps_network"] if summary["fps_network"] else 0.0,
-        "track_ms": 1000 * track_time[0] / max(track_time[1], 1),
+        # the tracker stage's busy time per frame it tracked (not the waits)
+        "track_ms": 1000 / summary["fps_tracker"] if summary["fps_tracker"] else 0.0,
         "detections_run": summary["detections_run"],
         "latency_p50_ms": percentile(latencies, 50), "latency_p95_ms": percentile(latencies, 95),
         "latency_max_ms": max(latencies) if latencies else float("nan"),
@@ -441,8 +431,9 @@ def main(argv: Sequence[str] | None = None) -> int:
              sum(1 for r in rows if r["kind"] == "peer") for seq, rows in by_seq.items()}
     lib = versions()
     try:
-        import trackers  # noqa: F401
         from importlib.metadata import version
+
+        import trackers  # noqa: F401
         lib["trackers"], lib["supervision"] = version("trackers"), version("supervision")
     except Exception:  # noqa: BLE001 - the report only
         pass

@@ -32,6 +32,7 @@ from types import TracebackType
 import cv2
 import numpy as np
 
+from objecttracker.core.assets import missing_asset_hint
 from objecttracker.core.errors import UserError
 
 log = logging.getLogger(__name__)
@@ -331,7 +332,7 @@ def open_source(
         return _open_video(path, fps)
     if _PRINTF_RE.search(path.name):
         return _open_pattern(path, fps)
-    raise UserError(f"path does not exist: {path}")
+    raise UserError(f"path does not exist: {path}{missing_asset_hint(path)}")
 
 
 def _capture_fps(capture: cv2.VideoCapture) -> float | None:

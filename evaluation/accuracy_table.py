@@ -16,14 +16,15 @@ import sys
 import tempfile
 from pathlib import Path
 
+from objecttracker.core.assets import VIDEO_NAME, asset_dir
+from objecttracker.core.errors import UserError
 from objecttracker.evaluation.metrics import clear_metrics
 from objecttracker.logger.writers import RunWriter
 from objecttracker.pipeline.config import load_config, parse_override
-from objecttracker.core.errors import UserError
 from objecttracker.pipeline.runner import Pipeline
 
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT_SOURCE = REPO / "assets" / "PETS09-S2L1.avi"
+DEFAULT_SOURCE = asset_dir() / VIDEO_NAME
 DEFAULT_GT = REPO.parent / "shared" / "data" / "mot15" / "PETS09-S2L1" / "gt" / "gt.txt"
 TRACKERS = ["MEDIANFLOW", "KCF", "MOSSE", "CORRELATION", "NONE"]
 

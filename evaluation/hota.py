@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from objecttracker.core.errors import UserError
+from objecttracker.core.extras import require
 from objecttracker.tracker.geometry import iou_matrix
 
 #: The summary fields reported (means over the alpha thresholds).
@@ -32,12 +33,7 @@ FIELDS = ("HOTA", "DetA", "AssA", "DetRe", "DetPr", "AssRe", "AssPr", "LocA")
 
 
 def _metric() -> Any:
-    try:
-        from trackeval.metrics import HOTA
-    except ImportError as exc:
-        raise UserError("HOTA needs trackeval: .venv/bin/pip install --no-deps "
-                        f"trackeval==1.3.0 ({exc})") from None
-    return HOTA()
+    return require("trackeval.metrics", "HOTA").HOTA()
 
 
 def sequence_data(gt: dict[int, np.ndarray], hyp: dict[int, np.ndarray]) -> dict[str, Any]:

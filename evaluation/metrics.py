@@ -21,11 +21,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import TYPE_CHECKING, Any, Iterable, Mapping
 
-import motmetrics as mm
+if TYPE_CHECKING:
+    import motmetrics as mm
+
 import numpy as np
 
+from objecttracker.core.extras import require
+from objecttracker.core.types import RunSummary
 from objecttracker.tracker.geometry import iou_matrix
 
 METRICS = ["mota", "motp", "idf1", "idp", "idr", "num_switches", "num_false_positives",
@@ -51,6 +55,11 @@ LOWER_IS_BETTER = {"motp_dist", "ml", "fp", "fn", "ids", "fm", "det_fp",
                    "latency_ms_mean", "latency_ms_p95", "frames_dropped"}
 
 
+def _motmetrics() -> Any:
+    """motmetrics (the ``eval`` extra), imported when a metric is first computed."""
+    return require("motmetrics", "CLEAR/ID metrics")
+
+
 def load_mot(path: str | Path) -> dict[int, np.ndarray]:
     """MOT rows by frame: ``{frame: array of [id, x, y, w, h, score]}``."""
     data = np.loadtxt(path, delimiter=",", ndmin=2)
@@ -65,7 +74,7 @@ def load_mot(path: str | Path) -> dict[int, np.ndarray]:
 def accumulate(gt: dict[int, np.ndarray], hyp: dict[int, np.ndarray],
                iou_threshold: float = 0.5) -> mm.MOTAccumulator:
     """A motmetrics accumulator over every GT or hypothesis frame."""
-    acc = mm.MOTAccumulator(auto_id=False)
+    acc = _motmetrics().MOTAccumulator(auto_id=False)
     for frame in sorted(set(gt) | set(hyp)):
         g = gt.get(frame, np.empty((0, 6)))
         h = hyp.get(frame, np.empty((0, 6)))
@@ -89,7 +98,7 @@ def clear_metrics(gt_path: str | Path, results_path: str | Path,
     bench = benchmark or guess_benchmark("", Path(gt_path))
     gt, hyp = prepare(load_gt(gt_path, bench), load_results(results_path), bench)
     acc = accumulate(gt, hyp, iou_threshold)
-    summary = mm.metrics.create().compute(acc, metrics=METRICS, name="seq")
+    summary = _motmetrics().metrics.create().compute(acc, metrics=METRICS, name="seq")
     return {name: float(summary[name].iloc[0]) for name in METRICS}
 
 
@@ -102,7 +111,7 @@ def _clear_flat(row: Mapping[str, Any]) -> dict[str, float]:
 
 
 def _clear_many(accs: list[mm.MOTAccumulator], names: list[str]) -> dict[str, dict[str, float]]:
-    frame = mm.metrics.create().compute_many(
+    frame = _motmetrics().metrics.create().compute_many(
         accs, names=names, metrics=list(dict.fromkeys(CLEAR_NAMES.values())),
         generate_overall=len(accs) > 1)
     rows = {str(index): _clear_flat(frame.loc[index]) for index in frame.index}
@@ -173,7 +182,7 @@ def combine(scores: Iterable[SequenceScore]) -> dict[str, float]:
 
 # --------------------------------------------------------------------------- speed
 
-def speed(summary: Mapping[str, Any], latencies_ms: list[float] | None = None) -> dict[str, float]:
+def speed(summary: RunSummary, latencies_ms: list[float] | None = None) -> dict[str, float]:
     """The speed columns of one run from its pipeline summary (and frame latencies)."""
     out = {key: float(summary.get(key, float("nan")) or 0.0)
            for key in ("fps_network", "fps_tracker", "fps_pipeline")}

@@ -38,14 +38,15 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
-from objecttracker.evaluation.datasets import (Frames, Sequence, find_sequences, load_gt, load_results,
-                                 prepare, sequence_frames)
-from objecttracker.evaluation.metrics import SequenceScore, combine, combine_speed, score_sequence, speed
+from objecttracker.core.errors import UserError
+from objecttracker.core.types import FrameResult, RunSummary
+from objecttracker.evaluation.datasets import (Frames, Sequence, find_sequences, load_gt,
+                                               load_results, prepare, sequence_frames)
+from objecttracker.evaluation.metrics import (SequenceScore, combine, combine_speed, score_sequence,
+                                              speed)
 from objecttracker.logger.folder import write_yaml
 from objecttracker.logger.writers import mot_rows, write_atomic
-from objecttracker.core.types import FrameResult
 from objecttracker.pipeline.config import DEFAULT_CONFIG, Config, load_config, parse_override
-from objecttracker.core.errors import UserError
 
 REPO = Path(__file__).resolve().parents[1]
 TOTAL = "COMBINED"
@@ -58,7 +59,7 @@ class RunOutput:
     """One pipeline run over one sequence: its output frames, summary and speed."""
 
     results: Frames
-    summary: dict[str, Any]
+    summary: RunSummary
     frames: int  # frames read from the source (the ones to score)
     speed: dict[str, float]
     latencies_ms: list[float] = field(default_factory=list, repr=False)
@@ -224,11 +225,12 @@ def write_csv(path: Path, header: list[str], body: list[list[str]]) -> None:
         writer.writerows(body)
 
 
-def _jsonable(value: Any) -> Any:
+def jsonable(value: Any) -> Any:
+    """``value`` with numpy scalars, paths and non-finite floats made plain JSON."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, (np.floating, float)):
         return float(value) if math.isfinite(value) else None
     if isinstance(value, np.integer):
@@ -313,7 +315,7 @@ def report(result: Evaluation, output: Path, meta: Mapping[str, Any]) -> str:
     document = {"meta": dict(meta), "offline": result.offline}
     if result.realtime:
         document["realtime"] = result.realtime
-    write_atomic(output / "metrics.json", json.dumps(_jsonable(document), indent=1) + "\n")
+    write_atomic(output / "metrics.json", json.dumps(jsonable(document), indent=1) + "\n")
     return "\n\n".join(parts)
 
 
@@ -389,7 +391,7 @@ def main(argv: list[str] | None = None) -> int:
                 "results": args.results, "realtime_fps": args.realtime_fps}
         print(report(result, output, meta))
         if args.plots:
-            from objecttracker.evaluation.plots import sequence_bars
+            from objecttracker.evaluation.charts import sequence_bars
 
             path = sequence_bars(result.offline, output / "plots" / "sequences.png",
                                  realtime=result.realtime or None)

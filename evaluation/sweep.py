@@ -50,14 +50,14 @@ from typing import Any, Callable, Iterable
 
 import yaml
 
+from objecttracker.core.errors import UserError
 from objecttracker.evaluation.datasets import Sequence, find_sequences
 from objecttracker.evaluation.metrics import (LOWER_IS_BETTER, METRIC_NAMES, SequenceScore, combine,
-                                combine_speed)
-from objecttracker.evaluation.mot import (DEFAULT_CONFIG, _jsonable, evaluate_sequence, markdown,
-                            run_sequence, write_csv)
+                                              combine_speed)
+from objecttracker.evaluation.mot import (DEFAULT_CONFIG, evaluate_sequence, jsonable, markdown,
+                                          run_sequence, write_csv)
 from objecttracker.logger.progress import ProgressBar
 from objecttracker.pipeline.config import KEYS, load_config
-from objecttracker.core.errors import UserError
 from objecttracker.pipeline.executor import run_jobs
 
 SPEED_KEYS = ("fps_pipeline", "fps_network", "fps_tracker")
@@ -392,7 +392,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.output:
         out = Path(args.output)
         write_csv(out / "sweep.csv", header, body)
-        (out / "sweep.json").write_text(json.dumps(_jsonable(
+        (out / "sweep.json").write_text(json.dumps(jsonable(
             {"sweep": str(spec.path), "metric": metric, "backend": outcome.backend,
              "seconds": outcome.seconds, "ranking": outcome.ranked}), indent=1) + "\n",
             encoding="utf-8")

@@ -24,18 +24,18 @@ from typing import Any, Callable, Mapping, Sequence
 from PyQt5.QtCore import Qt, QTimer
 from PyQt5.QtGui import QGuiApplication, QKeySequence
 from PyQt5.QtWidgets import (QAction, QApplication, QComboBox, QFileDialog, QGridLayout,
-                             QHBoxLayout, QLabel, QMainWindow, QPushButton, QSpinBox,
-                             QVBoxLayout, QWidget)
+                             QHBoxLayout, QLabel, QMainWindow, QPushButton, QSpinBox, QVBoxLayout,
+                             QWidget)
 
+from objecttracker.core.errors import UserError
+from objecttracker.core.types import FrameResult, RunSummary
 from objecttracker.gui.render import draw_caption, draw_detections, draw_tracks, scaled
 from objecttracker.gui.views import FrameView, bgr_to_qimage
 from objecttracker.gui.worker import OpenedRun, PipelineWorker, Snapshot, Status, open_run
-from objecttracker.core.types import FrameResult
 from objecttracker.network.base import Detector
 from objecttracker.pipeline.config import Config
-from objecttracker.core.errors import UserError
-from objecttracker.pipeline.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGINT, EXIT_SIGTERM)
-
+from objecttracker.pipeline.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGINT,
+                                          EXIT_SIGTERM)
 
 #: Seconds to wait for a stopped pipeline's threads (a stream read may block for 5 s).
 STOP_TIMEOUT = 30.0
@@ -85,7 +85,7 @@ def format_status(status: Status) -> str:
             f"detections {status.detections} | frame {status.frame}/{total} | {state}")
 
 
-def summary_line(summary: Mapping[str, Any], output: str | None) -> str:
+def summary_line(summary: RunSummary, output: str | None) -> str:
     """The one line a headless run prints at its end."""
     return (f"objecttracker: {summary['frames_out']} frames "
             f"({summary['frames_dropped']} dropped, {summary['detections_run']} detections) "

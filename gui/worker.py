@@ -28,13 +28,12 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from objecttracker.camera.sources import FrameSource, open_source
+from objecttracker.core.errors import UserError
+from objecttracker.core.types import Detection, FrameResult, RunSummary
 from objecttracker.logger.folder import OutputFolder
 from objecttracker.logger.writers import RunWriter
-from objecttracker.core.types import FrameResult
 from objecttracker.network.base import Detector
-from objecttracker.core.types import Detection
 from objecttracker.pipeline.config import Config
-from objecttracker.core.errors import UserError
 
 #: Seconds of results the running FPS figures average over.
 RATE_WINDOW = 2.0
@@ -135,7 +134,7 @@ class Snapshot:
     tracker: FrameResult | None  # newest result carried by the trackers (Tracker view)
     network: NetworkOutput | None  # newest detector output (Network view)
     status: Status
-    summary: dict[str, Any] | None = None
+    summary: RunSummary | None = None
 
 
 class Mailbox:
@@ -163,7 +162,7 @@ class Mailbox:
         self._detection_seconds: deque[float] = deque(maxlen=NETWORK_WINDOW)
         self._times: deque[tuple[float, bool]] = deque()  # (monotonic, processed)
         self._started_at = time.monotonic()
-        self._summary: dict[str, Any] | None = None
+        self._summary: RunSummary | None = None
         self._error: str | None = None
 
     # -- writers (pipeline side) -------------------------------------------------------
@@ -205,7 +204,7 @@ class Mailbox:
             self._detections += 1
             self._detection_seconds.append(output.seconds)
 
-    def finished(self, summary: dict[str, Any] | None, error: str | None) -> None:
+    def finished(self, summary: RunSummary | None, error: str | None) -> None:
         with self._lock:
             self._seq += 1
             self._state = "failed" if error else "finished"
@@ -310,7 +309,7 @@ class PipelineWorker:
         self.config = config
         self.realtime = realtime
         self.mailbox = Mailbox()
-        self.summary: dict[str, Any] | None = None
+        self.summary: RunSummary | None = None
         self.error: str | None = None
         self.error_is_user = False
         self._opened = opened
@@ -352,7 +351,7 @@ class PipelineWorker:
                 self._controls.stop_reason = reason
             pipeline = self._controls.pipeline
             if pipeline is not None:
-                pipeline.buffer.abort(self._controls.stop_reason)
+                pipeline.stop(self._controls.stop_reason)
         if not self._thread.is_alive() and self._thread.ident is None \
                 and self._opened is not None:  # never started: release what it holds
             opened, self._opened = self._opened, None
@@ -391,11 +390,11 @@ class PipelineWorker:
             for _ in range(controls.run_now):
                 pipeline.request_detection()
             if controls.stop_reason is not None:
-                pipeline.buffer.abort(controls.stop_reason)
+                pipeline.stop(controls.stop_reason)
         self.mailbox.started(pipeline.total_frames)
         sinks = ([writer.write_frame] if writer else []) + [self.mailbox.result,
                                                             *self._extra_sinks]
-        summary: dict[str, Any] | None = None
+        summary: RunSummary | None = None
         error: str | None = None
         user = False
         try:

@@ -11,14 +11,13 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Mapping
 
-from objecttracker.logger.folder import FRAMES, RESULTS, RESULTS_PART, SUMMARY, OutputFolder, \
-    dump_yaml, write_atomic, write_yaml
 from objecttracker.core.errors import UserError
-from objecttracker.core.types import FrameResult
+from objecttracker.core.types import FrameResult, RunSummary
+from objecttracker.logger.folder import (FRAMES, RESULTS, RESULTS_PART, SUMMARY, OutputFolder,
+                                         dump_yaml, write_atomic, write_yaml)
 
-__all__ = ["FrameResult", "RunWriter", "mot_rows", "write_atomic"]
+__all__ = ["RunWriter", "mot_rows", "write_atomic"]
 
 
 def mot_rows(result: FrameResult) -> str:
@@ -62,7 +61,7 @@ class RunWriter:
                          dump_yaml(result.as_dict()))
         self._results.write(mot_rows(result))
 
-    def close(self, summary: Mapping[str, Any]) -> None:
+    def close(self, summary: RunSummary) -> None:
         """Finish ``results.txt``, write ``summary.yml`` (the run is then complete) and
         release the folder; safe to call once only.  On failure (disk full) the folder
         stays marked incomplete."""

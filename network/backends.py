@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 
 from objecttracker.core.errors import UserError
+from objecttracker.core.extras import require
 
 if TYPE_CHECKING:
     import onnxruntime as ort
@@ -36,7 +37,6 @@ log = logging.getLogger(__name__)
 
 #: ``Network.Backend`` values.
 BACKENDS: tuple[str, ...] = ("onnxruntime", "opencv", "openvino")
-OPENVINO_REQUIREMENT = "openvino==2026.4.0"
 
 #: ``Network.OpencvBackend`` names -> ``cv2.dnn`` constant names.
 OPENCV_BACKENDS: dict[str, str] = {
@@ -298,11 +298,7 @@ class OpenVINOBackend(InferenceBackend):
         input_size: int | None = None,
         fallback_size: int = DEFAULT_INPUT_SIZE,
     ) -> None:
-        try:
-            import openvino as ov
-        except ImportError:
-            raise UserError("Network.Backend openvino needs the openvino package: "
-                            f"pip install '{OPENVINO_REQUIREMENT}'") from None
+        ov = require("openvino", "Network.Backend openvino")
         super().__init__(model)
         core = ov.Core()
         try:

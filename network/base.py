@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import abc
 import math
+
 import numpy as np
 
 from objecttracker.core.types import Detection

@@ -19,9 +19,9 @@ from typing import TYPE_CHECKING, ClassVar, Sequence
 import cv2
 import numpy as np
 
+from objecttracker.core.types import Detection
 from objecttracker.network.backends import BACKENDS, load_error
 from objecttracker.network.base import Detector
-from objecttracker.core.types import Detection
 
 if TYPE_CHECKING:
     import onnxruntime as ort

@@ -25,11 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from objecttracker.network.base import Detector
+from objecttracker.core.errors import UserError
 from objecttracker.core.types import Detection
+from objecttracker.network.base import Detector
 from objecttracker.network.common import nms as nms_indices
 from objecttracker.network.registry import register
-from objecttracker.core.errors import UserError
 
 NAME = "detections-file"
 LABEL = "person"

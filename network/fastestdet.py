@@ -15,8 +15,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from objecttracker.network.common import (Candidates, InputTransform, NetworkDetector, center_to_corners,
-                            fit_resize, to_blob)
+from objecttracker.network.common import (Candidates, InputTransform, NetworkDetector,
+                                          center_to_corners, fit_resize, to_blob)
 from objecttracker.network.registry import register
 
 SCORE_WEIGHTS = (0.6, 0.4)  # obj ** 0.6 * cls ** 0.4, as in the source repository

@@ -19,7 +19,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from objecttracker.network.common import Candidates, InputTransform, NetworkDetector, fit_letterbox, to_blob
+from objecttracker.network.common import (Candidates, InputTransform, NetworkDetector,
+                                          fit_letterbox, to_blob)
 from objecttracker.network.registry import register
 
 MEAN = (103.53, 116.28, 123.675)

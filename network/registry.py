@@ -22,13 +22,12 @@ from __future__ import annotations
 
 import importlib
 from pathlib import Path
-from typing import Callable, TypeVar
+from typing import Callable, Sequence, TypeVar
 
-from typing import Sequence
-
+from objecttracker.core.assets import missing_asset_hint
+from objecttracker.core.errors import UserError
 from objecttracker.network.base import Detector
 from objecttracker.network.labels import load_labels, resolve_class_filter
-from objecttracker.core.errors import UserError
 
 AUTO = "auto"
 
@@ -136,7 +135,7 @@ def create_detector(
 
     path = Path(model).expanduser()
     if not path.is_file():
-        raise UserError(f"model not found: {path}")
+        raise UserError(f"model not found: {path}{missing_asset_hint(path)}")
 
     labels = load_labels(dataset)
     class_filter = resolve_class_filter(labels, list(classes), dataset.strip().upper())

@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from objecttracker.network.common import (Candidates, InputTransform, NetworkDetector, center_to_corners,
-                            fit_letterbox, to_blob)
+from objecttracker.network.common import (Candidates, InputTransform, NetworkDetector,
+                                          center_to_corners, fit_letterbox, to_blob)
 from objecttracker.network.registry import register
 
 PAD_VALUE = 114

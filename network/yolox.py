@@ -14,8 +14,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from objecttracker.network.common import (Candidates, InputTransform, NetworkDetector, center_to_corners,
-                            fit_letterbox, to_blob)
+from objecttracker.network.common import (Candidates, InputTransform, NetworkDetector,
+                                          center_to_corners, fit_letterbox, to_blob)
 from objecttracker.network.registry import register
 
 STRIDES = (8, 16, 32)

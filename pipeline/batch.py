@@ -51,13 +51,14 @@ from typing import Any, Iterable, Sequence
 import yaml
 
 from objecttracker.camera.sources import IMAGE_EXTENSIONS, VIDEO_EXTENSIONS
+from objecttracker.core.errors import UserError
 from objecttracker.logger.folder import SUMMARY, OutputFolder, write_atomic, write_yaml
 from objecttracker.logger.progress import ProgressBar
 from objecttracker.pipeline.config import (DEFAULT_CONFIG, Config, flat_keys, is_device_index,
-                             load_with_overrides)
-from objecttracker.core.errors import UserError
-from objecttracker.pipeline.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGINT, OneLineParser)
+                                           load_with_overrides)
 from objecttracker.pipeline.executor import Interrupt, interruptible, ray_initialised, run_jobs
+from objecttracker.pipeline.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGINT,
+                                          OneLineParser)
 from objecttracker.pipeline.runner import usable_cores
 from objecttracker.pipeline.signals import STOP_SIGNALS, Interrupted, StopSignals
 

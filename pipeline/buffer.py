@@ -36,8 +36,9 @@ from typing import Any, Iterator
 import numpy as np
 
 from objecttracker.core.types import Detection
-from objecttracker.pipeline.policies import (ARRIVAL, NETWORK_FREE, RUN_NOW, TRACKER_ALARM, Decision,
-                               IntervalPolicy, Observation, SchedulingPolicy)
+from objecttracker.pipeline.policies import (ARRIVAL, NETWORK_FREE, RUN_NOW, TRACKER_ALARM,
+                                             Decision, IntervalPolicy, Observation,
+                                             SchedulingPolicy)
 
 COST_SMOOTHING = 0.2  # weight of a new cost measurement in the running means
 NOTHING_YET = object()  # next_result: no result within ``wait_at_most``

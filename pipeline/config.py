@@ -22,8 +22,9 @@ from typing import Any, Callable, Iterable, Mapping
 import yaml
 
 from objecttracker.camera.sources import MAX_FPS, MIN_FPS
-from objecttracker.network.backends import BACKENDS, OPENCV_BACKENDS, OPENCV_TARGETS
+from objecttracker.core.assets import ASSET_PREFIX, resolve_asset
 from objecttracker.core.errors import ConfigError
+from objecttracker.network.backends import BACKENDS, OPENCV_BACKENDS, OPENCV_TARGETS
 
 TRACKER_LIBS = ("opencv", "dlib")
 MAX_BUFFER_SIZE = 256  # frames: 256 1080p frames are 1.6 GB
@@ -66,9 +67,10 @@ def _range(low: float, high: float, *, open_low: bool = False,
 
 
 SCHEMA: tuple[Key, ...] = (
-    Key("Source.Path", (str, int), "assets/PETS09-S2L1.avi",
+    Key("Source.Path", (str, int), "asset:PETS09-S2L1.avi",
         "video file, image folder, printf pattern (img/%06d.jpg), MOTChallenge sequence "
-        "folder, camera device index, or stream URL", path=True),
+        "folder, camera device index, or stream URL; asset:NAME is a file in the asset "
+        "cache", path=True),
     Key("Source.Fps", (int, float), None,
         "frame rate of the source, overriding what the file says (null: from the source)",
         **_range(MIN_FPS, MAX_FPS), nullable=True),
@@ -82,7 +84,8 @@ SCHEMA: tuple[Key, ...] = (
     Key("Network.Architecture", (str,), "auto",
         "detector decoder by registry name (yolox, nanodet, fastestdet, yolov5, yolov8, "
         "detections-file), or auto: chosen from the model's output shapes"),
-    Key("Network.Model", (str,), "assets/yolox_nano.onnx", "ONNX model file", path=True),
+    Key("Network.Model", (str,), "asset:yolox_nano.onnx",
+        "ONNX model file; asset:NAME is a file in the asset cache", path=True),
     Key("Network.Backend", (str,), "onnxruntime", "inference backend",
         lambda v: v in BACKENDS, f"one of {', '.join(BACKENDS)}"),
     Key("Network.Threads", (int,), 0,
@@ -209,8 +212,10 @@ KEYS: dict[str, Key] = {key.name: key for key in SCHEMA}
 
 
 def defaults() -> dict[str, Any]:
-    """The default value of every key, by dotted name, default paths relative to the repo."""
-    return {key.name: _resolve_path(key.default, DEFAULTS_BASE) if key.path else key.default
+    """The default value of every key, by dotted name; relative default paths (``out``)
+    resolve against the current folder, ``asset:NAME`` against the asset cache."""
+    base = Path.cwd()
+    return {key.name: _resolve_path(key.default, base) if key.path else key.default
             for key in SCHEMA}
 
 
@@ -320,9 +325,10 @@ class Config:
         return dict(self._values)
 
 
-#: The folder the default paths (``assets/...``, ``out``) are relative to: the repository.
-DEFAULTS_BASE = Path(__file__).resolve().parents[1]
-DEFAULT_CONFIG = DEFAULTS_BASE / "objecttracker.yml"  # the shipped configuration
+#: The shipped configuration: package data beside the package's ``__init__``
+#: (``objecttracker.py`` in a clone).  Its relative paths resolve against the current
+#: folder, a user's config's against that file's folder.
+DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "objecttracker.yml"
 
 
 def is_device_index(text: str) -> bool:
@@ -331,7 +337,10 @@ def is_device_index(text: str) -> bool:
 
 
 def _resolve_path(value: Any, base: Path) -> Any:
-    """Resolve a relative file path against ``base``; leave device indices and URLs alone."""
+    """Resolve a relative file path against ``base`` and ``asset:NAME`` in the asset
+    cache; leave device indices and URLs alone."""
+    if isinstance(value, str) and value.startswith(ASSET_PREFIX):
+        return resolve_asset(value)
     if not isinstance(value, str) or is_device_index(value) or "://" in value:
         return value
     path = Path(value).expanduser()
@@ -428,7 +437,8 @@ def load_config(path: str | Path | None) -> Config:
         tree = {}
     if not isinstance(tree, Mapping):
         raise ConfigError(f"{origin}: expected a mapping of sections, got {type(tree).__name__}")
-    base = path.resolve().parent
+    shipped = path.resolve() == DEFAULT_CONFIG
+    base = Path.cwd() if shipped else path.resolve().parent
     for name, value in _flatten(tree):
         value = validate_value(name, value, origin)
         if KEYS[name].path:

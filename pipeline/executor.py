@@ -32,10 +32,10 @@ from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence, TypeVar
 
 from objecttracker.core.errors import UserError
+from objecttracker.core.extras import require
 from objecttracker.pipeline.signals import SIGNAL_POLL, Interrupted, StopSignals
 
 REPO = Path(__file__).resolve().parents[1]
-RAY_REQUIREMENT = "ray==2.61.0"
 STOP_WAIT = 15.0  # seconds a cancelled Ray task gets to end before it is given up
 
 J = TypeVar("J")
@@ -195,11 +195,7 @@ def _apply(function: Callable[[J], R], job: J) -> R:
 def _run_ray(function: Callable[[J], R], jobs: Sequence[J], address: str | None,
              threads: int, signals: StopSignals | None,
              on_error: ErrorResult) -> Iterator[R]:
-    try:
-        import ray
-    except ImportError:
-        raise UserError(f"--ray needs Ray: .venv/bin/pip install -r requirements-dev.txt "
-                        f"(or pip install '{RAY_REQUIREMENT}')") from None
+    ray = require("ray", "--ray")
     started_here = False
     if not ray.is_initialized():
         try:

@@ -9,14 +9,14 @@ in what they write or how they judge a run.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
+from objecttracker.core.errors import UserError
+from objecttracker.core.types import RunSummary
 from objecttracker.logger.folder import OutputFolder
 from objecttracker.logger.progress import ProgressBar
 from objecttracker.logger.writers import RunWriter
 from objecttracker.pipeline.buffer import StageStalled
 from objecttracker.pipeline.config import Config
-from objecttracker.core.errors import UserError
 from objecttracker.pipeline.exits import EXIT_FAILED, EXIT_OK, EXIT_SIGINT
 from objecttracker.pipeline.runner import Pipeline
 from objecttracker.pipeline.signals import Interrupted, StopSignals
@@ -27,7 +27,7 @@ class RunOutcome:
     """How a run ended: its exit status, its summary and the line that reports it."""
 
     status: int
-    summary: dict[str, Any]
+    summary: RunSummary
     line: str  # without the "objecttracker: " prefix
 
 
@@ -88,7 +88,7 @@ def run_headless(config: Config, *, realtime: bool = False,
     return judge(status, summary, config["Logger.Path"] if writer else None)
 
 
-def judge(status: int, summary: dict[str, Any], out: str | None) -> RunOutcome:
+def judge(status: int, summary: RunSummary, out: str | None) -> RunOutcome:
     """The final status and report line of a run that produced ``summary``."""
     where = f" to {out}" if out else ""
     reason = summary["end_reason"]

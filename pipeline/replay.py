@@ -21,9 +21,10 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
+from objecttracker.core.errors import UserError
+from objecttracker.core.types import RunSummary
 from objecttracker.logger.folder import INCOMPLETE
 from objecttracker.pipeline.config import flat_keys, load_config, parse_override
-from objecttracker.core.errors import UserError
 from objecttracker.pipeline.policies import Decision, SchedulingPolicy, make_policy, replay
 
 PROG = "objecttracker.pipeline.replay"
@@ -37,7 +38,7 @@ class ReplayReport:
     mismatches: list[tuple[int, Decision, Decision]]  # (frame, recorded, replayed)
 
 
-def policy_for_run(summary: Mapping[str, Any],
+def policy_for_run(summary: RunSummary,
                    overrides: Mapping[str, Any] | None = None) -> SchedulingPolicy:
     """The policy a run used, from its summary (``overrides`` change settings first)."""
     config = load_config(None).with_overrides(flat_keys(summary["config"]),

@@ -16,21 +16,22 @@ import threading
 import time
 import traceback
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 
 from objecttracker.camera.sources import FrameSource, SourceReadError, open_source
+from objecttracker.core.errors import ConfigError, UserError
+from objecttracker.core.types import FrameResult, RunSummary
 from objecttracker.network.base import Detector, sanitize_detections
 from objecttracker.network.registry import create_detector
-from objecttracker.pipeline.buffer import NOTHING_YET, DelayedRealTimeBuffer, FrameSlot, StageStalled
+from objecttracker.pipeline.buffer import (NOTHING_YET, DelayedRealTimeBuffer, FrameSlot,
+                                           StageStalled)
 from objecttracker.pipeline.config import Config
-from objecttracker.core.errors import ConfigError, UserError
-from objecttracker.tracker.lookahead import LookaheadBridge
 from objecttracker.pipeline.policies import make_policy, thumbnail
 from objecttracker.pipeline.regime import Regime, RegimeController
 from objecttracker.pipeline.signals import SIGNAL_POLL, Interrupted, StopSignals
-from objecttracker.core.types import FrameResult
+from objecttracker.tracker.lookahead import LookaheadBridge
 from objecttracker.tracker.multi import MOTION_ONLY, MultiObjectTracker, VisualFactory
 from objecttracker.tracker.single import validate_tracker
 
@@ -366,7 +367,7 @@ class Pipeline:
 
     # -- running -------------------------------------------------------------------
     def run(self, sinks: list[ResultSink] | None = None,
-            signals: StopSignals | None = None) -> dict[str, Any]:
+            signals: StopSignals | None = None) -> RunSummary:
         """Run to the end of the source (or an interrupt); return the summary.
 
         An interrupt (``KeyboardInterrupt``, or :class:`~objecttracker.pipeline.signals.Interrupted`
@@ -452,16 +453,17 @@ class Pipeline:
         """Pause or resume scheduled detection; tracking goes on either way."""
         self.buffer.set_detection_enabled(enabled)
 
-    def stop(self) -> None:
-        """Ask a running pipeline to stop (from any thread, e.g. the GUI's)."""
-        self.buffer.abort("stopped")
+    def stop(self, reason: str = "stopped") -> None:
+        """Ask a running pipeline to stop (from any thread, e.g. the GUI's); ``reason``
+        becomes the summary's ``end_reason``."""
+        self.buffer.abort(reason)
 
     def close(self) -> None:
         """Release the source and the detector (also for a pipeline that never ran)."""
         self.source.close()
         self.detector.close()
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> RunSummary:
         """Counters and rates of the run so far, plus the effective configuration."""
         def rate(counter: _Counters) -> float:
             return round(counter.frames / counter.busy_seconds, 2) if counter.busy_seconds else 0.0

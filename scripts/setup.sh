@@ -2,7 +2,9 @@
 # Idempotent set-up for a fresh Debian/Ubuntu machine (safe to run again):
 #   1. system libraries for PyQt5 (xcb platform), OpenCV and Xvfb, when root with apt-get;
 #   2. a virtual environment in .venv (python3.11 preferred) with the pinned requirements;
-#   3. the default assets in assets/ (python -m objecttracker.pipeline.assets).
+#   3. the default assets in the per-user asset cache (objecttracker fetch-assets; the
+#      cache is $OBJECTTRACKER_CACHE, else ~/.cache/objecttracker), the demo video taken
+#      from Debian's opencv-doc package when the offline folder has none.
 #
 # Usage: bash scripts/setup.sh [--assets DIR]
 #   --assets DIR  offline folder holding yolox_nano.onnx (and optionally PETS09-S2L1.avi or
@@ -15,9 +17,9 @@ ASSET_ARGS=()
 while [ $# -gt 0 ]; do
     case "$1" in
         --assets) [ $# -ge 2 ] || { echo "setup.sh: --assets needs a folder" >&2; exit 2; }
-                  ASSET_ARGS=(--assets "$2"); shift 2 ;;
-        --assets=*) ASSET_ARGS=(--assets "${1#--assets=}"); shift ;;
-        -h|--help) sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+                  ASSET_ARGS=(--from "$2"); shift 2 ;;
+        --assets=*) ASSET_ARGS=(--from "${1#--assets=}"); shift ;;
+        -h|--help) sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
         *) echo "setup.sh: unknown argument: $1 (usage: bash scripts/setup.sh [--assets DIR])" >&2; exit 2 ;;
     esac
 done
@@ -68,24 +70,13 @@ PY=.venv/bin/python
 export PIP_DISABLE_PIP_VERSION_CHECK=1
 "$PY" -m pip install -q -r requirements.txt -r requirements-dev.txt
 "$PY" -m pip install -q --no-deps -r requirements-nodeps.txt  # see the file for why
-# Editable install (console script `objecttracker`), redone only when pyproject.toml
-# or the requirements change, or objecttracker.py appears (the finder maps it at install time).
-# Without build isolation when the venv can build it itself (setuptools >= 70.1, or >= 64
-# with wheel); otherwise pip fetches setuptools. Its chatty build warnings are shown only
-# on failure.
+# Editable install (console script `objecttracker`; hatchling comes from
+# requirements-dev.txt, so no build isolation), redone only when pyproject.toml or the
+# requirements change.  Its build output is shown only on failure.
 STAMP=.venv/.objecttracker-editable
-want="$({ cat pyproject.toml requirements.txt requirements-dev.txt requirements-nodeps.txt; ls objecttracker.py 2>/dev/null || true; } | sha256sum | cut -d' ' -f1)"
+want="$(cat pyproject.toml requirements.txt requirements-dev.txt requirements-nodeps.txt | sha256sum | cut -d' ' -f1)"
 if [ "$(cat "$STAMP" 2>/dev/null)" != "$want" ] || ! "$PY" -m pip show -q objecttracker >/dev/null 2>&1; then
-    editable=(-m pip install -q --no-deps -e .)
-    if "$PY" - 2>/dev/null <<'PYCHECK'
-import importlib.util, sys, setuptools
-v = tuple(int(x) for x in setuptools.__version__.split(".")[:2] if x.isdigit())
-sys.exit(not (v >= (70, 1) or (v >= (64,) and importlib.util.find_spec("wheel"))))
-PYCHECK
-    then
-        editable+=(--no-build-isolation)
-    fi
-    if ! log="$("$PY" "${editable[@]}" 2>&1)"; then
+    if ! log="$("$PY" -m pip install -q --no-deps --no-build-isolation -e . 2>&1)"; then
         echo "$log" >&2
         echo "setup: 'pip install -e .' failed" >&2
         exit 1
@@ -95,4 +86,28 @@ fi
 echo "setup: python packages ok ($("$PY" --version 2>&1) in .venv)"
 
 # --- 3. assets ---------------------------------------------------------------------------
-"$PY" -m objecttracker.pipeline.assets ${ASSET_ARGS[@]+"${ASSET_ARGS[@]}"}
+# The demo video is Debian opencv-doc's examples/data/vtest.avi: without one in the offline
+# folder or the cache, download that package (no root needed) and offer its copy.
+OFFLINE="${ASSET_ARGS[1]:-${OBJECTTRACKER_ASSETS:-}}"
+CACHE="$("$PY" -c 'from objecttracker.core.assets import asset_dir; print(asset_dir())')"
+if [ ! -f "$CACHE/PETS09-S2L1.avi" ] && [ ! -f "$OFFLINE/PETS09-S2L1.avi" ] \
+        && [ ! -f "$OFFLINE/vtest.avi" ] && command -v apt-get >/dev/null 2>&1 \
+        && command -v dpkg-deb >/dev/null 2>&1; then
+    DEB_DIR="$(mktemp -d)"
+    trap 'rm -rf "$DEB_DIR"' EXIT
+    if (cd "$DEB_DIR" && { apt-get download -q opencv-doc >/dev/null 2>&1 \
+            || { [ "$(id -u)" = 0 ] && apt-get update -qq && apt-get download -q opencv-doc >/dev/null 2>&1; }; }) \
+        && dpkg-deb -x "$DEB_DIR"/opencv-doc_*.deb "$DEB_DIR/x"; then
+        mkdir -p "$DEB_DIR/from"
+        found="$(find "$DEB_DIR/x" -name 'vtest.avi*' | head -n 1)"
+        case "$found" in
+            *.gz) gunzip -c "$found" > "$DEB_DIR/from/vtest.avi" ;;
+            ?*) cp "$found" "$DEB_DIR/from/vtest.avi" ;;
+        esac
+        [ -n "$OFFLINE" ] && [ -f "$OFFLINE/yolox_nano.onnx" ] && cp "$OFFLINE/yolox_nano.onnx" "$DEB_DIR/from/"
+        "$PY" -m objecttracker.core.assets --from "$DEB_DIR/from" >/dev/null || true
+    else
+        echo "setup: could not take the demo video from Debian's opencv-doc package (optional)"
+    fi
+fi
+"$PY" -m objecttracker.core.assets ${ASSET_ARGS[@]+"${ASSET_ARGS[@]}"}

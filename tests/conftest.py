@@ -6,9 +6,10 @@ from pathlib import Path
 
 import pytest
 
+from objecttracker.core.assets import VIDEO_NAME, asset_dir
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED = REPO_ROOT.parent / "shared"
-ASSETS = REPO_ROOT / "assets"
 
 
 def shared_path(*parts: str) -> Path:
@@ -20,8 +21,8 @@ def shared_path(*parts: str) -> Path:
 
 
 def demo_video() -> Path:
-    """The PETS09-S2L1 video fetched by scripts/setup.sh into assets/, or skip."""
-    path = ASSETS / "PETS09-S2L1.avi"
+    """The PETS09-S2L1 video that scripts/setup.sh fetched into the asset cache, or skip."""
+    path = asset_dir() / VIDEO_NAME
     if not path.exists():
         pytest.skip(f"demo video missing: {path} (run scripts/setup.sh)")
     return path

@@ -1,4 +1,4 @@
-"""pipeline.assets: offline copies, hash warnings, idempotence. No network here."""
+"""core.assets: the asset cache, offline copies, hash warnings, idempotence. No network here."""
 
 from __future__ import annotations
 
@@ -8,13 +8,13 @@ from pathlib import Path
 
 import pytest
 
-from objecttracker.pipeline import assets
+from objecttracker.core import assets
 from tests.conftest import shared_path
 
 
 @pytest.fixture(autouse=True)
 def no_network(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Fail loudly if a test would download or call apt-get."""
+    """Fail loudly if a test would download or start a process."""
 
     def forbidden(*args, **kwargs):
         raise AssertionError(f"network/subprocess call in a test: {args!r}")
@@ -90,7 +90,6 @@ def test_video_prefers_pets_name_over_vtest(tmp_path: Path, offline: Path) -> No
 
 def test_main_fails_clearly_without_model(tmp_path: Path, monkeypatch, capsys) -> None:
     monkeypatch.setattr(assets, "_download", _fail_download)
-    monkeypatch.setattr(assets, "_video_from_opencv_doc", lambda target: None)
     monkeypatch.delenv(assets.OFFLINE_ENV, raising=False)
     dest = tmp_path / "assets"
 
@@ -117,3 +116,44 @@ def test_shared_model_matches_pinned_hash() -> None:
 
 def _fail_download(url: str, target: Path, timeout: float = 0) -> None:
     raise OSError("GitHub unreachable")
+
+
+def test_cache_location_follows_the_environment(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.delenv(assets.CACHE_ENV, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert assets.asset_dir() == tmp_path / "xdg" / "objecttracker"
+    monkeypatch.setenv(assets.CACHE_ENV, str(tmp_path / "mine"))
+    assert assets.asset_dir() == tmp_path / "mine"
+    assert assets.resolve_asset("asset:yolox_nano.onnx") == str(tmp_path / "mine" / "yolox_nano.onnx")
+    assert assets.resolve_asset("models/yolox_nano.onnx") == "models/yolox_nano.onnx"
+
+
+def test_config_paths_name_the_cache_and_the_current_folder(tmp_path: Path, monkeypatch) -> None:
+    """The shipped config's asset: paths land in the cache and its ``out`` in the current
+    folder; a user's config's relative paths resolve against that config's folder."""
+    from objecttracker.pipeline.config import DEFAULT_CONFIG, load_config
+
+    monkeypatch.setenv(assets.CACHE_ENV, str(tmp_path / "cache"))
+    monkeypatch.chdir(tmp_path)
+    shipped = load_config(DEFAULT_CONFIG)
+    assert shipped["Network.Model"] == str(tmp_path / "cache" / assets.MODEL_NAME)
+    assert shipped["Source.Path"] == str(tmp_path / "cache" / assets.VIDEO_NAME)
+    assert shipped["Logger.Path"] == str(tmp_path / "out")
+    mine = tmp_path / "configs" / "my.yml"
+    mine.parent.mkdir()
+    mine.write_text("Network:\n  Model: models/m.onnx\nLogger:\n  Path: runs\n")
+    config = load_config(mine)
+    assert config["Network.Model"] == str(tmp_path / "configs" / "models" / "m.onnx")
+    assert config["Logger.Path"] == str(tmp_path / "configs" / "runs")
+    assert config["Source.Path"] == str(tmp_path / "cache" / assets.VIDEO_NAME)
+
+
+def test_a_missing_asset_names_the_command_that_fetches_it(tmp_path: Path, monkeypatch) -> None:
+    from objecttracker.camera.sources import open_source
+    from objecttracker.core.errors import UserError
+
+    monkeypatch.setenv(assets.CACHE_ENV, str(tmp_path))
+    with pytest.raises(UserError, match="fetch-assets"):
+        open_source(str(tmp_path / assets.VIDEO_NAME))
+    with pytest.raises(UserError, match="does not exist: [^(]*$"):
+        open_source(str(tmp_path / "elsewhere" / assets.VIDEO_NAME))

@@ -1353,9 +1353,8 @@ def _product_sources() -> list[Path]:
 
 
 def test_no_shell_and_no_unsafe_yaml_in_the_product() -> None:
-    """YAML only through safe_load; no shell anywhere; processes are started only by
-    pipeline/assets.py (apt-get download, dpkg-deb -x, as argument lists) and by the
-    benchmarks in bench/ (a fresh Python on themselves), never with user input."""
+    """YAML only through safe_load; no shell anywhere; processes are started only by the
+    benchmarks in bench/ (a fresh Python on themselves), never by the product."""
     import re
 
     unsafe = re.compile(r"shell\s*=\s*True|os\.system\(|os\.popen\(|os\.exec\w*\(|"
@@ -1366,8 +1365,5 @@ def test_no_shell_and_no_unsafe_yaml_in_the_product() -> None:
         text = path.read_text(encoding="utf-8", errors="replace")
         rel = path.relative_to(REPO_ROOT).as_posix()
         assert not unsafe.search(text), f"{rel}: {unsafe.search(text).group(0)}"
-        if rel != "pipeline/assets.py" and not rel.startswith("bench/"):
+        if not rel.startswith("bench/"):
             assert not spawn.search(text), f"{rel} starts processes"
-    assets = (REPO_ROOT / "pipeline" / "assets.py").read_text(encoding="utf-8")
-    calls = re.findall(r"_run\((\[[^\]]*\]|\w+)", assets)
-    assert calls and all(c.startswith("[") or c in ("download", "cmd") for c in calls), calls

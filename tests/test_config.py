@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from objecttracker.core.assets import asset_dir
 from objecttracker.pipeline.config import KEYS, SCHEMA, Config, ConfigError, defaults, load_config, \
     parse_override
 
@@ -70,14 +71,13 @@ def test_shipped_yml_has_exactly_the_schema_keys_and_defaults() -> None:
             f"{name}: yml has {value!r}, schema default is {default!r}"
 
 
-def test_shipped_yml_loads_and_resolves_paths_beside_itself() -> None:
+def test_shipped_yml_states_every_default() -> None:
+    """objecttracker.yml, loaded, gives the code's default for every key: the file a user
+    reads is the configuration they get (asset: paths in the cache, ``out`` here)."""
     config = load_config(SHIPPED)
     assert config.source == str(SHIPPED)
-    for key in SCHEMA:
-        if key.path:
-            assert Path(config[key.name]) == REPO_ROOT / key.default
-        else:
-            assert config[key.name] == key.default
+    assert config.flat() == defaults()
+    assert config["Network.Model"] == str(asset_dir() / "yolox_nano.onnx")
 
 
 def test_every_key_is_documented() -> None:

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from objecttracker.core.types import Box
 
+from objecttracker.core.types import Box
 
 _POSITION_STD = 1.0 / 20.0  # of the box height, per frame
 _VELOCITY_STD = 1.0 / 160.0

@@ -133,6 +133,24 @@ class MultiObjectTracker:
             self._pool.shutdown()
             self._pool = None
 
+    def __enter__(self) -> MultiObjectTracker:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+    def reset(self) -> None:
+        """Forget every track, as for a new video: IDs start again at 1."""
+        self._tracks = []
+        self._ids = itertools.count(1)
+        self._first_detections = True
+        self.lost_in_last_frame = 0
+
+    @property
+    def followed_visually(self) -> int:
+        """How many tracks a visual tracker is following now."""
+        return sum(1 for t in self._tracks if t.visual is not None)
+
     @property
     def tracks(self) -> list[TrackedObject]:
         """The objects to show: confirmed tracks that are not lost."""

@@ -27,8 +27,8 @@ import cv2
 import numpy as np
 
 from objecttracker.core.errors import UserError
+from objecttracker.core.extras import require
 from objecttracker.core.types import Box
-
 
 #: Tracker types per library, in the order shown to the user.
 TRACKER_TYPES: dict[str, tuple[str, ...]] = {
@@ -307,11 +307,7 @@ class DlibCorrelationTracker(VisualTracker):
             threshold = float("nan")
         if not math.isfinite(threshold) or threshold <= 0:
             raise UserError(f"psr_threshold must be a positive number, got {psr_threshold!r}")
-        try:
-            import dlib  # imported lazily so OpenCV-only installs still work
-        except ImportError as exc:
-            raise UserError("the dlib tracker needs dlib; install dlib-bin or dlib") from exc
-        self._dlib: Any = dlib
+        self._dlib: Any = require("dlib", "the dlib tracker (Tracker.Lib: dlib)")
         self.psr_threshold = threshold
         self._tracker: Any = None
         self.last_psr: float = float("nan")

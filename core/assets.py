@@ -1,64 +1,81 @@
-"""Fetch the default assets once into ``assets/``: the YOLOX-nano model and the demo video.
+"""The default assets (the YOLOX-nano model and the PETS09-S2L1 demo video) and where
+they live: a per-user cache.
 
-Usage::
+    objecttracker fetch-assets [--from DIR] [--dest DIR]
 
-    python -m objecttracker.pipeline.assets [--assets DIR] [--dest DIR]
+The cache is ``$OBJECTTRACKER_CACHE`` when set, else ``$XDG_CACHE_HOME/objecttracker``,
+else ``~/.cache/objecttracker``.  A config path written ``asset:NAME`` names the file
+``NAME`` there (the shipped ``objecttracker.yml`` uses ``asset:yolox_nano.onnx`` and
+``asset:PETS09-S2L1.avi``), so an installed package finds its demo from any folder.
 
-* ``yolox_nano.onnx`` is copied from an offline folder (``--assets DIR`` or the
-  ``OBJECTTRACKER_ASSETS`` environment variable) when it holds one, otherwise downloaded
-  from the official YOLOX GitHub release.
-* ``PETS09-S2L1.avi`` (the MOT15 PETS09-S2L1 sequence as a video) is copied from the
-  offline folder (``PETS09-S2L1.avi`` or ``vtest.avi``), otherwise taken from Debian's
-  ``opencv-doc`` package (``examples/data/vtest.avi``) via ``apt-get download``.
-
-Every file is checked against a known sha256; a mismatch is a warning, not an error (the
-release file may be serialised differently). Files already present are kept ("ok
-(cached)"), files are written atomically (temporary file + ``os.replace``). The exit
-status is 0 when the model is present at the end, 1 otherwise; a missing video is only a
-warning.
+Fetching copies each file from an offline folder (``--from DIR`` or
+``$OBJECTTRACKER_ASSETS``; the video may be named ``vtest.avi``, as in Debian's
+``opencv-doc`` package) or, for the model only, downloads it from the YOLOX release: only
+when this command is run, never during a run.  Each file is checked against a known
+sha256 (a mismatch is a warning: a release may be serialised differently), written
+atomically, and kept when already there.  Exit status 0 when the model is present at the
+end; the demo video is optional.
 """
 
 from __future__ import annotations
 
 import argparse
-import gzip
 import hashlib
 import http.client
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
 import urllib.request
 from pathlib import Path
 from typing import IO, Callable, Sequence
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-ASSET_DIR = REPO_ROOT / "assets"
+__all__ = ["ASSET_PREFIX", "asset_dir", "resolve_asset", "missing_asset_hint", "fetch_assets",
+           "main"]
+
+CACHE_ENV = "OBJECTTRACKER_CACHE"
 OFFLINE_ENV = "OBJECTTRACKER_ASSETS"
+#: A config path starting with this names a file in :func:`asset_dir`.
+ASSET_PREFIX = "asset:"
 
 MODEL_NAME = "yolox_nano.onnx"
-MODEL_URL = "https://github.com/Megvii-BaseDetection/YOLOX/releases/download/0.1.1rc0/yolox_nano.onnx"
+MODEL_URL = ("https://github.com/Megvii-BaseDetection/YOLOX/releases/download/0.1.1rc0/"
+             "yolox_nano.onnx")
 MODEL_SHA256 = "695e750a5d5754bb5a8d5325643b59282191a7e7a564e435a415fd3c578eab14"
 DOWNLOAD_TIMEOUT_S = 30
 
 VIDEO_NAME = "PETS09-S2L1.avi"
 VIDEO_SHA256 = "45cddc9490be69345cbdab64ca583be65987e864ca408038e648db99e10516cf"
 VIDEO_OFFLINE_NAMES = (VIDEO_NAME, "vtest.avi")
-VIDEO_DEB_PACKAGE = "opencv-doc"
-VIDEO_DEB_MEMBER = "usr/share/doc/opencv-doc/examples/data/vtest.avi"
 
 EXPECTED_SHA256 = {MODEL_NAME: MODEL_SHA256, VIDEO_NAME: VIDEO_SHA256}
+FETCH_HINT = "objecttracker fetch-assets --from DIR (a folder with yolox_nano.onnx)"
+_VIDEO_HOWTO = (f"put {VIDEO_NAME} (or vtest.avi from Debian's opencv-doc package, "
+                "examples/data/) into the --from folder")
+_MODEL_HOWTO = f"download {MODEL_URL} into a folder and run {FETCH_HINT}"
 
-_VIDEO_HOWTO = (
-    f"put {VIDEO_NAME} (or vtest.avi) into the --assets folder, or on Debian/Ubuntu run: "
-    f"apt-get download {VIDEO_DEB_PACKAGE} && dpkg-deb -x {VIDEO_DEB_PACKAGE}_*.deb x && "
-    f"cp x/{VIDEO_DEB_MEMBER} assets/{VIDEO_NAME}"
-)
-_MODEL_HOWTO = (
-    f"download {MODEL_URL} into the --assets folder (or set {OFFLINE_ENV}=DIR), "
-    f"or save it as assets/{MODEL_NAME}"
-)
+
+def asset_dir() -> Path:
+    """The per-user asset cache (not created here)."""
+    override = os.environ.get(CACHE_ENV, "").strip()
+    if override:
+        return Path(override).expanduser()
+    xdg = os.environ.get("XDG_CACHE_HOME", "").strip()
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "objecttracker"
+
+
+def resolve_asset(value: str) -> str:
+    """``asset:NAME`` as a path in :func:`asset_dir`; any other value unchanged."""
+    if not value.startswith(ASSET_PREFIX):
+        return value
+    return str(asset_dir() / value[len(ASSET_PREFIX):])
+
+
+def missing_asset_hint(path: Path) -> str:
+    """For a missing file in the asset cache, how to fill it; ``""`` elsewhere."""
+    if Path(path).parent != asset_dir():
+        return ""
+    return f" (the asset cache: fill it with {FETCH_HINT})"
 
 
 def sha256_file(path: Path) -> str:
@@ -89,10 +106,8 @@ def _check_hash(name: str, path: Path, *, where: str) -> str:
     actual = sha256_file(path)
     expected = EXPECTED_SHA256[name]
     if actual != expected:
-        _warn(
-            f"{name}: sha256 of {where} is {actual}, expected {expected}; "
-            "keeping it anyway (the file may be serialised differently)"
-        )
+        _warn(f"{name}: sha256 of {where} is {actual}, expected {expected}; "
+              "keeping it anyway (the file may be serialised differently)")
     return actual
 
 
@@ -113,11 +128,9 @@ def _atomic_write(target: Path, fill: Callable[[IO[bytes]], None]) -> None:
         raise
 
 
-def _atomic_copy(src: Path, target: Path, *, gunzip: bool = False) -> None:
-    opener = gzip.open if gunzip else open
-
+def _atomic_copy(src: Path, target: Path) -> None:
     def fill(out: IO[bytes]) -> None:
-        with opener(src, "rb") as fh:
+        with open(src, "rb") as fh:
             shutil.copyfileobj(fh, out, 1 << 20)
 
     _atomic_write(target, fill)
@@ -161,10 +174,8 @@ def _cached(name: str, target: Path, candidate: Path | None) -> bool:
         return True
     if candidate is not None and sha256_file(candidate) != actual:
         return False  # a different offline copy is available: take that instead
-    _warn(
-        f"{name}: cached {target} has sha256 {actual}, expected {EXPECTED_SHA256[name]}; "
-        "keeping it (delete it to fetch again)"
-    )
+    _warn(f"{name}: cached {target} has sha256 {actual}, expected {EXPECTED_SHA256[name]}; "
+          "keeping it (delete it to fetch again)")
     _say(name, f"ok (cached) {target}")
     return True
 
@@ -198,76 +209,23 @@ def _fetch_model(dest: Path, offline: Path | None) -> Path | None:
     return target
 
 
-def _run(cmd: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, check=False)
-
-
-def _tail(proc: subprocess.CompletedProcess[str]) -> str:
-    text = (proc.stderr or proc.stdout or "").strip().splitlines()
-    return text[-1] if text else f"exit status {proc.returncode}"
-
-
-def _video_from_opencv_doc(target: Path) -> str | None:
-    """Extract vtest.avi from Debian's opencv-doc package into ``target``.
-
-    Returns a description of the source on success; warns and returns None on failure.
-    """
-    missing = [tool for tool in ("apt-get", "dpkg-deb") if shutil.which(tool) is None]
-    if missing:
-        _warn(f"{VIDEO_NAME}: {' and '.join(missing)} not available; {_VIDEO_HOWTO}")
-        return None
-    with tempfile.TemporaryDirectory(prefix="objecttracker-opencv-doc-") as tmp_name:
-        tmp = Path(tmp_name)
-        download = ["apt-get", "download", "-q", VIDEO_DEB_PACKAGE]
-        proc = _run(download, tmp)
-        if proc.returncode != 0 and hasattr(os, "geteuid") and os.geteuid() == 0:
-            # Stale or absent package lists are the usual cause: refresh once and retry.
-            _run(["apt-get", "update", "-qq"], tmp)
-            proc = _run(download, tmp)
-        debs = sorted(tmp.glob(f"{VIDEO_DEB_PACKAGE}_*.deb"))
-        if proc.returncode != 0 or not debs:
-            _warn(f"{VIDEO_NAME}: 'apt-get download {VIDEO_DEB_PACKAGE}' failed ({_tail(proc)}); {_VIDEO_HOWTO}")
-            return None
-        deb = debs[-1]
-        size_mb = deb.stat().st_size / 1e6
-        root = tmp / "x"
-        proc = _run(["dpkg-deb", "-x", str(deb), str(root)], tmp)
-        if proc.returncode != 0:
-            _warn(f"{VIDEO_NAME}: 'dpkg-deb -x {deb.name}' failed ({_tail(proc)}); {_VIDEO_HOWTO}")
-            return None
-        member = root / VIDEO_DEB_MEMBER
-        gz_member = root / (VIDEO_DEB_MEMBER + ".gz")
-        if member.is_file():
-            _atomic_copy(member, target)
-        elif gz_member.is_file():
-            _atomic_copy(gz_member, target, gunzip=True)
-        else:
-            _warn(f"{VIDEO_NAME}: {deb.name} has no {VIDEO_DEB_MEMBER}; {_VIDEO_HOWTO}")
-            return None
-        return f"{deb.name}, {size_mb:.1f} MB"
-
-
 def _fetch_video(dest: Path, offline: Path | None) -> Path | None:
     target = dest / VIDEO_NAME
     if _from_cache_or_offline(VIDEO_NAME, target, offline, VIDEO_OFFLINE_NAMES):
         return target
-    source = _video_from_opencv_doc(target)
-    if source is None:
-        _say(VIDEO_NAME, "MISSING (see the WARNING); the demo video is optional")
-        return None
-    _check_hash(VIDEO_NAME, target, where=f"{VIDEO_DEB_MEMBER} from {source}")
-    _say(VIDEO_NAME, f"ok (extracted from {source}) {target}")
-    return target
+    _say(VIDEO_NAME, f"MISSING (optional: the demo video); {_VIDEO_HOWTO}")
+    return None
 
 
-def fetch_assets(dest: Path = ASSET_DIR, offline: Path | None = None) -> dict[str, Path]:
-    """Make sure the default assets are in ``dest``; return ``{name: path}`` of those present.
+def fetch_assets(dest: Path | None = None, offline: Path | None = None) -> dict[str, Path]:
+    """Make sure the default assets are in ``dest`` (default :func:`asset_dir`); return
+    ``{name: path}`` of those present.
 
     ``offline`` is a folder searched first (no network); ``None`` means none (the
     ``$OBJECTTRACKER_ASSETS`` variable is read by the command line, see
-    :func:`default_offline`). Never raises for a missing asset: it prints a warning.
+    :func:`default_offline`). Never raises for a missing asset: it prints why.
     """
-    dest = Path(dest)
+    dest = Path(dest) if dest is not None else asset_dir()
     dest.mkdir(parents=True, exist_ok=True)
     if offline is not None:
         offline = Path(offline)
@@ -282,30 +240,28 @@ def fetch_assets(dest: Path = ASSET_DIR, offline: Path | None = None) -> dict[st
     return found
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def main(argv: Sequence[str] | None = None, prog: str = "objecttracker fetch-assets") -> int:
+    """The ``fetch-assets`` command; returns its exit status."""
     parser = argparse.ArgumentParser(
-        prog="python -m objecttracker.pipeline.assets",
-        description="Fetch the default model and demo video once into assets/.",
-    )
-    parser.add_argument(
-        "--assets",
-        type=Path,
-        default=None,
-        metavar="DIR",
-        help=f"offline folder holding {MODEL_NAME} and/or {VIDEO_NAME} or vtest.avi "
-        f"(default: ${OFFLINE_ENV})",
-    )
-    parser.add_argument(
-        "--dest", type=Path, default=ASSET_DIR, metavar="DIR", help=f"where to put them (default: {ASSET_DIR})"
-    )
+        prog=prog, description="Put the default model and demo video into the asset cache.")
+    parser.add_argument("--from", dest="offline", type=Path, default=None, metavar="DIR",
+                        help=f"offline folder holding {MODEL_NAME} and/or {VIDEO_NAME} or "
+                             f"vtest.avi (default: ${OFFLINE_ENV})")
+    parser.add_argument("--dest", type=Path, default=None, metavar="DIR",
+                        help=f"where to put them (default: {asset_dir()}, or ${CACHE_ENV})")
     args = parser.parse_args(argv)
-    offline = args.assets if args.assets is not None else default_offline()
-    found = fetch_assets(args.dest, offline)
+    offline = args.offline if args.offline is not None else default_offline()
+    dest = args.dest if args.dest is not None else asset_dir()
+    try:
+        found = fetch_assets(dest, offline)
+    except OSError as exc:
+        print(f"{prog}: error: cannot write {dest}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
     if MODEL_NAME not in found:
-        print(f"ERROR: {MODEL_NAME} is missing from {args.dest}: {_MODEL_HOWTO}", file=sys.stderr)
+        print(f"ERROR: {MODEL_NAME} is missing from {dest}: {_MODEL_HOWTO}", file=sys.stderr)
         return 1
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(prog="python -m objecttracker.core.assets"))
