@@ -16,7 +16,7 @@ input size the detector accepts:
   all rows;
 - **person AP@0.5** (VOC all points, :mod:`objecttracker.evaluation.ap`, continuous IoU, NMS 0.45)
   on the 71 TUD-Campus frames, and on PETS09-S2L1 (every ``--pets-step``-th frame of
-  ``assets/PETS09-S2L1.avi`` against ``../shared/data/mot15/PETS09-S2L1/gt/gt.txt``)
+  the demo video (asset cache) against ``../shared/data/mot15/PETS09-S2L1/gt/gt.txt``)
   when the video is there; twice from one inference pass: over the whole curve
   (scores >= :data:`objecttracker.evaluation.ap.WHOLE_CURVE_FLOOR`, how the shared references were
   made) and at the model's stated deployment threshold (the curve ended there).

@@ -46,9 +46,9 @@ PROG = "bench.gui_fps"
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     parser.add_argument("--source", default=str(DEFAULT_SOURCE),
-                        help="input (default: assets/PETS09-S2L1.avi)")
+                        help="input (default: the demo video in the asset cache)")
     parser.add_argument("--model", default=str(DEFAULT_MODEL),
-                        help="ONNX model (default: assets/yolox_nano.onnx)")
+                        help="ONNX model (default: yolox_nano.onnx in the asset cache)")
     parser.add_argument("--tracker", default="MEDIANFLOW",
                         help="visual tracker type (default: MEDIANFLOW; CORRELATION: dlib)")
     parser.add_argument("--interval", type=positive_int, default=4,

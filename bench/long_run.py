@@ -172,9 +172,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--warmup", type=int, default=2000,
                         help="frames before the memory reference is taken (default: 2000)")
     parser.add_argument("--source", default=str(DEFAULT_SOURCE),
-                        help="video to loop (default: assets/PETS09-S2L1.avi)")
+                        help="video to loop (default: the demo video in the asset cache)")
     parser.add_argument("--model", default=str(DEFAULT_MODEL),
-                        help="ONNX detector (default: assets/yolox_nano.onnx)")
+                        help="ONNX detector (default: yolox_nano.onnx in the asset cache)")
     parser.add_argument("--tracker", default="MEDIANFLOW",
                         help="visual tracker type (default: MEDIANFLOW)")
     parser.add_argument("--interval", type=positive_int, default=4,

@@ -4,7 +4,7 @@
                                       [--trackers MOSSE MEDIANFLOW KCF CORRELATION CSRT]
                                       [--source PATH] [--gt PATH]
 
-Loads ``--frames + 2`` real frames into memory (assets/PETS09-S2L1.avi, or the
+Loads ``--frames + 2`` real frames into memory (the demo video in the asset cache, or the
 TUD-Campus images of ../shared when the video is absent), seeds a
 :class:`objecttracker.tracker.multi.MultiObjectTracker` with ``--objects`` detections on the first
 frame (the ground-truth boxes of frame 1 from ``gt.txt``; when there are fewer, copies

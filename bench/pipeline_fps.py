@@ -85,9 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "every_frame, interval (2, 4, 8) and buffer schedulers.",
         epilog="Smoke check: python -m bench.pipeline_fps --max-frames 30 --repeat 1")
     parser.add_argument("--source", metavar="PATH", default=str(DEFAULT_SOURCE),
-                        help="video or image sequence (default: assets/PETS09-S2L1.avi)")
+                        help="video or image sequence (default: the demo video in the asset cache)")
     parser.add_argument("--model", metavar="PATH", default=str(DEFAULT_MODEL),
-                        help="ONNX detector (default: assets/yolox_nano.onnx)")
+                        help="ONNX detector (default: yolox_nano.onnx in the asset cache)")
     parser.add_argument("--tracker", metavar="TYPE", default="MEDIANFLOW",
                         help="visual tracker type, e.g. MEDIANFLOW, KCF, CSRT, MOSSE; "
                              "CORRELATION uses dlib (default: MEDIANFLOW)")

@@ -5,7 +5,7 @@
 
 Runs the real pipeline headless (``interval`` scheduler; interval 1 is every frame)
 and evaluates its MOTChallenge output with motmetrics at IoU >= 0.5.  Defaults: the
-PETS09-S2L1 video in ``assets/`` against ``../shared/data/mot15/PETS09-S2L1/gt``.
+PETS09-S2L1 video in the asset cache against ``../shared/data/mot15/PETS09-S2L1/gt``.
 Prints a Markdown table: MOTA, IDF1, IDSW, FP, FN and the pipeline's FPS.
 """
 

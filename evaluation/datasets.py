@@ -39,6 +39,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from objecttracker.camera.sources import VIDEO_EXTENSIONS
+from objecttracker.core.assets import resolve_asset
 from objecttracker.core.errors import UserError
 from objecttracker.tracker.geometry import iou_matrix
 
@@ -179,7 +180,7 @@ def find_sequences(data: str | Path, seqs: list[str] | None = None, *,
     if not folders:
         raise UserError(f"--data {root}: no sequence folders with a seqinfo.ini "
                         f"(in it, or in {root / 'train'})")
-    vdir = Path(video_dir) if video_dir is not None else None
+    vdir = Path(resolve_asset(str(video_dir))) if video_dir is not None else None  # asset:
     if vdir is not None and not vdir.is_dir():
         raise UserError(f"--video-dir: not a folder: {vdir}")
     sources = dict(sources or {})

@@ -324,7 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m objecttracker.evaluation.mot", description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="example: python -m objecttracker.evaluation.mot --data ../shared/data/mot15 "
-               "--video-dir assets --output out/mot15 --realtime")
+               "--video-dir asset: --output out/mot15 --realtime")
     parser.add_argument("config", nargs="?", default=None,
                         help=f"configuration file (default: {DEFAULT_CONFIG.name})")
     parser.add_argument("--data", required=True, help="dataset folder (see docs/evaluation.md)")

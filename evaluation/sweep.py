@@ -7,7 +7,7 @@ A sweep file (paths in it are relative to the file; examples in ``evaluation/swe
 
     data: ../../../shared/data/mot15   # dataset folder, as evaluation.mot --data
     seqs: [TUD-Campus]                 # optional: only these sequences
-    video_dir: ../../assets            # optional, as --video-dir
+    video_dir: "asset:"                # optional, as --video-dir (asset: = the asset cache)
     config: ../../objecttracker.yml    # optional base configuration
     metric: mota                       # optional ranking metric (default mota)
     set:                               # optional: fixed overrides for every run
@@ -16,7 +16,7 @@ A sweep file (paths in it are relative to the file; examples in ``evaluation/swe
       Tracker.Type: [MEDIANFLOW, KCF, MOSSE, NONE]
       Tracker.Interval: [2, 4]
       Network:                         # a list of mappings: keys that change together
-        - {name: yolox, Network.Architecture: yolox, Network.Model: ../../assets/yolox_nano.onnx}
+        - {name: yolox, Network.Architecture: yolox, Network.Model: "asset:yolox_nano.onnx"}
         - {name: nanodet, Network.Architecture: nanodet,
            Network.Model: ../../../shared/models/nanodet_m_320.onnx}
 
@@ -57,7 +57,7 @@ from objecttracker.evaluation.metrics import (LOWER_IS_BETTER, METRIC_NAMES, Seq
 from objecttracker.evaluation.mot import (DEFAULT_CONFIG, evaluate_sequence, jsonable, markdown,
                                           run_sequence, write_csv)
 from objecttracker.logger.progress import ProgressBar
-from objecttracker.pipeline.config import KEYS, load_config
+from objecttracker.pipeline.config import KEYS, load_config, resolve_path
 from objecttracker.pipeline.executor import run_jobs
 
 SPEED_KEYS = ("fps_pipeline", "fps_network", "fps_tracker")
@@ -113,9 +113,8 @@ class JobResult:
 
 def _resolve(name: str, value: Any, base: Path) -> Any:
     key = KEYS.get(name)
-    if key is not None and key.path and isinstance(value, str) and value \
-            and not value.isdigit() and "://" not in value and not os.path.isabs(value):
-        return os.path.normpath(base / value)
+    if key is not None and key.path and isinstance(value, str) and value:
+        return resolve_path(value, base)
     return value
 
 
@@ -124,8 +123,7 @@ def _path(value: Any, base: Path, what: str) -> Path | None:
         return None
     if not isinstance(value, str):
         raise UserError(f"{what} must be a path, got {value!r}")
-    path = Path(os.path.expanduser(value))
-    return path if path.is_absolute() else Path(os.path.normpath(base / path))
+    return Path(resolve_path(value, base))
 
 
 def load_spec(path: str | Path) -> SweepSpec:

@@ -215,7 +215,7 @@ def defaults() -> dict[str, Any]:
     """The default value of every key, by dotted name; relative default paths (``out``)
     resolve against the current folder, ``asset:NAME`` against the asset cache."""
     base = Path.cwd()
-    return {key.name: _resolve_path(key.default, base) if key.path else key.default
+    return {key.name: resolve_path(key.default, base) if key.path else key.default
             for key in SCHEMA}
 
 
@@ -336,7 +336,7 @@ def is_device_index(text: str) -> bool:
     return text.isascii() and text.isdecimal()
 
 
-def _resolve_path(value: Any, base: Path) -> Any:
+def resolve_path(value: Any, base: Path) -> Any:
     """Resolve a relative file path against ``base`` and ``asset:NAME`` in the asset
     cache; leave device indices and URLs alone."""
     if isinstance(value, str) and value.startswith(ASSET_PREFIX):
@@ -442,7 +442,7 @@ def load_config(path: str | Path | None) -> Config:
     for name, value in _flatten(tree):
         value = validate_value(name, value, origin)
         if KEYS[name].path:
-            value = _resolve_path(value, base)
+            value = resolve_path(value, base)
         values[name] = value
     return Config(values, origin)
 
@@ -464,7 +464,7 @@ def parse_override(text: str) -> tuple[str, Any]:
         raw = raw.strip()  # ('%06d.jpg', '*.jpg', '#1.avi' are not valid YAML scalars)
         if is_device_index(raw) and name == "Source.Path":  # a camera device index
             return name, int(raw)
-        return name, (_resolve_path(raw, Path.cwd()) if raw else None)
+        return name, (resolve_path(raw, Path.cwd()) if raw else None)
     try:
         check_yaml_depth(raw, f"--set {name}")
         value = yaml.safe_load(raw) if raw.strip() else None
