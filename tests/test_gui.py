@@ -226,8 +226,9 @@ def test_views_receive_frames_and_keep_aspect_ratio(qtbot, open_window, tud_camp
     assert window.detector_combo.currentData() == config["Network.Architecture"].lower()
     assert window.tracker_combo.currentData() == ("opencv", "MEDIANFLOW")
     qtbot.waitUntil(lambda: not window.worker.alive, timeout=60_000)
-    qtbot.wait(100)  # the last snapshot is shown
     views = window.views
+    qtbot.waitUntil(lambda: views["input"].last_index == 71  # the last snapshot is shown
+                    and views["output"].last_index == 71, timeout=10_000)
     for name, view in views.items():
         assert view.frames_shown > 0, name
     assert views["input"].last_index == 71
@@ -236,9 +237,20 @@ def test_views_receive_frames_and_keep_aspect_ratio(qtbot, open_window, tud_camp
     assert views["tracker"].last_index in [i for i, src, _ in recorder.rows if src == "tracker"]
     assert len(recorder.rows) == 71  # every pipeline frame reached the sinks
     assert recorder.untouched()  # nothing was drawn on the pipeline's frames
+
+    def fits(view) -> bool:
+        rect = view.canvas.image_rect()
+        return (rect.width() > 0 and abs(rect.width() / rect.height() - 640 / 480) < 0.02
+                and rect.width() <= view.canvas.width()
+                and rect.height() <= view.canvas.height())
+
     for size in ((1000, 900), (1300, 520)):
+        before = {name: view.canvas.size() for name, view in views.items()}
         window.resize(*size)
-        qtbot.wait(50)
+        # The new layout has reached every view (each canvas changed size; the window
+        # may keep a minimum size) and the pictures were rescaled to it.
+        qtbot.waitUntil(lambda: all(view.canvas.size() != before[name] and fits(view)
+                                    for name, view in views.items()), timeout=10_000)
         for name, view in views.items():
             rect = view.canvas.image_rect()
             assert rect.width() > 0 and abs(rect.width() / rect.height() - 640 / 480) < 0.02, \
