@@ -228,7 +228,9 @@ def test_views_receive_frames_and_keep_aspect_ratio(qtbot, open_window, tud_camp
     qtbot.waitUntil(lambda: not window.worker.alive, timeout=60_000)
     views = window.views
     qtbot.waitUntil(lambda: views["input"].last_index == 71  # the last snapshot is shown
-                    and views["output"].last_index == 71, timeout=10_000)
+                    and views["output"].last_index == 71
+                    and (status_figures(window) or {}).get("state", "").startswith("finished"),
+                    timeout=10_000)
     for name, view in views.items():
         assert view.frames_shown > 0, name
     assert views["input"].last_index == 71
