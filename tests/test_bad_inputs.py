@@ -558,12 +558,9 @@ BAD_INPUT: dict[str, Builder] = {
 def test_bad_input(case_id: str, tmp_path: Path, tud_campus: Path) -> None:
     args, fragments = BAD_INPUT[case_id](tmp_path, tud_campus)
     out = tmp_path / "out"
-    started = time.monotonic()
     proc = run_cli("--no-gui", *args, "--output", str(out), timeout=60)
     assert_bad_input(proc, out, *fragments)
     no_partial_files(tmp_path)
-    if case_id == "unreachable-stream":
-        assert time.monotonic() - started < 30, "the stream timeout did not bound the open"
 
 
 # -- output folders that cannot be written -------------------------------------------------------

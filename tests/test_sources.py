@@ -231,12 +231,36 @@ def test_bad_device_index() -> None:
     _assert_one_line_error(exc, "cannot open camera device 57")
 
 
-def test_unreachable_stream_fails_fast() -> None:
-    url = "rtsp://127.0.0.1:9/none"
-    start = time.monotonic()
+def test_unreachable_stream_fails_in_one_line() -> None:
+    url = "rtsp://127.0.0.1:9/none"  # nothing listens: refused at once
     with pytest.raises(UserError) as exc:
         open_source(url, stream_timeout_ms=1000)
-    assert time.monotonic() - start < 5
+    _assert_one_line_error(exc, f"cannot open stream {url}")
+
+
+def test_a_silent_stream_is_given_up_after_the_stream_timeout() -> None:
+    """A server that accepts the connection and never answers: the open ends by the
+    1 s timeout while the server still holds the connection.  FFmpeg's own default
+    (30 s) would take past the bound, which is 20 times the timeout so that a loaded
+    machine cannot miss it."""
+    import socket
+    import threading
+
+    server = socket.create_server(("127.0.0.1", 0))
+    accepted: list[socket.socket] = []
+    threading.Thread(target=lambda: accepted.append(server.accept()[0]), daemon=True).start()
+    url = f"rtsp://127.0.0.1:{server.getsockname()[1]}/silent"
+    started = time.monotonic()
+    try:
+        with pytest.raises(UserError) as exc:
+            open_source(url, stream_timeout_ms=1000)
+        elapsed = time.monotonic() - started
+        assert accepted, "the source never connected"
+        assert elapsed < 20, f"the stream timeout did not bound the open ({elapsed:.1f} s)"
+    finally:
+        for conn in accepted:
+            conn.close()
+        server.close()
     _assert_one_line_error(exc, f"cannot open stream {url}")
 
 
