@@ -23,6 +23,7 @@ import pytest
 from objecttracker.core.types import Detection
 from objecttracker.tracker.geometry import iou
 from objecttracker.tracker.multi import MultiObjectTracker, match
+from objecttracker.tracker.single import VisualTracker
 from objecttracker.core.types import TrackedObject
 from objecttracker.core.types import Box
 
@@ -216,6 +217,138 @@ def test_removal_after_max_age_gives_new_id() -> None:
         t = nearest(shown, walker.box(f))
         new_ids.append(None if t is None else t.id)
     assert new_ids == [None, 3, 3, 3]  # tentative once (min_hits=2), then a NEW id
+
+
+# --------------------------------------------------------------------------- lifetime
+# A track ends once neither the detector nor its visual tracker has placed it for more
+# than max_age frames (issue 14): frames_since_detection alone no longer removes it.
+
+
+class StubVisual(VisualTracker):
+    """A visual tracker that keeps its seed box for ``holds`` updates, then reports
+    the target lost (``holds=None``: never)."""
+
+    lib, kind = "opencv", "STUB"
+
+    def __init__(self, holds: int | None) -> None:
+        super().__init__()
+        self.holds, self.steps = holds, 0
+
+    def _start(self, frame: np.ndarray, box: Box) -> None:
+        self.box = box
+
+    def _step(self, frame: np.ndarray) -> tuple[bool, Box | None, float]:
+        self.steps += 1
+        found = self.holds is None or self.steps <= self.holds
+        return found, self.box, 1.0 if found else 0.0
+
+
+def stub_tracker(holds: list[int | None], **kw) -> MultiObjectTracker:
+    """A tracker whose n-th visual tracker built (n from 0) is ``StubVisual(holds[n])``
+    (later ones hold forever)."""
+    built = iter(holds)
+    return MultiObjectTracker(
+        "opencv", "MEDIANFLOW", visual_factory=lambda *a, **k: StubVisual(next(built, None)),
+        **kw)
+
+
+def test_track_its_visual_tracker_holds_outlives_max_age_without_detections() -> None:
+    """Detection off: a track the visual tracker follows lives on far past max_age;
+    one whose visual tracker fails on frame 3 is shown (on its motion model) up to
+    frame 3 + max_age - 1 and removed on frame 3 + max_age."""
+    max_age, fails_on = 5, 3
+    a, b = (100.0, 100.0, 48.0, 96.0), (400.0, 200.0, 48.0, 96.0)
+    frame = Scene([]).frame(0)
+    mot = stub_tracker([None, fails_on - 1], max_age=max_age)  # track 1 held, 2 lost
+    assert ids(mot.update(frame, [det(a), det(b)])) == [1, 2]
+    for f in range(1, 8 * max_age):
+        shown = mot.track(frame)
+        assert mot.lost_in_last_frame == (f == fails_on), f"frame {f}"
+        expected = [1, 2] if f < fails_on + max_age else [1]
+        assert ids(shown) == expected, f"frame {f}"
+        assert by_id(shown)[1].box == a
+    assert mot.followed_visually == 1
+
+
+def test_max_age_counts_frames_unseen_not_frames_since_the_last_detection() -> None:
+    """The detector misses a track its visual tracker followed: it is lost from that
+    key frame and can be recovered, with its ID, until nothing has placed it for
+    max_age frames, however long ago its last detection was."""
+    max_age = 4
+    box = (200.0, 150.0, 48.0, 96.0)
+    frame = Scene([]).frame(0)
+    for missed, same in ((max_age, True), (max_age + 1, False)):
+        mot = stub_tracker([None], max_age=max_age)
+        mot.update(frame, [det(box)])
+        for _ in range(3 * max_age):  # followed visually well past max_age
+            assert ids(mot.track(frame)) == [1]
+        for _ in range(missed):  # key frames without it: lost (hidden), visual dropped
+            assert mot.update(frame, []) == []
+        assert mot.followed_visually == 0
+        mot.update(frame, [det(box)])
+        shown = mot.update(frame, [det(box)])  # a new track needs its second hit
+        assert ids(shown) == ([1] if same else [2]), f"missed {missed} key frames"
+
+
+def test_medianflow_keeps_walkers_without_detections_and_drops_the_one_it_loses() -> None:
+    """A real visual tracker: two walkers followed for 10 x max_age frames after one
+    detection keep their IDs and boxes; once one is drawn flat (MEDIANFLOW loses it)
+    its track ends max_age frames after the failure."""
+    max_age = 5
+    walkers = [Obj(60, 80, 3, 2), Obj(520, 300, -2, -1)]
+    scene = Scene(walkers)
+    mot = MultiObjectTracker("opencv", "MEDIANFLOW", max_age=max_age)
+    assert ids(mot.update(scene.frame(0), scene.detections(0))) == [1, 2]
+    last = 10 * max_age
+    for f in range(1, last + 1):
+        shown = mot.track(scene.frame(f))
+        assert ids(shown) == [1, 2], f"frame {f}"
+        assert mot.lost_in_last_frame == 0, f"frame {f}"
+    for t in shown:
+        assert iou(t.box, walkers[t.id - 1].box(last)) >= 0.5
+    failed = None
+    for f in range(last + 1, last + 3 * max_age):
+        shown = mot.track(scene.frame(f, flat={0}))
+        if mot.lost_in_last_frame:
+            assert failed is None, "one failure, then the motion model carries it"
+            failed = f
+        gone = failed is not None and f >= failed + max_age
+        assert ids(shown) == ([2] if gone else [1, 2]), f"frame {f} (lost on {failed})"
+    assert failed is not None
+
+
+# --------------------------------------------------------------------------- Run now
+
+
+def test_requested_detection_shows_new_tracks_on_its_frame() -> None:
+    """After the first detection frame new tracks wait for min_hits; on a detection
+    the user asked for (confirm_new) they are shown on that very frame, then stay."""
+    scene = Scene([Obj(100, 100, 2, 1), Obj(400, 200, -2, 1)])
+    mot = motion(min_hits=3, max_age=3)
+    assert ids(mot.update(scene.frame(0), scene.detections(0))) == [1, 2]
+    for f in range(1, 5):  # nothing placed them for more than max_age frames
+        shown = mot.track(scene.frame(f))
+    assert shown == [] and mot.detected == []
+    assert mot.update(scene.frame(5), scene.detections(5)) == []  # tentative (3, 4)
+    other = motion(min_hits=3, max_age=3)
+    other.update(scene.frame(0), scene.detections(0))
+    for f in range(1, 5):
+        other.track(scene.frame(f))
+    shown = other.update(scene.frame(5), scene.detections(5), confirm_new=True)
+    assert ids(shown) == [3, 4]
+    assert ids(other.detected) == [3, 4]
+    for f in range(6, 8):  # confirmed: carried and matched like any shown track
+        assert ids(other.track(scene.frame(f))) == [3, 4]
+    assert ids(other.update(scene.frame(8), scene.detections(8))) == [3, 4]
+
+
+def test_requested_detection_confirms_tentative_tracks_it_matches() -> None:
+    scene = Scene([Obj(100, 100, 2, 1), Obj(400, 200, -2, 1, start=2)])
+    mot = motion(min_hits=3)
+    assert ids(mot.update(scene.frame(0), scene.detections(0))) == [1]
+    assert ids(mot.update(scene.frame(2), scene.detections(2))) == [1]  # 2: tentative
+    shown = mot.update(scene.frame(3), scene.detections(3), confirm_new=True)
+    assert ids(shown) == [1, 2]  # hit 2 of 3, shown because it was asked for
 
 
 # --------------------------------------------------------------------------- IDs

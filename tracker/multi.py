@@ -20,15 +20,24 @@ On a frame with detections (ByteTrack's two passes):
 4. an unmatched high-score detection starts a *tentative* track; a tentative track
    missed once is removed;
 5. an unmatched confirmed track becomes *lost*: it keeps predicting (not shown) and
-   is recovered, with its ID, by a later detection; after ``max_age`` frames without
-   a detection it is removed.
+   is recovered, with its ID, by a later detection.
 
 A tentative track is confirmed after ``min_hits`` detections (at once on the first
-detection frame of a run).  On frames without detections each shown track follows its
+detection frame of a run, and on a detection the user asked for: ``update(...,
+confirm_new=True)``).  On frames without detections each shown track follows its
 visual tracker; when that fails (confidence below threshold) the track falls back to
 its Kalman prediction until the next detection.  ``kind="NONE"`` uses the motion model
 alone.  Visual trackers of different tracks are updated on a thread pool of
 ``workers`` threads (OpenCV and dlib release the GIL).
+
+A track ends once neither the detector nor its visual tracker has placed it for more
+than ``max_age`` frames in a row (``_Track.frames_unseen``: reset by a matched
+detection and by every successful visual-tracker update).  A track its visual tracker
+keeps following lives on without detections (detection switched off in the GUI); one
+the detector missed on a key frame (lost, its visual tracker dropped) or whose visual
+tracker failed ends ``max_age`` frames later unless a detection finds it again.  The
+frames since the last *detection* (``frames_since_detection``) still decay the score
+and tell :attr:`MultiObjectTracker.detected` which tracks a detection placed.
 
 IDs start at 1 for each :class:`MultiObjectTracker` and are never reused.
 """
@@ -70,7 +79,10 @@ class _Track:
     kalman: BoxKalman
     state: TrackState = TrackState.TENTATIVE
     hits: int = 1
-    frames_since_detection: int = 0
+    frames_since_detection: int = 0  # frames since a detection placed it (score decay)
+    # Frames since a detection or a successful visual-tracker update placed it: the
+    # track is removed once this exceeds max_age.
+    frames_unseen: int = 0
     visual: VisualTracker | None = field(default=None, repr=False)
     # (frame, box) the visual tracker starts from, once a frame without detections
     # needs it: with a detection on every frame no visual tracker is ever built.
@@ -165,11 +177,18 @@ class MultiObjectTracker:
                 if t.frames_since_detection == 0 and t.state is not TrackState.LOST]
 
     # -- detection frames ------------------------------------------------------------
-    def update(self, frame: np.ndarray, detections: list[Detection]) -> list[TrackedObject]:
-        """Fold a frame's detections into the tracks; return the frame's objects."""
+    def update(self, frame: np.ndarray, detections: list[Detection], *,
+               confirm_new: bool = False) -> list[TrackedObject]:
+        """Fold a frame's detections into the tracks; return the frame's objects.
+
+        ``confirm_new``: the detection was asked for (the GUI's *Run now*), so every
+        track it places is shown on this frame: new tracks start confirmed and
+        tentative ones it matches are confirmed (``min_hits`` does not apply).
+        """
         for track in self._tracks:
             track.box = track.kalman.predict()
             track.frames_since_detection += 1
+            track.frames_unseen += 1
         high = [d for d in detections if d.score >= self.high_score]
         low = [d for d in detections if d.score < self.high_score]
 
@@ -193,37 +212,37 @@ class MultiObjectTracker:
 
         refreshed = {id(t) for t, _ in matched}
         for track, det in matched:
-            self._refresh(track, frame, det)
+            self._refresh(track, frame, det, confirm_new)
         kept: list[_Track] = []
         for track in self._tracks:
             if id(track) not in refreshed:
-                if track.state is TrackState.TENTATIVE \
-                        or track.frames_since_detection > self.max_age:
+                if track.state is TrackState.TENTATIVE or track.frames_unseen > self.max_age:
                     continue
                 track.state, track.visual, track.seed = TrackState.LOST, None, None
             kept.append(track)
         for j in new:
-            kept.append(self._start(frame, high[j]))
+            kept.append(self._start(frame, high[j], confirm_new))
         self._tracks = kept
         self._first_detections = False
         self.lost_in_last_frame = 0
         return self.tracks
 
-    def _start(self, frame: np.ndarray, det: Detection) -> _Track:
+    def _start(self, frame: np.ndarray, det: Detection, confirm: bool = False) -> _Track:
         track = _Track(next(self._ids), det.box, det.score, det.class_id, det.label,
                        BoxKalman(det.box))
-        if self._first_detections or self.min_hits <= 1:
+        if confirm or self._first_detections or self.min_hits <= 1:
             track.state = TrackState.CONFIRMED
         track.seed = (frame, det.box)
         return track
 
-    def _refresh(self, track: _Track, frame: np.ndarray, det: Detection) -> None:
+    def _refresh(self, track: _Track, frame: np.ndarray, det: Detection,
+                 confirm: bool = False) -> None:
         track.kalman.correct(det.box)
         track.box, track.score = det.box, det.score
         track.class_id, track.label = det.class_id, det.label
-        track.frames_since_detection = 0
+        track.frames_since_detection = track.frames_unseen = 0
         track.hits += 1
-        if track.state is TrackState.LOST or track.hits >= self.min_hits:
+        if confirm or track.state is TrackState.LOST or track.hits >= self.min_hits:
             track.state = TrackState.CONFIRMED
         track.visual, track.seed = None, (frame, det.box)
 
@@ -239,11 +258,16 @@ class MultiObjectTracker:
 
     # -- frames between detections ---------------------------------------------------
     def track(self, frame: np.ndarray) -> list[TrackedObject]:
-        """Carry every track through a frame without detections."""
+        """Carry every track through a frame without detections.
+
+        A track its visual tracker follows on this frame counts as seen; one that
+        nothing has placed for more than ``max_age`` frames is removed.
+        """
         alive: list[_Track] = []
         for track in self._tracks:
             track.frames_since_detection += 1
-            if track.frames_since_detection > self.max_age:
+            track.frames_unseen += 1
+            if track.frames_unseen > self.max_age:
                 continue
             track.box = track.kalman.predict()
             alive.append(track)
@@ -264,6 +288,7 @@ class MultiObjectTracker:
             if result is not None and result.ok:
                 track.kalman.correct(result.box, _VISUAL_NOISE)
                 track.box = result.box
+                track.frames_unseen = 0  # the visual tracker still holds it
             else:  # the visual tracker lost it: the motion model bridges to the next detection
                 track.visual = None
         return self.tracks
