@@ -54,6 +54,7 @@ class FrameSlot:
     image: np.ndarray | None  # None for a frame dropped on arrival
     drop_reason: str | None = None
     key: bool = False  # chosen for detection
+    requested: bool = False  # a key frame because the user asked (Run now)
     detections: list[Detection] | None = None
     detection_error: str | None = None
     detection_done: bool = False
@@ -242,6 +243,7 @@ class DelayedRealTimeBuffer:
         slot.decisions.append({**obs.as_record(), "detect": decision.detect,
                                "reason": decision.reason})
         if decision.detect and not slot.key:
+            slot.requested = obs.requested  # Run now: its new tracks are shown at once
             self._mark_key(slot)
         return decision
 
@@ -312,6 +314,8 @@ class DelayedRealTimeBuffer:
 
         It goes to the newest frame the tracker has not reached, so the tracks are
         re-seeded from there on; with no such frame, to the next one that arrives.
+        That frame is marked :attr:`FrameSlot.requested`: the tracker shows what it
+        detects there at once (no ``Tracker.MinHits``).
         """
         with self._cond:
             newest = next(self._untracked(), None)

@@ -205,8 +205,9 @@ class Pipeline:
             self.close()
             raise ConfigError(f"{config.source}: 'Tracker.MaxAge' "
                               f"({config['Tracker.MaxAge']}) must be at least "
-                              f"'{gap_key}' ({config[gap_key]}), or every "
-                              "track is removed before the next detection")
+                              f"'{gap_key}' ({config[gap_key]}), or a track "
+                              "its visual tracker loses is removed before the "
+                              "next detection")
         enabled = config["Tracker.Regime.Enabled"]
         self.regime_enabled = self.live if enabled == "auto" else bool(enabled)
         self.policy = make_policy(config, live=self.live, source_fps=info.fps)
@@ -349,7 +350,9 @@ class Pipeline:
             result.source, result.drop_reason = "dropped", slot.drop_reason
         elif slot.key and slot.detections is not None:
             result.source = "network"
-            result.objects = mot.update(slot.image, slot.detections)
+            # A detection the user asked for (Run now) shows its objects on its frame.
+            result.objects = mot.update(slot.image, slot.detections,
+                                        confirm_new=slot.requested)
         elif not slot.key and regime is Regime.SLOW and backlog > 0:
             # Slow: skip frames while newer ones wait, so the output catches up.
             result.source, result.drop_reason = "dropped", "slow_regime"
@@ -446,11 +449,14 @@ class Pipeline:
         self.abandoned = [stage.name for stage in stages if stage.is_alive()]
 
     def request_detection(self) -> None:
-        """Run one detection as soon as possible and re-seed the tracks from it."""
+        """Run one detection as soon as possible and re-seed the tracks from it; the
+        objects it finds are in that frame's result (new tracks start confirmed)."""
         self.buffer.request_detection()
 
     def set_detection_enabled(self, enabled: bool) -> None:
-        """Pause or resume scheduled detection; tracking goes on either way."""
+        """Pause or resume scheduled detection; tracking goes on either way: a track
+        lives as long as its visual tracker holds it (``Tracker.MaxAge`` counts frames
+        neither the detector nor the visual tracker placed it)."""
         self.buffer.set_detection_enabled(enabled)
 
     def stop(self, reason: str = "stopped") -> None:

@@ -16,6 +16,7 @@ from objecttracker.network.base import Detector
 from objecttracker.core.types import Detection
 from objecttracker.pipeline.config import Config, load_config
 from tests.faults import Fault, faulty_visual_factory
+from objecttracker.tracker.single import VisualTracker, create_visual_tracker
 from objecttracker.pipeline.runner import Pipeline, build_detector, lookahead_horizon
 
 STAGE_NAMES = {"camera", "network", "tracker"}
@@ -360,7 +361,149 @@ def test_detection_can_be_paused_and_requested(tud_campus, yolox_model):
     keys = [r.index for r in results if r.source == "network"]
     assert len(keys) == 1 and keys[0] > 10
     assert not any(r.objects for r in results[:keys[0] - 1])  # nothing before the detection
-    assert results[keys[0]].objects  # the next tracker frame carries its boxes
+    assert results[keys[0] - 1].schedule == "requested"
+    assert results[keys[0] - 1].objects  # the detected frame itself shows its objects
+    assert results[keys[0]].objects  # and the next tracker frame carries its boxes
+
+
+class SwitchingSource(FrameSource):
+    """A batch source that calls ``before_frame(n)`` in the camera thread just before
+    it reads frame ``n``, i.e. after frame ``n - 1`` was put into the buffer and
+    decided on (so ``set_detection_enabled(False)`` at ``n = 2`` leaves exactly frame
+    1 to the scheduler)."""
+
+    def __init__(self, folder: Path, before_frame) -> None:
+        self.inner = open_source(folder)
+        self.info = self.inner.info
+        self.before_frame = before_frame
+        self.read_count = 0
+
+    def read(self) -> np.ndarray | None:
+        self.before_frame(self.read_count + 1)
+        frame = self.inner.read()
+        self.read_count += frame is not None
+        return frame
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+class RecordingVisual(VisualTracker):
+    """A real visual tracker that records its seed box and the ``ok`` of every update;
+    ``fail_on`` (1-based update number) makes that one update report the target lost."""
+
+    def __init__(self, inner: VisualTracker, fail_on: int | None) -> None:
+        super().__init__()
+        self.inner, self.fail_on = inner, fail_on
+        self.lib, self.kind = inner.lib, inner.kind
+        self.seed_box = None
+        self.oks: list[bool] = []
+
+    def init(self, frame: np.ndarray, box) -> None:
+        self.seed_box = tuple(box)
+        super().init(frame, box)
+
+    def _start(self, frame: np.ndarray, box) -> None:
+        self.inner.init(frame, box)
+
+    def _step(self, frame: np.ndarray):
+        update = self.inner.update(frame)
+        found = update.ok and len(self.oks) + 1 != self.fail_on
+        self.oks.append(found)
+        return found, update.box, update.confidence if found else 0.0
+
+
+def detection_off_after_frame_1(tud_campus: Path, yolox_model: Path, max_age: int,
+                                fail_first_on: int | None = None):
+    """TUD-Campus, MEDIANFLOW, detection switched off once frame 1 is scheduled (Run
+    continuous off).  The first visual tracker built reports a loss on its update
+    ``fail_first_on``.  Returns the results, the summary and the visual trackers."""
+    config = make_config(tud_campus, yolox_model, **{
+        "Tracker.Type": "MEDIANFLOW", "Tracker.MaxAge": max_age})
+    visuals: list[RecordingVisual] = []
+
+    def factory(lib: str, kind: str, **kwargs) -> VisualTracker:
+        visual = RecordingVisual(create_visual_tracker(lib, kind, **kwargs),
+                                 fail_first_on if not visuals else None)
+        visuals.append(visual)
+        return visual
+
+    holder: list[Pipeline] = []
+    source = SwitchingSource(
+        tud_campus, lambda n: holder[0].set_detection_enabled(False) if n == 2 else None)
+    pipeline = Pipeline(config, source=source, visual_factory=factory)
+    holder.append(pipeline)
+    results, summary = run_collect(pipeline)
+    return results, summary, visuals
+
+
+@pytest.mark.parametrize("max_age", [30, 5])
+def test_detection_off_keeps_every_track_its_visual_tracker_holds(
+        tud_campus, yolox_model, max_age):
+    """Issue 14: with detection off, a track lives as long as its visual tracker holds
+    it (to the last frame, same ID), not MaxAge frames after the last detection; a
+    track whose visual tracker fails on frame f is shown up to frame f + MaxAge - 1
+    (on its motion model) and gone from frame f + MaxAge."""
+    results, summary, visuals = detection_off_after_frame_1(
+        tud_campus, yolox_model, max_age, fail_first_on=9)
+    assert_every_frame_once(results, summary, TUD_FRAMES)
+    assert [r.index for r in results if r.source == "network"] == [1]
+    first = {o.box: o.id for o in results[0].objects}
+    assert len(first) >= 4
+    # Each track's visual tracker, from the box it was seeded with on frame 1; every
+    # one was built on frame 2 and updated from there (update k is on frame k + 1).
+    assert sorted(first[v.seed_box] for v in visuals) == sorted(first.values())
+    shown = {r.index: {o.id for o in r.objects} for r in results}
+    assert all(ids <= set(first.values()) for ids in shown.values())  # no new IDs
+    held = []
+    for visual in visuals:
+        track = first[visual.seed_box]
+        failed = visual.oks.index(False) + 2 if False in visual.oks else None
+        if failed is None:
+            held.append(track)
+            assert len(visual.oks) == TUD_FRAMES - 1
+            last_shown = TUD_FRAMES
+        else:
+            last_shown = min(failed + max_age - 1, TUD_FRAMES)
+        on = [f for f, ids in shown.items() if track in ids]
+        assert on == list(range(1, last_shown + 1)), (track, failed)
+    assert visuals[0].oks[8] is False  # the injected failure, on frame 10
+    assert held and set(held) <= shown[TUD_FRAMES]  # followed to the last frame
+    assert shown[TUD_FRAMES] <= set(held) | {
+        first[v.seed_box] for v in visuals if False in v.oks
+        and v.oks.index(False) + 2 + max_age > TUD_FRAMES}
+
+
+def test_run_now_after_the_tracks_expired_shows_its_objects_on_its_frame(
+        tud_campus, yolox_model):
+    """Issue 14: the tracks of the first detection have expired (motion model only,
+    detection off); one Run now puts the objects it detects into the result of the
+    very frame it detected on, though new tracks otherwise wait for MinHits (2)."""
+    config = make_config(tud_campus, yolox_model, **{
+        "Tracker.Type": "NONE", "Tracker.MaxAge": 4, "Tracker.MinHits": 2})
+    holder: list[Pipeline] = []
+    source = SwitchingSource(
+        tud_campus, lambda n: holder[0].set_detection_enabled(False) if n == 2 else None)
+    pipeline = Pipeline(config, source=source)
+    holder.append(pipeline)
+    results: list[FrameResult] = []
+
+    def run_now_once_expired(result: FrameResult) -> None:
+        results.append(result)
+        if result.index == 10:
+            assert not result.objects  # expired: MaxAge 4 frames after frame 1
+            pipeline.request_detection()
+
+    summary = pipeline.run([run_now_once_expired])
+    assert_every_frame_once(results, summary, TUD_FRAMES)
+    keys = [r.index for r in results if r.source == "network"]
+    assert len(keys) == 2 and keys[0] == 1 and keys[1] > 10
+    first_ids = {o.id for o in results[0].objects}
+    requested = results[keys[1] - 1]
+    assert requested.schedule == "requested"
+    assert requested.objects, "Run now must show what it detected on its own frame"
+    assert not {o.id for o in requested.objects} & first_ids  # new tracks, new IDs
+    assert {o.id for o in results[keys[1]].objects} == {o.id for o in requested.objects}
 
 
 def test_headless_results_release_their_images(tud_campus, yolox_model):
