@@ -58,7 +58,7 @@ class LookaheadBridge:
 
     def __init__(self, max_age: int, max_held: int, max_wait: float | None = None,
                  frame_period: float = 0.0) -> None:
-        self.max_age = max_age  # anchors older than this many frames cannot come back
+        self.max_age = max_age  # a detection frame forgets anchors older than this
         self.max_held = max_held
         self.max_wait = max_wait  # seconds a result may wait since its capture (live)
         self.frame_period = frame_period  # seconds until the next frame can release it
