@@ -25,7 +25,7 @@ import configparser
 import logging
 import re
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from types import TracebackType
 
@@ -75,7 +75,9 @@ class SourceInfo:
     ``fps`` is the nominal frame rate (``None`` when unknown, e.g. a plain image folder);
     ``frame_count`` is the number of frames when known in advance; ``size`` is
     ``(width, height)`` of the frames; ``is_live`` is true for webcams and network
-    streams, whose frames arrive in real time and cannot be replayed.
+    streams, whose frames arrive in real time and cannot be replayed.  ``first_index``
+    is the source position (1-based) of the first frame :meth:`FrameSource.read`
+    returns: 1, or where :func:`start_at` began; ``frame_count`` counts from there.
     """
 
     kind: str
@@ -84,6 +86,7 @@ class SourceInfo:
     frame_count: int | None
     size: tuple[int, int] | None
     is_live: bool
+    first_index: int = 1
 
 
 def _to_bgr(frame: np.ndarray) -> np.ndarray:
@@ -524,3 +527,37 @@ def _open_mot(seq_dir: Path, fps: float | None) -> FrameSource:
         log.warning("%s: imWidth x imHeight = %dx%d but frames are %dx%d",
                     ini, width, height, *source.info.size)  # type: ignore[misc]
     return source
+
+
+class _StartedAt(FrameSource):
+    """``inner`` with its first ``skipped`` frames read and dropped (see :func:`start_at`)."""
+
+    def __init__(self, inner: FrameSource, skipped: int) -> None:
+        self.inner = inner
+        count = inner.info.frame_count
+        self.info = replace(inner.info, first_index=inner.info.first_index + skipped,
+                            frame_count=max(0, count - skipped) if count else count)
+
+    def read(self) -> np.ndarray | None:
+        return self.inner.read()
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def start_at(source: FrameSource, frame: int) -> FrameSource:
+    """``source`` from its frame ``frame`` (1-based) on, for seeking a file or folder.
+
+    The frames before are decoded and dropped: exact for every format (a codec's own
+    seek may land on another frame), at the cost of decoding them.  A live source
+    cannot be sought (:class:`UserError`); a ``frame`` past the end gives a source
+    that is already at its end.
+    """
+    if frame < 1:
+        raise UserError(f"frame numbers start at 1, got {frame}")
+    if source.info.is_live and frame > 1:
+        raise UserError(f"cannot seek in a live source ({source.info.description})")
+    skipped = 0
+    while skipped < frame - 1 and source.read() is not None:
+        skipped += 1
+    return _StartedAt(source, skipped) if skipped else source

@@ -21,19 +21,23 @@ import traceback
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from PyQt5.QtCore import Qt, QTimer
-from PyQt5.QtGui import QGuiApplication, QKeySequence
-from PyQt5.QtWidgets import (QAction, QApplication, QComboBox, QFileDialog, QGridLayout,
-                             QHBoxLayout, QLabel, QMainWindow, QPushButton, QSpinBox, QVBoxLayout,
-                             QWidget)
+from PyQt5.QtCore import Qt, QTimer, QUrl
+from PyQt5.QtGui import QDesktopServices, QGuiApplication, QKeySequence
+from PyQt5.QtWidgets import (QAction, QApplication, QComboBox, QDockWidget, QDoubleSpinBox,
+                             QFileDialog, QFormLayout, QGridLayout, QHBoxLayout, QLabel, QLineEdit,
+                             QMainWindow, QPushButton, QSlider, QSpinBox, QVBoxLayout, QWidget)
 
 from objecttracker.core.errors import UserError
 from objecttracker.core.types import FrameResult, RunSummary
+from objecttracker.gui.recorder import OutputRecording, annotate, save_snapshot
 from objecttracker.gui.render import draw_caption, draw_detections, draw_tracks, scaled
+from objecttracker.gui.timeline import FrameLog, TimelineRecord, TimelineWidget
 from objecttracker.gui.views import FrameView, bgr_to_qimage
 from objecttracker.gui.worker import OpenedRun, PipelineWorker, Snapshot, Status, open_run
+from objecttracker.logger.folder import RECORDING, SNAPSHOTS
+from objecttracker.network.backends import BACKENDS
 from objecttracker.network.base import Detector
-from objecttracker.pipeline.config import Config
+from objecttracker.pipeline.config import KEYS, SCHEDULERS, Config
 from objecttracker.pipeline.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGINT,
                                           EXIT_SIGTERM)
 
@@ -45,9 +49,24 @@ STOP_TIMEOUT = 30.0
 MAX_DISPLAY_FPS = 30.0
 #: Seconds between updates of the status line (its figures are 2-s averages anyway).
 STATUS_PERIOD = 0.25
+#: Frames the timeline follows (the user may pan back to older ones).
+TIMELINE_WINDOW = 600
 VIDEO_FILTER = ("Videos and images (*.avi *.mp4 *.mkv *.mov *.mpg *.mpeg *.webm *.jpg "
                 "*.jpeg *.png *.bmp *.tif *.tiff *.webp);;All files (*)")
 MODEL_FILTER = "ONNX models (*.onnx);;All files (*)"
+#: Above this, a stage's rate says only that it had next to nothing to do.
+MAX_SHOWN_FPS = 1000.0
+#: On and off look different: detection on is green.
+#: A recording of a source without a frame rate (an image folder) plays at this rate.
+DEFAULT_RECORDING_FPS = 10.0
+DETECTION_BUTTON_STYLE = ("QPushButton#continuous:checked { background: #2e7d32; color: white; "
+                          "font-weight: bold; } QPushButton#continuous { color: #555; }")
+
+
+def setting_tooltip(name: str) -> str:
+    """The config reference's text for key ``name`` (docs/configuration.md says the same)."""
+    key = KEYS[name]
+    return f"{name}: {key.help}"
 
 
 def tracker_choices() -> list[tuple[str, str, str]]:
@@ -61,14 +80,8 @@ def tracker_choices() -> list[tuple[str, str, str]]:
     return choices
 
 
-def detector_choices() -> list[str]:
-    """Detector architectures registered in :mod:`objecttracker.network.registry`, after ``auto``
-    (the decoder chosen from the model's outputs) where the registry offers it."""
-    from objecttracker.network import registry
-
-    names = registry.available()
-    auto = getattr(registry, "AUTO", None)
-    return ([auto] if auto and auto not in names else []) + names
+def _rate(fps: float) -> str:
+    return f">{MAX_SHOWN_FPS:.0f}" if fps > MAX_SHOWN_FPS else f"{fps:.1f}"
 
 
 def format_status(status: Status) -> str:
@@ -79,8 +92,8 @@ def format_status(status: Status) -> str:
         state = f"finished ({status.end_reason})"
     elif state == "failed":
         state = "failed"
-    return (f"network {status.fps_network:.1f} FPS | tracker {status.fps_tracker:.1f} FPS | "
-            f"pipeline {status.fps_pipeline:.1f} FPS | regime {status.regime} | "
+    return (f"network {_rate(status.fps_network)} FPS | tracker {_rate(status.fps_tracker)} FPS | "
+            f"pipeline {_rate(status.fps_pipeline)} FPS | regime {status.regime} | "
             f"buffer {status.buffer_len} | dropped {status.dropped} | "
             f"detections {status.detections} | frame {status.frame}/{total} | {state}")
 
@@ -127,6 +140,14 @@ class MainWindow(QMainWindow):
         self._status_shown_at = 0.0
         self.pending_signal: int | None = None  # set by a signal handler, acted on by the timer
         self.worker: PipelineWorker | None = None
+        self.playback_realtime = False  # files: as fast as possible (the speed choice)
+        self._pending: tuple[Config, int, bool] | None = None  # a restart waiting for the old run
+        self.frame_log = FrameLog()  # every result's kind, for the timeline (worker thread)
+        self.recording = OutputRecording()  # the Record button's video (worker thread)
+        self.timeline_enabled = True
+        self.last_recording: Any = None  # the RecordingInfo of the last recording
+        self._keep_paused = False
+        self._stopping_since: float | None = None
 
         self.setWindowTitle("objecttracker")
         self._build_widgets(continuous)
@@ -148,42 +169,66 @@ class MainWindow(QMainWindow):
     # -- layout --------------------------------------------------------------------------
     def _build_widgets(self, continuous: bool) -> None:
         self.run_now_button = QPushButton("Run now")
-        self.run_now_button.setToolTip("one detection on the newest frame, then keep "
-                                       "tracking from there")
+        self.run_now_button.setToolTip("one detection on the newest frame; its objects "
+                                       "show at once and are tracked from there (R)")
         self.run_now_button.clicked.connect(self.run_now)
-        self.continuous_button = QPushButton("Run continuous")
+        self.continuous_button = QPushButton()
         self.continuous_button.setCheckable(True)
+        self.continuous_button.setObjectName("continuous")
+        self.continuous_button.setStyleSheet(DETECTION_BUTTON_STYLE)
         self.continuous_button.setChecked(continuous)
-        self.continuous_button.setToolTip("scheduled detection on/off (off: tracking only)")
+        self.continuous_button.setToolTip("scheduled detection on or off; off, the visual "
+                                          "trackers keep every object they hold (D)")
         self.continuous_button.toggled.connect(self.set_continuous)
+        self._label_continuous(continuous)
 
-        self.detector_combo = QComboBox()
-        for name in detector_choices():
-            self.detector_combo.addItem(name, name)
-        self.detector_combo.activated.connect(self._detector_chosen)
-        self.tracker_combo = QComboBox()
-        for label, lib, kind in tracker_choices():
-            self.tracker_combo.addItem(label, (lib, kind))
-        self.tracker_combo.activated.connect(self._tracker_chosen)
-        self.device_spin = QSpinBox()
-        self.device_spin.setRange(0, 63)
-        self.device_spin.setToolTip("camera device index")
-        self.camera_button = QPushButton("Open camera")
-        self.camera_button.clicked.connect(self.open_camera)
+        self.play_button = QPushButton("Pause")
+        self.play_button.setToolTip("pause or play the source (Space)")
+        self.play_button.clicked.connect(self.toggle_pause)
+        self.step_button = QPushButton("Step")
+        self.step_button.setToolTip("one more frame from the source while paused (Right)")
+        self.step_button.clicked.connect(self.step)
+        self.stop_button = QPushButton("Stop")
+        self.stop_button.setToolTip("end the run: the output files are written (Esc)")
+        self.stop_button.clicked.connect(self.stop_run)
+        self.frame_slider = QSlider(Qt.Horizontal)
+        self.frame_slider.setToolTip("the source's frame; drag to seek (files and image "
+                                     "folders: the run restarts there)")
+        self.frame_slider.setMinimum(1)
+        self.frame_slider.sliderReleased.connect(self._slider_released)
+        self.frame_label = QLabel("frame 0")
+        self.frame_label.setMinimumWidth(80)
+        self.speed_combo = QComboBox()
+        self.speed_combo.addItem("fastest", False)
+        self.speed_combo.addItem("real time", True)
+        self.speed_combo.setToolTip("files: as fast as the pipeline goes, or at the "
+                                    "source's frame rate")
+        self.speed_combo.setCurrentIndex(1 if self.playback_realtime else 0)
+        self.speed_combo.activated.connect(self._speed_chosen)
 
-        controls = QHBoxLayout()
-        controls.addWidget(self.run_now_button)
-        controls.addWidget(self.continuous_button)
-        controls.addSpacing(16)
-        controls.addWidget(QLabel("Detector:"))
-        controls.addWidget(self.detector_combo)
-        controls.addWidget(QLabel("Tracker:"))
-        controls.addWidget(self.tracker_combo)
-        controls.addSpacing(16)
-        controls.addWidget(QLabel("Device:"))
-        controls.addWidget(self.device_spin)
-        controls.addWidget(self.camera_button)
-        controls.addStretch(1)
+        transport = QHBoxLayout()
+        for widget in (self.play_button, self.step_button, self.stop_button):
+            transport.addWidget(widget)
+        transport.addWidget(self.frame_slider, 1)
+        transport.addWidget(self.frame_label)
+        transport.addWidget(QLabel("Speed:"))
+        transport.addWidget(self.speed_combo)
+        actions = QHBoxLayout()
+        actions.addWidget(self.run_now_button)
+        actions.addWidget(self.continuous_button)
+        self.record_button = QPushButton("Record")
+        self.record_button.setCheckable(True)
+        self.record_button.setToolTip("save the annotated Output view, every frame, as "
+                                      f"OUTPUT/{RECORDING} (Ctrl+Shift+R)")
+        self.record_button.toggled.connect(self.set_recording)
+        self.snapshot_button = QPushButton("Snapshot")
+        self.snapshot_button.setToolTip("save the Output view's frame as a PNG in "
+                                        "OUTPUT/snapshots/ (S)")
+        self.snapshot_button.clicked.connect(self.save_snapshot_now)
+        actions.addSpacing(12)
+        actions.addWidget(self.record_button)
+        actions.addWidget(self.snapshot_button)
+        actions.addStretch(1)
 
         self.input_view = FrameView("Input")
         self.output_view = FrameView("Output")
@@ -199,24 +244,112 @@ class MainWindow(QMainWindow):
             grid.setRowStretch(i, 1)
             grid.setColumnStretch(i, 1)
 
-        central = QWidget()
-        layout = QVBoxLayout(central)
-        layout.setContentsMargins(6, 6, 6, 2)
-        layout.addLayout(controls)
-        layout.addLayout(grid, 1)
-        self.setCentralWidget(central)
-
         self.status_label = QLabel("starting")
         self.status_label.setObjectName("status")
+        self.status_label.setWordWrap(True)  # the whole line stays readable when narrow
         self.status_label.setTextInteractionFlags(Qt.TextSelectableByMouse)
-        self.source_label = QLabel("")
-        self.statusBar().addWidget(self.status_label, 1)
-        self.statusBar().addPermanentWidget(self.source_label)
         self.error_label = QLabel("")
         self.error_label.setStyleSheet("color: #c00000")
         self.error_label.setWordWrap(True)
         self.error_label.hide()
+
+        self.timeline = TimelineWidget(window=TIMELINE_WINDOW)
+        self.timeline.setToolTip("per frame: detected / tracked / dropped, and the network, "
+                                 "tracker and pipeline FPS")
+        self.timeline.setFixedHeight(130)
+
+        central = QWidget()
+        layout = QVBoxLayout(central)
+        layout.setContentsMargins(6, 6, 6, 2)
+        layout.addLayout(transport)
+        layout.addLayout(actions)
+        layout.addLayout(grid, 1)
+        layout.addWidget(self.timeline)
+        layout.addWidget(self.status_label)
         layout.addWidget(self.error_label)
+        self.setCentralWidget(central)
+        self._build_settings()
+
+    def _build_settings(self) -> None:
+        """The settings panel (a dock): every value shown is the running config's."""
+        self.model_label = QLabel()
+        self.model_label.setWordWrap(True)
+        self.model_button = QPushButton("Model…")
+        self.model_button.clicked.connect(self.open_model)
+        self.backend_combo = QComboBox()
+        for name in BACKENDS:
+            self.backend_combo.addItem(name, name)
+        self.backend_combo.activated.connect(
+            lambda _: self._setting("Network.Backend", self.backend_combo.currentData()))
+        self.classes_edit = QLineEdit()
+        self.classes_edit.setPlaceholderText("all classes")
+        self.classes_edit.editingFinished.connect(self._classes_edited)
+        self.confidence_spin = QDoubleSpinBox()
+        self.confidence_spin.setRange(0.01, 1.0)
+        self.confidence_spin.setSingleStep(0.05)
+        self.confidence_spin.setDecimals(2)
+        self.confidence_spin.editingFinished.connect(
+            lambda: self._setting("Network.Confidence", round(self.confidence_spin.value(), 2)))
+        self.scheduler_combo = QComboBox()
+        for name in SCHEDULERS:
+            self.scheduler_combo.addItem(name, name)
+        self.scheduler_combo.activated.connect(
+            lambda _: self._setting("Tracker.Scheduler", self.scheduler_combo.currentData()))
+        self.interval_spin = QSpinBox()
+        self.interval_spin.setRange(1, 1000)
+        self.interval_spin.editingFinished.connect(
+            lambda: self._setting("Tracker.Interval", int(self.interval_spin.value())))
+        self.tracker_combo = QComboBox()
+        for label, lib, kind in tracker_choices():
+            self.tracker_combo.addItem(label, (lib, kind))
+        self.tracker_combo.activated.connect(self._tracker_chosen)
+        self.device_spin = QSpinBox()
+        self.device_spin.setRange(0, 63)
+        self.camera_button = QPushButton("Open camera")
+        self.camera_button.clicked.connect(self.open_camera)
+        self.output_label = QLabel()
+        self.output_label.setWordWrap(True)
+        self.output_label.setTextInteractionFlags(Qt.TextSelectableByMouse)
+        self.open_output_button = QPushButton("Open output folder")
+        self.open_output_button.clicked.connect(self.open_output_folder)
+
+        for widget, key in ((self.model_label, "Network.Model"),
+                            (self.model_button, "Network.Model"),
+                            (self.backend_combo, "Network.Backend"),
+                            (self.classes_edit, "Network.Classes"),
+                            (self.confidence_spin, "Network.Confidence"),
+                            (self.scheduler_combo, "Tracker.Scheduler"),
+                            (self.interval_spin, "Tracker.Interval"),
+                            (self.tracker_combo, "Tracker.Type"),
+                            (self.device_spin, "Source.Path"),
+                            (self.output_label, "Logger.Path")):
+            widget.setToolTip(setting_tooltip(key))
+        model_row = QHBoxLayout()
+        model_row.addWidget(self.model_label, 1)
+        model_row.addWidget(self.model_button)
+        camera_row = QHBoxLayout()
+        camera_row.addWidget(self.device_spin)
+        camera_row.addWidget(self.camera_button)
+        form = QFormLayout()
+        form.addRow("Model:", model_row)
+        form.addRow("Backend:", self.backend_combo)
+        form.addRow("Classes:", self.classes_edit)
+        form.addRow("Confidence:", self.confidence_spin)
+        form.addRow("Scheduler:", self.scheduler_combo)
+        form.addRow("Interval:", self.interval_spin)
+        form.addRow("Tracker:", self.tracker_combo)
+        form.addRow("Camera:", camera_row)
+        form.addRow("Output:", self.output_label)
+        form.addRow("", self.open_output_button)
+        panel = QWidget()
+        panel.setLayout(form)
+        panel.setMinimumWidth(200)
+        self.settings_dock = QDockWidget("Settings", self)
+        self.settings_dock.setObjectName("settings")
+        self.settings_dock.setFeatures(QDockWidget.DockWidgetMovable
+                                       | QDockWidget.DockWidgetClosable)
+        self.settings_dock.setWidget(panel)
+        self.addDockWidget(Qt.RightDockWidgetArea, self.settings_dock)
         self._sync_choices()
 
     @property
@@ -225,40 +358,69 @@ class MainWindow(QMainWindow):
                 "network": self.network_view, "tracker": self.tracker_view}
 
     def _build_menu(self) -> None:
-        menu = self.menuBar().addMenu("&File")
-        for text, slot, key in (
-                ("Open &video or image…", self.open_video, QKeySequence.Open),
-                ("Open &folder (images or MOT sequence)…", self.open_folder, None),
-                ("Open &camera (device index)", self.open_camera, None),
-                ("Open &model…", self.open_model, None)):
+        menus = {name: self.menuBar().addMenu(name) for name in ("&File", "&Run", "&View")}
+        entries = (
+            ("&File", "Open &video or image…", self.open_video, QKeySequence.Open),
+            ("&File", "Open &folder (images or MOT sequence)…", self.open_folder, "Ctrl+Shift+O"),
+            ("&File", "Open &camera (device index)", self.open_camera, None),
+            ("&File", "Open &model…", self.open_model, "Ctrl+M"),
+            ("&File", "Open &output folder", self.open_output_folder, None),
+            ("&File", None, None, None),
+            ("&File", "&Quit", self.close, QKeySequence.Quit),
+            ("&Run", "&Play / pause", self.toggle_pause, "Space"),
+            ("&Run", "&Step one frame", self.step, "Right"),
+            ("&Run", "S&top", self.stop_run, "Esc"),
+            ("&Run", "&Restart", self.restart_run, "Ctrl+R"),
+            ("&Run", "Run &now", self.run_now, "R"),
+            ("&Run", "&Detection on/off", self.continuous_button.toggle, "D"),
+            ("&Run", "Re&cord the output", self.record_button.toggle, "Ctrl+Shift+R"),
+            ("&Run", "Snapshot", self.save_snapshot_now, "S"),
+            ("&View", "&Settings", self.settings_dock.toggleViewAction().trigger, "Ctrl+,"),
+            ("&View", "&Timeline", self._toggle_timeline, "Ctrl+T"),
+        )
+        self.actions: dict[str, QAction] = {}
+        for menu, text, slot, key in entries:
+            if text is None:
+                menus[menu].addSeparator()
+                continue
             action = QAction(text, self)
             if key is not None:
-                action.setShortcut(key)
+                action.setShortcut(QKeySequence(key))
             action.triggered.connect(slot)
-            menu.addAction(action)
-        menu.addSeparator()
-        quit_action = QAction("&Quit", self)
-        quit_action.setShortcut(QKeySequence.Quit)
-        quit_action.triggered.connect(self.close)
-        menu.addAction(quit_action)
+            menus[menu].addAction(action)
+            self.actions[text.replace("&", "")] = action
 
     def _sync_choices(self) -> None:
-        """Show the config's detector and tracker in the combo boxes."""
-        index = self.detector_combo.findData(self.config["Network.Architecture"].lower())
-        if index >= 0:
-            self.detector_combo.setCurrentIndex(index)
-        wanted = (self.config["Tracker.Lib"].lower(), self.config["Tracker.Type"].upper())
+        """Show the running config's values in the settings, the title and the buttons."""
+        config = self.config
+        wanted = (config["Tracker.Lib"].lower(), config["Tracker.Type"].upper())
         for i in range(self.tracker_combo.count()):
             lib, kind = self.tracker_combo.itemData(i)
             if (lib, kind) == wanted or (kind == wanted[1] == "NONE"):
                 self.tracker_combo.setCurrentIndex(i)
                 break
-        source = self.config["Source.Path"]
+        self.backend_combo.setCurrentIndex(
+            max(0, self.backend_combo.findData(config["Network.Backend"])))
+        self.scheduler_combo.setCurrentIndex(
+            max(0, self.scheduler_combo.findData(config["Tracker.Scheduler"])))
+        self.interval_spin.setValue(int(config["Tracker.Interval"]))
+        self.interval_spin.setEnabled(config["Tracker.Scheduler"] == "interval")
+        self.confidence_spin.setValue(float(config["Network.Confidence"]))
+        self.classes_edit.setText(", ".join(config["Network.Classes"]))
+        self.model_label.setText(os.path.basename(config["Network.Model"]))
+        output = config["Logger.Path"] if config["Logger.Status"] else None
+        self.output_label.setText(output or "(not written: Logger.Status is false)")
+        self.open_output_button.setEnabled(output is not None)
+        source = config["Source.Path"]
         if isinstance(source, int):
             self.device_spin.setValue(source)
-            self.source_label.setText(f"camera {source}")
+            name = f"camera {source}"
         else:
-            self.source_label.setText(os.path.basename(os.path.normpath(str(source))))
+            name = os.path.basename(os.path.normpath(str(source)))
+        self.setWindowTitle(f"{name} — objecttracker")
+
+    def _label_continuous(self, enabled: bool) -> None:
+        self.continuous_button.setText("Detection: on" if enabled else "Detection: off")
 
     # -- commands ------------------------------------------------------------------------
     def run_now(self) -> None:
@@ -267,30 +429,144 @@ class MainWindow(QMainWindow):
             self.worker.request_detection()
 
     def set_continuous(self, enabled: bool) -> None:
+        self._label_continuous(bool(enabled))
         if self.worker is not None:
             self.worker.set_continuous(bool(enabled))
+
+    def toggle_pause(self) -> None:
+        """Pause the source (the pipeline finishes the frames it holds) or play on."""
+        if self.worker is None or not self.worker.alive:
+            self.restart_run()
+            return
+        paused = not self.worker.paused
+        self.worker.set_paused(paused)
+        self.play_button.setText("Play" if paused else "Pause")
+
+    def step(self) -> None:
+        """One more frame from the source; pauses first when playing."""
+        if self.worker is None or not self.worker.alive:
+            return
+        if not self.worker.paused:
+            self.worker.set_paused(True)
+            self.play_button.setText("Play")
+        self.worker.step()
+
+    def stop_run(self) -> None:
+        """End the run as the window's closing would: output written, window stays."""
+        if self.worker is not None and self.worker.alive:
+            self.worker.stop("stopped")
+
+    def restart_run(self) -> None:
+        """Run the current settings again from the start of the source."""
+        self.restart({})
+
+    def output_folder(self) -> Path:
+        """Where recordings and snapshots go: the run's output folder (or here)."""
+        return Path(self.config["Logger.Path"]) if self.config["Logger.Status"] else Path.cwd()
+
+    def set_recording(self, enabled: bool) -> None:
+        """Start or stop saving every annotated output frame to ``annotated.mp4``."""
+        if enabled == self.recording.recording:
+            return
+        if enabled:
+            info = self.worker.opened_info() if self.worker is not None else None
+            if info is None or info.size is None:
+                self._show_error("nothing to record yet: the source is not open")
+                self.record_button.setChecked(False)
+                return
+            try:
+                self.recording.start(self.output_folder() / RECORDING,
+                                     info.fps or DEFAULT_RECORDING_FPS, info.size)
+            except UserError as exc:
+                self._show_error(str(exc))
+                self.record_button.setChecked(False)
+                return
+            self.record_button.setText("Recording…")
+        else:
+            self._finish_recording()
+
+    def _finish_recording(self) -> None:
+        try:
+            info = self.recording.stop()
+        except UserError as exc:
+            self._show_error(str(exc))
+            info = None
+        self.record_button.setText("Record")
+        if self.record_button.isChecked():
+            self.record_button.setChecked(False)
+        if info is not None:
+            self.last_recording = info
+            self.statusBar().showMessage(f"recorded {info.frames} frames to {info.path}", 10_000)
+
+    def save_snapshot_now(self) -> Path | None:
+        """The Output view's newest frame, annotated, as ``snapshots/frame_NNNNNN.png``."""
+        latest = self.output_view.source
+        if latest is None:
+            return None
+        path = self.output_folder() / SNAPSHOTS / f"frame_{latest.index:06d}.png"
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            saved = save_snapshot(path, annotate(latest))
+        except (OSError, UserError) as exc:
+            self._show_error(str(exc))
+            return None
+        self.statusBar().showMessage(f"snapshot saved to {saved}", 10_000)
+        return saved
+
+    def _toggle_timeline(self) -> None:
+        self.timeline_enabled = not self.timeline_enabled
+        self.timeline.setVisible(self.timeline_enabled)
+
+    def _speed_chosen(self, index: int) -> None:
+        self.playback_realtime = bool(self.speed_combo.itemData(index))
+        if self.worker is not None:
+            self.worker.set_realtime_playback(self.playback_realtime)
+
+    def _slider_released(self) -> None:
+        self.seek(int(self.frame_slider.value()))
+
+    def seek(self, frame: int) -> bool:
+        """Restart the run at source frame ``frame`` (files and image folders)."""
+        return self.restart({}, start_frame=frame)
+
+    def _setting(self, name: str, value: Any) -> None:
+        if self.config[name] != value:
+            self.restart({name: value})
+
+    def _classes_edited(self) -> None:
+        names = [part.strip() for part in self.classes_edit.text().split(",") if part.strip()]
+        self._setting("Network.Classes", names)
 
     def open_video(self) -> None:
         path, _ = QFileDialog.getOpenFileName(self, "Open video or image",
                                               self._dialog_dir(), VIDEO_FILTER)
         if path:
-            self.restart({"Source.Path": path})
+            self.open_source(path)
 
     def open_folder(self) -> None:
         path = QFileDialog.getExistingDirectory(self, "Open image folder or MOT sequence",
                                                 self._dialog_dir())
         if path:
-            self.restart({"Source.Path": path})
+            self.open_source(path)
 
     def open_camera(self) -> None:
-        self.restart({"Source.Path": int(self.device_spin.value())})
+        self.open_source(int(self.device_spin.value()))
+
+    def open_source(self, source: str | int) -> bool:
+        """A new source starts with detection on, whatever the last one was left at."""
+        self.continuous_button.setChecked(True)
+        return self.restart({"Source.Path": source})
 
     def open_model(self) -> None:
         path, _ = QFileDialog.getOpenFileName(self, "Open ONNX model",
                                               os.path.dirname(self.config["Network.Model"]),
                                               MODEL_FILTER)
-        if path:
-            self.restart({"Network.Model": path})
+        if path:  # the architecture is read from the model's outputs, as `auto` does
+            self.restart({"Network.Model": path, "Network.Architecture": "auto"})
+
+    def open_output_folder(self) -> None:
+        if self.config["Logger.Status"]:
+            QDesktopServices.openUrl(QUrl.fromLocalFile(str(self.config["Logger.Path"])))
 
     def _dialog_dir(self) -> str:
         source = self.config["Source.Path"]
@@ -298,56 +574,82 @@ class MainWindow(QMainWindow):
             return os.path.dirname(os.path.normpath(source))
         return os.getcwd()
 
-    def _detector_chosen(self, index: int) -> None:
-        name = self.detector_combo.itemData(index)
-        if name != self.config["Network.Architecture"].lower():
-            self.restart({"Network.Architecture": name})
-
     def _tracker_chosen(self, index: int) -> None:
         lib, kind = self.tracker_combo.itemData(index)
         if (lib, kind) != (self.config["Tracker.Lib"].lower(),
                            self.config["Tracker.Type"].upper()):
             self.restart({"Tracker.Lib": lib, "Tracker.Type": kind})
 
-    def restart(self, overrides: Mapping[str, Any]) -> bool:
-        """Stop the running pipeline (join its threads, write its logs) and start a new
-        one with ``overrides`` applied; a bad setting is shown and changes nothing."""
+    def restart(self, overrides: Mapping[str, Any], *, start_frame: int = 1) -> bool:
+        """Start a new run with ``overrides`` applied, once the running one has ended
+        (its threads joined, its logs written): never two pipelines at once, and the Qt
+        thread never waits for one.  A bad setting is shown and changes nothing."""
         try:
             config = self.config.with_overrides(dict(overrides), origin="GUI")
         except UserError as exc:
             self._show_error(str(exc))
+            self._sync_choices()
             return False
-        self._stop_worker("stopped")
         self.config = config
         self._sync_choices()
-        self._start_worker(config)
+        paused = bool(self.worker and self.worker.alive and self.worker.paused)
+        self._pending = (config, start_frame, paused and start_frame > 1)  # a seek stays paused
+        if self.worker is not None and self.worker.alive:
+            self.worker.stop("stopped")
+            self._stopping_since = time.monotonic()
+            self.status_label.setText("stopping the running pipeline…")
+        else:
+            self._start_pending()
         return True
 
     # -- the worker ----------------------------------------------------------------------
-    def _start_worker(self, config: Config, opened: OpenedRun | None = None) -> None:
+    def _start_pending(self) -> None:
+        pending, self._pending = self._pending, None
+        if pending is None:
+            return
+        config, start_frame, self._keep_paused = pending
+        self._start_worker(config, start_frame=start_frame)
+        self._keep_paused = False
+
+    def _start_worker(self, config: Config, opened: OpenedRun | None = None, *,
+                      start_frame: int = 1) -> None:
         for view in self.views.values():
             view.clear()
         self._show_error(None)
         self._seq = -1
         self._reported = False
+        self._stopping_since = None
+        if self.recording.recording:
+            self._finish_recording()  # a recording is of one run
+        self.frame_log.drain()
+        self.timeline.clear()
         self.worker = PipelineWorker(config, realtime=self.realtime,
                                      continuous=self.continuous_button.isChecked(),
                                      opened=opened, detector_factory=self._detector_factory,
-                                     extra_sinks=self._extra_sinks)
+                                     extra_sinks=[self.frame_log, self.recording,
+                                                  *self._extra_sinks],
+                                     start_frame=start_frame,
+                                     realtime_playback=self.playback_realtime,
+                                     paused=self._keep_paused)
         self.runs_started += 1
-        self.run_now_button.setEnabled(True)
-        self.continuous_button.setEnabled(True)
+        self.play_button.setText("Play" if self._keep_paused else "Pause")
+        for widget in (self.run_now_button, self.continuous_button, self.step_button,
+                       self.stop_button):
+            widget.setEnabled(True)
         self.worker.start()
 
-    def _stop_worker(self, reason: str) -> None:
+    def _stop_worker(self, reason: str, timeout: float = STOP_TIMEOUT) -> bool:
+        """Stop the worker and wait for it (closing only); ``False`` if it is still alive."""
         worker = self.worker
         if worker is None:
-            return
+            return True
         worker.stop(reason)
-        if not worker.join(STOP_TIMEOUT):
-            print(f"objecttracker: the pipeline did not stop within {STOP_TIMEOUT:.0f} s",
+        if not worker.join(timeout):
+            print(f"objecttracker: the pipeline did not stop within {timeout:.0f} s",
                   file=sys.stderr)
+            return False
         self._tick()  # show and report its end
+        return True
 
     # -- display -------------------------------------------------------------------------
     def _tick(self, force_status: bool = False) -> None:
@@ -362,6 +664,15 @@ class MainWindow(QMainWindow):
         worker = self.worker
         if worker is None:
             return
+        if self._pending is not None and not worker.alive:
+            self._tick_ended(worker)  # the old run's end, then the new run
+            self._start_pending()
+            return
+        if self._stopping_since is not None \
+                and time.monotonic() - self._stopping_since > STOP_TIMEOUT:
+            self.status_label.setText(
+                f"the previous run has not stopped in {STOP_TIMEOUT:.0f} s (a call inside a "
+                "library); the new run starts when it has")
         snap = worker.mailbox.snapshot()
         if snap.seq == self._seq and not force_status:
             return
@@ -375,9 +686,37 @@ class MainWindow(QMainWindow):
             text = format_status(snap.status)
             if text != self.status_label.text():
                 self.status_label.setText(text)
+        self._feed_timeline(snap, ended)
+        camera = snap.camera
+        if camera is not None and not self.frame_slider.isSliderDown():
+            total = snap.status.total
+            self.frame_slider.setMaximum(total or max(self.frame_slider.maximum(), camera.index))
+            self.frame_slider.setValue(camera.index)
+            self.frame_label.setText(f"frame {camera.index}")
         if snap.status.state in ("finished", "failed") and not self._reported:
             self._reported = True
             self._run_ended(worker, snap)
+
+    def _feed_timeline(self, snap: Snapshot, ended: bool) -> None:
+        """The frames out since the last tick, with the rates of now (GUI thread)."""
+        status = snap.status
+        fps = (status.fps_network, status.fps_tracker, status.fps_pipeline)
+        records = [TimelineRecord(index, kind, *fps) for index, kind in self.frame_log.drain()]
+        if records:
+            self.timeline.add(records)
+        if self.timeline_enabled:
+            self.timeline.set_current(snap.latest.index if snap.latest else None)
+            self.timeline.refresh(force=ended)
+        if self.recording.error:
+            self._show_error(f"recording stopped: {self.recording.error}")
+            self.recording.error = None
+            self._finish_recording()
+
+    def _tick_ended(self, worker: PipelineWorker) -> None:
+        """Report a run that ended while a restart waited for it."""
+        if not self._reported:
+            self._reported = True
+            self._run_ended(worker, worker.mailbox.snapshot())
 
     def _show(self, snap: Snapshot) -> None:
         """Redraw the views whose content is new; a frame is scaled once for the views
@@ -422,8 +761,12 @@ class MainWindow(QMainWindow):
             self.network_view.source = network
 
     def _run_ended(self, worker: PipelineWorker, snap: Snapshot) -> None:
-        self.run_now_button.setEnabled(False)
-        self.continuous_button.setEnabled(False)
+        if self.recording.recording:
+            self._finish_recording()
+        for widget in (self.run_now_button, self.continuous_button, self.step_button,
+                       self.stop_button):
+            widget.setEnabled(False)
+        self.play_button.setText("Play")  # plays the source again from the start
         output = self.config["Logger.Path"] if self.config["Logger.Status"] else None
         if worker.summary is not None and self.verbose:
             print(summary_line(worker.summary, output), file=sys.stderr)

@@ -26,9 +26,11 @@ from __future__ import annotations
 import math
 import os
 import secrets
+import threading
 import weakref
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -307,3 +309,61 @@ def save_snapshot(path: str | os.PathLike[str], frame: np.ndarray) -> Path:
     finally:
         tmp.unlink(missing_ok=True)
     return target
+
+
+def annotate(result: Any) -> np.ndarray:
+    """The Output view's picture of ``result`` at the frame's own size: tracks with
+    their IDs and the caption (a copy: the frame itself is never drawn on)."""
+    from objecttracker.gui.render import draw_caption, draw_tracks
+
+    picture = draw_tracks(np.ascontiguousarray(result.image).copy(), result.objects, 1.0)
+    return draw_caption(picture, f"frame {result.index}  {result.source}  "
+                                 f"{len(result.objects)} objects")
+
+
+class OutputRecording:
+    """A sink of the pipeline (worker thread) that writes every output frame, annotated,
+    to a video while the GUI thread has it recording.
+
+    :meth:`start` and :meth:`stop` come from the GUI thread, the frames from the
+    worker thread; one lock keeps them apart.  A dropped frame repeats the last picture,
+    so the video has one frame per output frame and keeps the source's timing.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._recorder: VideoRecorder | None = None
+        self._last: np.ndarray | None = None
+        self.error: str | None = None  # why the last recording was abandoned (a full disk)
+
+    @property
+    def recording(self) -> bool:
+        with self._lock:
+            return self._recorder is not None
+
+    def start(self, path: str | os.PathLike[str], fps: float, size: Size) -> None:
+        with self._lock:
+            if self._recorder is not None:
+                raise UserError("already recording")
+            self._recorder = VideoRecorder().start(path, fps, size)
+            self._last, self.error = None, None
+
+    def stop(self) -> RecordingInfo | None:
+        """End the recording and publish the video; ``None`` when none was running."""
+        with self._lock:
+            recorder, self._recorder = self._recorder, None
+        return recorder.stop() if recorder is not None else None
+
+    def __call__(self, result: Any) -> None:
+        with self._lock:
+            recorder = self._recorder
+            if recorder is None:
+                return
+            try:
+                if result.image is not None:
+                    self._last = annotate(result)
+                if self._last is not None:
+                    recorder.write(self._last)
+            except UserError as exc:  # the run goes on; the window shows why
+                self.error, self._recorder = str(exc), None
+                recorder.abort()

@@ -43,25 +43,49 @@ def scaled(image: np.ndarray, size: Size) -> np.ndarray:
     return cv2.resize(image, tuple(size), interpolation=cv2.INTER_LINEAR)
 
 
-def _label(canvas: np.ndarray, text: str, x: int, y: int, color: Sequence[int]) -> None:
-    """``text`` on a filled box of ``color`` whose bottom-left corner is at (x, y)."""
+Rect = tuple[int, int, int, int]  # x1, y1, x2, y2
+
+
+def _overlaps(a: Rect, b: Rect) -> bool:
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+def _label(canvas: np.ndarray, text: str, x: int, y: int, color: Sequence[int],
+           taken: list[Rect] | None = None) -> Rect:
+    """``text`` on a filled box of ``color`` whose bottom-left corner is at (x, y).
+
+    With ``taken`` (the label boxes drawn so far), a label that would cover one is moved
+    down a line at a time (into its own box), so close people keep readable IDs; its
+    box is added to ``taken``."""
     (tw, th), base = cv2.getTextSize(text, FONT, 0.42, 1)
     h, w = canvas.shape[:2]
     x = min(max(0, x), max(0, w - tw - 4))
     y = min(max(th + base + 2, y), h)
-    cv2.rectangle(canvas, (x, y - th - base - 2), (x + tw + 4, y), tuple(color), -1)
-    cv2.putText(canvas, text, (x + 2, y - base), FONT, 0.42, (0, 0, 0), 1, cv2.LINE_AA)
+    step = th + base + 2
+    rect = (x, y - step, x + tw + 4, y)
+    if taken is not None:
+        for _ in range(8):  # at most a few lines: beyond that, overlap is the lesser evil
+            if not any(_overlaps(rect, other) for other in taken) or rect[3] + step > h:
+                break
+            rect = (rect[0], rect[1] + step, rect[2], rect[3] + step)
+        taken.append(rect)
+    cv2.rectangle(canvas, rect[:2], rect[2:], tuple(color), -1)
+    cv2.putText(canvas, text, (rect[0] + 2, rect[3] - base), FONT, 0.42, (0, 0, 0), 1,
+                cv2.LINE_AA)
+    return rect
 
 
 def draw_tracks(canvas: np.ndarray, objects: Iterable, scale: float, *,
                 labels: bool = True, thickness: int = 2) -> np.ndarray:
-    """Tracked objects (``.id``, ``.box``, ``.label``) as boxes coloured by ID."""
+    """Tracked objects (``.id``, ``.box``, ``.label``) as boxes coloured by ID; labels
+    that would cover each other are moved apart."""
+    taken: list[Rect] = []
     for obj in objects:
         x, y, w, h = (float(v) * scale for v in obj.box)
         color = id_color(obj.id)
         cv2.rectangle(canvas, (int(x), int(y)), (int(x + w), int(y + h)), color, thickness)
         if labels:
-            _label(canvas, f"{obj.id} {obj.label}", int(x), int(y) - 1, color)
+            _label(canvas, f"{obj.id} {obj.label}", int(x), int(y) - 1, color, taken)
     return canvas
 
 

@@ -27,7 +27,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from objecttracker.camera.sources import FrameSource, open_source
+from objecttracker.camera.sources import FrameSource, open_source, start_at
 from objecttracker.core.errors import UserError
 from objecttracker.core.types import Detection, FrameResult, RunSummary
 from objecttracker.logger.folder import OutputFolder
@@ -82,12 +82,12 @@ class RecordingSource(FrameSource):
         self.inner = inner
         self.info = inner.info
         self.listener = listener
-        self._count = 0
+        self._count = inner.info.first_index - 1
 
     def read(self) -> np.ndarray | None:
         frame = self.inner.read()
         if frame is not None:
-            self._count += 1  # the camera thread's 1-based frame index
+            self._count += 1  # the source position: the camera thread's frame index
             listener = self.listener
             if listener is not None:
                 listener(self._count, frame)
@@ -261,9 +261,17 @@ class OpenedRun:
 
 
 def open_run(config: Config, *, realtime: bool = False,
-             detector_factory: Callable[[Config], Detector] | None = None) -> OpenedRun:
-    """Build a pipeline and its writer as a headless run does (bad input: ``UserError``)."""
+             detector_factory: Callable[[Config], Detector] | None = None,
+             start_frame: int = 1) -> OpenedRun:
+    """Build a pipeline and its writer as a headless run does (bad input: ``UserError``);
+    ``start_frame`` > 1 starts the source there (a seek).
+
+    The GUI runs without the look-ahead: it would hold every frame after a key frame
+    until the next detection, so a paused or stepped source would not show its newest
+    frames (``Tracker.Lookahead: false`` is in the run's summary)."""
     from objecttracker.pipeline.runner import Pipeline, build_detector, probe_detector
+
+    config = config.with_overrides({"Tracker.Lookahead": False}, origin="GUI")
 
     # As headless: claim the output folder first, clear it only once the run can start.
     folder = OutputFolder(config["Logger.Path"], config["Logger.FrameFiles"]) \
@@ -271,8 +279,9 @@ def open_run(config: Config, *, realtime: bool = False,
     with ExitStack() as undo:  # bad input: release what was opened, in reverse order
         if folder:
             undo.callback(folder.release)
-        source = RecordingSource(open_source(config["Source.Path"], fps=config["Source.Fps"]))
-        undo.callback(source.close)
+        opened_source = open_source(config["Source.Path"], fps=config["Source.Fps"])
+        undo.callback(opened_source.close)
+        source = RecordingSource(start_at(opened_source, start_frame))
         detector = (detector_factory or build_detector)(config)
         undo.callback(detector.close)
         probe_detector(detector, source.info.size, config["Network.Model"])
@@ -286,10 +295,29 @@ def open_run(config: Config, *, realtime: bool = False,
 
 @dataclass
 class _Controls:
+    """The GUI's commands, kept until the pipeline exists and applied to it then."""
+
     continuous: bool
+    paused: bool = False
+    realtime_playback: bool = False
+    steps: int = 0
     run_now: int = 0
     stop_reason: str | None = None
     pipeline: Any = None
+
+    def apply(self, pipeline: Any) -> None:
+        pipeline.set_detection_enabled(self.continuous)
+        pipeline.set_playback(paused=self.paused, realtime=self.realtime_playback)
+        if self.paused:  # paused from the start: the first frame still shows
+            self.steps = max(self.steps, 1)
+        for _ in range(self.steps):
+            pipeline.step()
+        for _ in range(self.run_now):
+            pipeline.request_detection()
+        if self.stop_reason is not None:
+            pipeline.stop(self.stop_reason)
+        self.steps = self.run_now = 0
+        self.pipeline = pipeline
 
 
 class PipelineWorker:
@@ -305,9 +333,12 @@ class PipelineWorker:
     def __init__(self, config: Config, *, realtime: bool = False, continuous: bool = True,
                  opened: OpenedRun | None = None,
                  detector_factory: Callable[[Config], Detector] | None = None,
-                 extra_sinks: Sequence[Callable[[FrameResult], None]] = ()) -> None:
+                 extra_sinks: Sequence[Callable[[FrameResult], None]] = (),
+                 start_frame: int = 1, realtime_playback: bool = False,
+                 paused: bool = False) -> None:
         self.config = config
         self.realtime = realtime
+        self.start_frame = start_frame
         self.mailbox = Mailbox()
         self.summary: RunSummary | None = None
         self.error: str | None = None
@@ -316,7 +347,8 @@ class PipelineWorker:
         self._detector_factory = detector_factory
         self._extra_sinks = list(extra_sinks)
         self._lock = threading.Lock()
-        self._controls = _Controls(continuous)
+        self._controls = _Controls(continuous, paused=paused,
+                                   realtime_playback=realtime_playback)
         self._thread = threading.Thread(target=self._body, name=THREAD_NAME, daemon=True)
 
     # -- commands (any thread) ---------------------------------------------------------
@@ -342,6 +374,42 @@ class PipelineWorker:
     def continuous(self) -> bool:
         with self._lock:
             return self._controls.continuous
+
+    def set_paused(self, paused: bool) -> None:
+        """Pause the source (the pipeline finishes the frames it holds) or play on."""
+        with self._lock:
+            controls = self._controls
+            controls.paused = paused
+            if controls.pipeline is not None:
+                controls.pipeline.set_playback(paused=paused, realtime=controls.realtime_playback)
+
+    def opened_info(self) -> Any:
+        """The opened source's :class:`~objecttracker.camera.sources.SourceInfo` (size,
+        frame rate), or ``None`` before the source is open."""
+        with self._lock:
+            pipeline = self._controls.pipeline
+        return pipeline.source.info if pipeline is not None else None
+
+    @property
+    def paused(self) -> bool:
+        with self._lock:
+            return self._controls.paused
+
+    def step(self) -> None:
+        """While paused: one more frame from the source."""
+        with self._lock:
+            if self._controls.pipeline is not None:
+                self._controls.pipeline.step()
+            else:
+                self._controls.steps += 1
+
+    def set_realtime_playback(self, realtime: bool) -> None:
+        """Files: deliver frames at the source's rate (``True``) or as fast as possible."""
+        with self._lock:
+            controls = self._controls
+            controls.realtime_playback = realtime
+            if controls.pipeline is not None:
+                controls.pipeline.set_playback(paused=controls.paused, realtime=realtime)
 
     def stop(self, reason: str = "stopped") -> None:
         """End the run: ``stopped`` (window closed, restart), ``interrupted`` or
@@ -371,9 +439,17 @@ class PipelineWorker:
 
     # -- the worker thread -------------------------------------------------------------
     def _body(self) -> None:
+        """Open and run; whatever goes wrong, the mailbox ends ``finished`` or ``failed``."""
+        try:
+            self._run()
+        except BaseException:  # noqa: BLE001 - a bug on the finish path: shown as failed
+            self._fail(traceback.format_exc())
+
+    def _run(self) -> None:
         try:
             opened = self._opened or open_run(self.config, realtime=self.realtime,
-                                              detector_factory=self._detector_factory)
+                                              detector_factory=self._detector_factory,
+                                              start_frame=self.start_frame)
         except UserError as exc:
             self._fail(str(exc), user=True)
             return
@@ -384,14 +460,10 @@ class PipelineWorker:
         pipeline, writer = opened.pipeline, opened.writer
         opened.attach(self.mailbox)
         with self._lock:
-            controls = self._controls
-            controls.pipeline = pipeline
-            pipeline.set_detection_enabled(controls.continuous)
-            for _ in range(controls.run_now):
-                pipeline.request_detection()
-            if controls.stop_reason is not None:
-                pipeline.stop(controls.stop_reason)
-        self.mailbox.started(pipeline.total_frames)
+            self._controls.apply(pipeline)
+        total = pipeline.total_frames  # counted from the first frame read: a seek's
+        first = opened.source.info.first_index
+        self.mailbox.started(first - 1 + total if total is not None else None)
         sinks = ([writer.write_frame] if writer else []) + [self.mailbox.result,
                                                             *self._extra_sinks]
         summary: RunSummary | None = None
@@ -417,9 +489,11 @@ class PipelineWorker:
             except OSError as exc:
                 error, user = (f"cannot write output in {self.config['Logger.Path']}: "
                                f"{exc.strerror or exc}"), True
+            except Exception as exc:  # noqa: BLE001 - a bug: the run failed, say so
+                error = f"cannot finish the output: {type(exc).__name__}: {exc}"
         self.summary, self.error, self.error_is_user = summary, error, user
         self.mailbox.finished(summary, error)
 
     def _fail(self, message: str, user: bool = False) -> None:
         self.error, self.error_is_user = message, user
-        self.mailbox.finished(None, message)
+        self.mailbox.finished(self.summary, message)

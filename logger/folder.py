@@ -41,6 +41,9 @@ from objecttracker.core.errors import UserError
 RESULTS, SUMMARY, FRAMES, LOCK = "results.txt", "summary.yml", "frames", ".objecttracker.lock"
 RESULTS_PART = RESULTS + ".part"
 FRAME_FILES = "[0-9]" * 6 + ".yml"
+#: What the GUI adds to a run's folder: the recorded Output view and its snapshots.
+RECORDING, SNAPSHOTS = "annotated.mp4", "snapshots"
+SNAPSHOT_FILES = "frame_" + "[0-9]" * 6 + ".png"
 INCOMPLETE = "incomplete"  # end_reason of a run that has not finished (or was killed)
 
 
@@ -159,8 +162,12 @@ class OutputFolder:
                 "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
                 "note": "this run has not finished, or was killed; run again to replace it"})
             self.begun = True
-            for name in (RESULTS, RESULTS_PART):
+            for name in (RESULTS, RESULTS_PART, RECORDING):
                 (self.path / name).unlink(missing_ok=True)
+            snapshots = self.path / SNAPSHOTS
+            if snapshots.is_dir():  # an earlier run's: they are not of this one
+                for old in snapshots.glob(SNAPSHOT_FILES):
+                    old.unlink()
             frames = self.path / FRAMES
             leftovers = chain(self.path.glob(".*.tmp"), frames.glob(FRAME_FILES),
                               frames.glob(".*.tmp")) if frames.is_dir() \

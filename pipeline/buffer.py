@@ -127,6 +127,12 @@ class DelayedRealTimeBuffer:
         self._alarm: str | None = None  # a tracker alarm no key frame has answered yet
         self._requested = False  # Run now with no frame to put it on yet
         self._paused = False
+        # Playback (the GUI's transport): the source paused, frames allowed while paused,
+        # the period to deliver frames at (None: as fast as possible) and the next due time.
+        self._source_paused = False
+        self._steps = 0
+        self._frame_period: float | None = None
+        self._next_due: float | None = None
         self._regime = "normal"
         self._detect_seconds: float | None = None
         self._track_seconds: float | None = None
@@ -171,6 +177,51 @@ class DelayedRealTimeBuffer:
         with self._cond:
             return sum(s.last - s.first + 1 if isinstance(s, DropRun) else 1
                        for s in self._slots)
+
+    # -- playback ------------------------------------------------------------------------
+    def set_playback(self, *, paused: bool, frame_period: float | None) -> None:
+        """Pause the source (the camera waits before its next read; the other stages
+        finish what they hold) or play it, as fast as possible (``frame_period`` None)
+        or one frame per ``frame_period`` seconds."""
+        with self._cond:
+            if paused != self._source_paused or frame_period != self._frame_period:
+                self._next_due = None  # the pace restarts from now
+            self._source_paused, self._frame_period = paused, frame_period
+            if not paused:
+                self._steps = 0
+            self._cond.notify_all()
+
+    def step(self) -> None:
+        """While paused: let the camera read one more frame."""
+        with self._cond:
+            if self._source_paused:
+                self._steps += 1
+                self._cond.notify_all()
+
+    def wait_for_turn(self) -> bool:
+        """Camera side, before each read: wait while paused (until a step or play) and
+        until the next frame is due; ``False`` once aborted.  Waiting here is on purpose:
+        the watchdog does not count it."""
+        with self._cond:
+            while self._aborted is None:
+                if self._source_paused:
+                    if self._steps:
+                        self._steps -= 1
+                        return True
+                    self._cond.wait()
+                    continue
+                period, now = self._frame_period, time.monotonic()
+                if period is None:
+                    return True
+                if self._next_due is not None and self._next_due > now:
+                    self._cond.wait(self._next_due - now)
+                    continue
+                # Behind by more than a frame (a slow stage): go on from now, no burst.
+                due = self._next_due if self._next_due is not None \
+                    and self._next_due > now - period else now
+                self._next_due = due + period
+                return True
+            return False
 
     # -- camera side -----------------------------------------------------------------
     def reading(self, index: int | None) -> None:

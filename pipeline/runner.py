@@ -239,9 +239,13 @@ class Pipeline:
     def _camera_body(self) -> None:
         fps = self.source.info.fps
         start = time.monotonic()
-        index = 0
+        # Frames are numbered by their place in the source (a seek starts past 1).
+        first = self.source.info.first_index
+        index = first - 1
         reason = "end_of_stream"
-        while self.max_frames is None or index < self.max_frames:
+        while self.max_frames is None or index - first + 1 < self.max_frames:
+            if not self.buffer.wait_for_turn():  # paused, paced or aborted
+                break
             self.buffer.reading(index + 1)
             try:
                 frame = self.source.read()
@@ -255,7 +259,7 @@ class Pipeline:
             index += 1
             self.buffer.reading(None)  # pacing below is waiting on purpose, not a stall
             if self.pace_source and fps:
-                delay = start + (index - 1) / fps - time.monotonic()
+                delay = start + (index - first) / fps - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
             timestamp = (index - 1) / fps if fps and not self.source.info.is_live \
@@ -263,7 +267,7 @@ class Pipeline:
             thumb = thumbnail(frame) if self.policy.needs_change else None
             if not self.buffer.put(index, timestamp, frame, thumb):
                 break  # aborted
-        self._camera.frames = index
+        self._camera.frames = index - first + 1
         self.buffer.finish(reason)
 
     def _network_body(self) -> None:
@@ -458,6 +462,17 @@ class Pipeline:
         lives as long as its visual tracker holds it (``Tracker.MaxAge`` counts frames
         neither the detector nor the visual tracker placed it)."""
         self.buffer.set_detection_enabled(enabled)
+
+    def set_playback(self, *, paused: bool, realtime: bool = False) -> None:
+        """The GUI's transport: pause the source or play it, a file at its own frame
+        rate (``realtime``) or as fast as the stages go; from any thread."""
+        info = self.source.info
+        period = 1.0 / info.fps if realtime and info.fps and not info.is_live else None
+        self.buffer.set_playback(paused=paused, frame_period=period)
+
+    def step(self) -> None:
+        """While paused: one more frame from the source."""
+        self.buffer.step()
 
     def stop(self, reason: str = "stopped") -> None:
         """Ask a running pipeline to stop (from any thread, e.g. the GUI's); ``reason``

@@ -265,3 +265,39 @@ def test_capacity_not_output_rate_decides():
 def test_thresholds_must_be_ordered():
     with pytest.raises(ValueError):
         RegimeController(slow_fps=30, fast_fps=25)
+
+
+def test_paused_camera_waits_for_a_step_and_an_abort_releases_it() -> None:
+    """Playback: paused, the camera's next read waits; one step lets exactly one read
+    through; a long frame period holds the next one; abort ends the wait with False."""
+    import threading
+
+    buffer = DelayedRealTimeBuffer(4)
+    buffer.set_playback(paused=True, frame_period=None)
+    turns: list[bool] = []
+    waiting = threading.Event()
+
+    def camera() -> None:
+        for _ in range(3):
+            waiting.set()
+            turns.append(buffer.wait_for_turn())
+
+    thread = threading.Thread(target=camera, daemon=True)
+    thread.start()
+    waiting.wait(10)
+    assert turns == []  # paused: no read
+    buffer.step()
+    for _ in range(1000):
+        if len(turns) == 1:
+            break
+        threading.Event().wait(0.01)
+    assert turns == [True]
+    buffer.set_playback(paused=False, frame_period=3600.0)  # one frame an hour
+    for _ in range(1000):
+        if len(turns) == 2:
+            break
+        threading.Event().wait(0.01)
+    assert turns == [True, True]  # the first paced read goes at once, the next is due later
+    buffer.abort("stopped")
+    thread.join(10)
+    assert turns == [True, True, False] and not thread.is_alive()

@@ -28,6 +28,7 @@ import pytest
 import yaml
 
 from tests.conftest import REPO_ROOT, demo_video
+from tests.test_bad_inputs import no_partial_files
 
 pytest.importorskip("PyQt5.QtWidgets")
 pytest.importorskip("pytestqt")
@@ -223,7 +224,8 @@ def test_views_receive_frames_and_keep_aspect_ratio(qtbot, open_window, tud_camp
                                                     yolox_model, tmp_path) -> None:
     config = make_config(tud_campus, yolox_model, tmp_path / "out")
     window, recorder = open_window(config)
-    assert window.detector_combo.currentData() == config["Network.Architecture"].lower()
+    assert window.model_label.text() == "yolox_nano.onnx"  # the loaded model, by name
+    assert window.windowTitle() == "TUD-Campus — objecttracker"
     assert window.tracker_combo.currentData() == ("opencv", "MEDIANFLOW")
     qtbot.waitUntil(lambda: not window.worker.alive, timeout=60_000)
     views = window.views
@@ -386,9 +388,10 @@ def test_tracker_choice_restarts_the_pipeline(qtbot, open_window, tud_campus, yo
     index = combo.findText("KCF (opencv)")
     assert index >= 0 and combo.currentText() == "MEDIANFLOW (opencv)"
     combo.setCurrentIndex(index)
-    combo.activated.emit(index)
+    combo.activated.emit(index)  # returns at once; the new run starts once the old ended
+    qtbot.waitUntil(lambda: window.runs_started == 2, timeout=30_000)
     assert not first.alive and first.summary["end_reason"] == "stopped"
-    assert window.runs_started == 2 and window.worker is not first
+    assert window.worker is not first
     assert window.config["Tracker.Type"] == "KCF"
     count = len(recorder.rows)
     qtbot.waitUntil(lambda: len(recorder.rows) >= count + 3, timeout=30_000)
@@ -526,3 +529,271 @@ def test_real_window_under_xvfb(yolox_model, tmp_path) -> None:
     assert status == 143, stderr
     summary = yaml.safe_load((tmp_path / "term" / "summary.yml").read_text())
     assert summary["end_reason"] == "terminated"
+
+
+# -- the controls of issue 14 ---------------------------------------------------------
+
+def newest(window: MainWindow) -> tuple[int, int]:
+    """(input frame, output frame) of the window's newest snapshot (0: none)."""
+    snap = window.worker.mailbox.snapshot()
+    return (snap.camera.index if snap.camera else 0,
+            snap.latest.index if snap.latest else 0)
+
+
+def settle(qtbot, window: MainWindow) -> tuple[int, int]:
+    """Wait until the output has caught up with the input (paused source, pipeline
+    idle) and return the pair."""
+    qtbot.waitUntil(lambda: newest(window)[0] > 0 and newest(window)[0] == newest(window)[1],
+                    timeout=30_000)
+    return newest(window)
+
+
+def test_detection_off_keeps_the_tracks_to_the_end(qtbot, open_window, tud_campus, yolox_model,
+                                                   tmp_path) -> None:
+    """Detection off, one Run now on the first frame: the visual trackers keep every
+    person they still hold for the whole rest of TUD-Campus (71 frames, far more than
+    ``Tracker.MaxAge`` 30), with the IDs of that detection."""
+    config = make_config(tud_campus, yolox_model, tmp_path / "out", Tracker_Type="MEDIANFLOW")
+    window, recorder = open_window(config, continuous=False)
+    assert window.continuous_button.text() == "Detection: off"
+    window.run_now()
+    qtbot.waitUntil(lambda: not window.worker.alive, timeout=60_000)
+    rows = [row for row in recorder.rows if row[1] != "dropped"]
+    assert [src for _, src, _ in rows].count("network") == 1 and rows[0][1] == "network"
+    first_ids = set(rows[0][2])
+    assert len(first_ids) >= 4
+    last_index, _, last_ids = rows[-1]
+    assert last_index == 71
+    assert last_ids and set(last_ids) <= first_ids  # still tracked, under the same IDs
+    assert len(last_ids) >= len(first_ids) // 2, (first_ids, last_ids)
+
+
+def test_run_now_shows_its_objects_on_the_frame_it_detects(qtbot, open_window, tud_campus,
+                                                           yolox_model, tmp_path) -> None:
+    """No track yet (detection off from the start), source paused: one Run now and one
+    step; that very frame's result has the people (``MinHits`` does not delay them)."""
+    config = make_config(tud_campus, yolox_model, tmp_path / "out")
+    window, recorder = open_window(config, continuous=False)
+    window.toggle_pause()
+    before, _ = settle(qtbot, window)
+    assert all(not ids for _, _, ids in recorder.rows)
+    window.run_now()
+    window.step()
+    qtbot.waitUntil(lambda: newest(window) == (before + 1, before + 1), timeout=30_000)
+    index, source, ids = recorder.rows[-1]
+    assert (index, source) == (before + 1, "network") and len(ids) >= 4
+
+
+def test_pause_holds_and_step_advances_one_frame(qtbot, open_window, tud_campus, yolox_model,
+                                                 tmp_path) -> None:
+    config = make_config(tud_campus, yolox_model, tmp_path / "out")
+    window, recorder = open_window(config)
+    qtbot.mouseClick(window.play_button, Qt.LeftButton)
+    assert window.play_button.text() == "Play" and window.worker.paused
+    held = settle(qtbot, window)
+    count = len(recorder.rows)
+    qtbot.wait(1000)  # a second paused: nothing moves
+    assert newest(window) == held and len(recorder.rows) == count
+    assert window.frame_label.text() == f"frame {held[0]}"
+    qtbot.mouseClick(window.step_button, Qt.LeftButton)
+    qtbot.waitUntil(lambda: newest(window) == (held[0] + 1, held[0] + 1), timeout=30_000)
+    qtbot.wait(300)
+    assert newest(window) == (held[0] + 1, held[0] + 1) and len(recorder.rows) == count + 1
+    assert recorder.rows[-1][0] == held[0] + 1
+    window.toggle_pause()  # play on to the end
+    qtbot.waitUntil(lambda: not window.worker.alive, timeout=60_000)
+    assert recorder.rows[-1][0] == 71 and [r[0] for r in recorder.rows] == list(range(1, 72))
+
+
+def test_seek_lands_on_the_requested_frame(qtbot, open_window, tud_campus, yolox_model,
+                                           tmp_path) -> None:
+    """Paused, seek to frame 40: the run restarts there, still paused, showing frame 40
+    first; played on, it writes frames 40..71 under their own numbers."""
+    out = tmp_path / "out"
+    config = make_config(tud_campus, yolox_model, out)
+    window, recorder = open_window(config)
+    window.toggle_pause()
+    settle(qtbot, window)
+    first = window.worker
+    window.seek(40)
+    qtbot.waitUntil(lambda: window.worker is not first, timeout=30_000)
+    assert not first.alive and window.worker.paused
+    assert settle(qtbot, window) == (40, 40)
+    qtbot.waitUntil(lambda: window.frame_slider.value() == 40, timeout=10_000)
+    assert window.frame_slider.maximum() == 71 and window.frame_label.text() == "frame 40"
+    window.toggle_pause()
+    qtbot.waitUntil(lambda: not window.worker.alive, timeout=60_000)
+    summary = yaml.safe_load((out / "summary.yml").read_text())
+    assert summary["frames_out"] == 32
+    frames = sorted(int(p.stem) for p in (out / "frames").glob("*.yml"))
+    assert frames == list(range(40, 72))
+    rows = [line.split(",")[0] for line in (out / "results.txt").read_text().splitlines()]
+    assert min(map(int, rows)) >= 40
+
+
+def test_settings_take_effect(qtbot, open_window, tud_campus, yolox_model, tmp_path) -> None:
+    """Interval 2 and confidence 0.5 from the settings panel: the new run detects on
+    frames 1, 3, 5, ... and keeps no detection under 0.5; the panel shows the values."""
+    config = make_config(tud_campus, yolox_model, tmp_path / "out")
+    window, recorder = open_window(config)
+    window.toggle_pause()
+    window.interval_spin.setValue(2)
+    window.interval_spin.editingFinished.emit()
+    qtbot.waitUntil(lambda: window.runs_started == 2, timeout=30_000)
+    window.confidence_spin.setValue(0.5)
+    window.confidence_spin.editingFinished.emit()
+    qtbot.waitUntil(lambda: window.runs_started == 3, timeout=30_000)
+    assert window.config["Tracker.Interval"] == 2 and window.config["Network.Confidence"] == 0.5
+    assert window.interval_spin.value() == 2 and window.confidence_spin.value() == 0.5
+    assert "Network.Confidence" in window.confidence_spin.toolTip()
+    start = len(recorder.rows)
+    if window.worker.paused:
+        window.toggle_pause()
+    qtbot.waitUntil(lambda: not window.worker.alive, timeout=60_000)
+    keyed = [i for i, src, _ in recorder.rows[start:] if src == "network"]
+    assert keyed[:4] == [1, 3, 5, 7]
+    assert window.worker.summary["config"]["Network"]["Confidence"] == 0.5
+    snap = window.worker.mailbox.snapshot()
+    assert snap.network is not None and all(d.score >= 0.5 for d in snap.network.detections)
+
+
+def test_a_restart_while_stopping_never_runs_two_pipelines(qtbot, open_window, tud_campus,
+                                                           yolox_model, tmp_path) -> None:
+    """The old run is stuck in a detection (held at a gate): restarts asked for meanwhile
+    wait for it (one worker thread at any time, the GUI thread never blocked), then the
+    last one starts."""
+    config = make_config(tud_campus, yolox_model, tmp_path / "out")
+    gate = Gate()
+    gate.arm()
+    window, recorder = open_window(config, detector_factory=gate.factory)
+    qtbot.waitUntil(gate.entered.is_set, timeout=30_000)
+    first = window.worker
+    try:
+        assert window.restart({"Tracker.Type": "KCF"})  # returns at once
+        assert window.restart({"Tracker.Type": "MOSSE"})
+        for _ in range(5):
+            qtbot.wait(100)
+            assert window.worker is first and first.alive and window.runs_started == 1
+            assert [t.name for t in threading.enumerate()].count("gui-pipeline") == 1
+        assert "stopping" in window.status_label.text()
+    finally:
+        gate.open()
+    qtbot.waitUntil(lambda: window.runs_started == 2, timeout=30_000)
+    assert not first.alive and window.config["Tracker.Type"] == "MOSSE"
+    assert [t.name for t in threading.enumerate()].count("gui-pipeline") == 1
+
+
+def test_a_failure_on_the_finish_path_shows_failed(qtbot, open_window, tud_campus, yolox_model,
+                                                  tmp_path, monkeypatch) -> None:
+    """Any exception while the worker finishes the run (not only OSError) ends in a
+    visible failed state, never a window that says running."""
+    from objecttracker.logger.writers import RunWriter
+
+    def broken_close(self, summary):
+        raise ValueError("summary cannot be written")
+
+    monkeypatch.setattr(RunWriter, "close", broken_close)
+    config = make_config(tud_campus, yolox_model, tmp_path / "out", Source_MaxFrames=5)
+    window, _ = open_window(config)
+    qtbot.waitUntil(lambda: not window.worker.alive, timeout=60_000)
+    qtbot.waitUntil(lambda: window.error_label.isVisible(), timeout=10_000)
+    assert "summary cannot be written" in window.error_label.text()
+    assert window.worker.mailbox.snapshot().status.state == "failed"
+    assert window.status_label.text().endswith("| failed")
+
+
+def test_a_new_source_starts_with_detection_on(qtbot, open_window, tud_campus, yolox_model,
+                                               tmp_path) -> None:
+    config = make_config(tud_campus, yolox_model, tmp_path / "out", Source_MaxFrames=5)
+    window, _ = open_window(config, continuous=False)
+    assert window.continuous_button.text() == "Detection: off"
+    window.open_source(str(tud_campus))
+    assert window.continuous_button.isChecked()
+    qtbot.waitUntil(lambda: window.runs_started == 2 and not window.worker.alive,
+                    timeout=60_000)
+    assert window.worker.mailbox.detections > 0
+
+
+def test_status_line_readable_at_the_minimum_size(qtbot, open_window, tud_campus, yolox_model,
+                                                  tmp_path) -> None:
+    """At the window's minimum width the status line wraps instead of being cut off,
+    and a stage with nothing to do shows '>1000' instead of a five-digit rate."""
+    config = make_config(tud_campus, yolox_model, tmp_path / "out")
+    window, _ = open_window(config)
+    qtbot.waitUntil(lambda: not window.worker.alive, timeout=60_000)
+    window.resize(window.minimumSizeHint())
+    qtbot.wait(200)
+    label = window.status_label
+    assert label.width() <= window.width()
+    assert label.heightForWidth(label.width()) <= label.height() + 1  # nothing hidden
+    assert "finished (end_of_stream)" in label.text()
+    status = Status("running", 1, 10, 1, 0, 0, 0.0, 47926.8, 20.0, "normal", 0)
+    assert "tracker >1000 FPS" in format_status(status)
+
+
+def test_close_labels_do_not_cover_each_other() -> None:
+    from objecttracker.core.types import TrackedObject
+    from objecttracker.gui.render import _label
+
+    objects = [TrackedObject(i, (100 + 8 * i, 100, 40, 90), 0.9, 0, "person")
+               for i in range(1, 5)]
+    canvas = np.zeros((300, 400, 3), np.uint8)
+    draw_tracks(canvas, objects, 1.0)
+    taken: list = []
+    rects = [_label(np.zeros((300, 400, 3), np.uint8), f"{o.id} person", 100 + 8 * o.id, 99,
+                    (255, 255, 255), taken) for o in objects]
+    for i, a in enumerate(rects):
+        for b in rects[i + 1:]:
+            assert not (a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]), (a, b)
+
+
+def test_recording_writes_every_output_frame(qtbot, open_window, tud_campus, yolox_model,
+                                             tmp_path) -> None:
+    """Record from frame 2 to the end: OUTPUT/annotated.mp4 plays back with one frame
+    per output frame (70), at the source's size; a snapshot is the annotated frame."""
+    import cv2
+
+    out = tmp_path / "out"
+    config = make_config(tud_campus, yolox_model, out)
+    window, recorder = open_window(config)
+    window.toggle_pause()
+    assert settle(qtbot, window) == (1, 1)
+    qtbot.waitUntil(lambda: window.output_view.source is not None, timeout=10_000)
+    shot = window.save_snapshot_now()
+    assert shot == out / "snapshots" / "frame_000001.png"
+    assert cv2.imread(str(shot)).shape == (480, 640, 3)
+    qtbot.mouseClick(window.record_button, Qt.LeftButton)
+    assert window.recording.recording and window.record_button.text() == "Recording…"
+    window.toggle_pause()
+    qtbot.waitUntil(lambda: not window.worker.alive, timeout=60_000)
+    qtbot.waitUntil(lambda: window.last_recording is not None, timeout=10_000)
+    assert not window.record_button.isChecked()
+    info = window.last_recording
+    assert info.path == out / "annotated.mp4" and info.frames == 70
+    video = cv2.VideoCapture(str(info.path))
+    frames = 0
+    while True:
+        ok, frame = video.read()
+        if not ok:
+            break
+        frames += 1
+        assert frame.shape == (480, 640, 3)
+    video.release()
+    assert frames == 70 == len(recorder.rows) - 1
+    no_partial_files(out)
+
+
+def test_timeline_has_one_entry_per_frame(qtbot, open_window, tud_campus, yolox_model,
+                                          tmp_path) -> None:
+    config = make_config(tud_campus, yolox_model, tmp_path / "out")
+    window, recorder = open_window(config)
+    qtbot.waitUntil(lambda: not window.worker.alive, timeout=60_000)
+    qtbot.waitUntil(lambda: len(window.timeline.entries()) == 71, timeout=10_000)
+    entries = window.timeline.entries()
+    assert [e.index for e in entries] == list(range(1, 72))
+    assert [e.kind for e in entries] == [src for _, src, _ in recorder.rows]
+    assert [e.index for e in entries if e.kind == "network"][:3] == [1, 5, 9]
+    window.restart({})  # a new run starts a new timeline
+    qtbot.waitUntil(lambda: window.runs_started == 2 and not window.worker.alive,
+                    timeout=60_000)
+    qtbot.waitUntil(lambda: len(window.timeline.entries()) == 71, timeout=10_000)

@@ -336,3 +336,23 @@ def test_variable_frame_rate_video_is_not_truncated(tmp_path: Path, tud_campus: 
     with open_source(tmp_path / "vfr.mkv", fps=5) as source:  # an override changes nothing
         assert source.info.frame_count > 12
         assert len(list(source)) == 12
+
+
+def test_start_at_begins_at_the_requested_frame(tud_campus: Path) -> None:
+    import cv2
+
+    from objecttracker.camera.sources import start_at
+
+    source = start_at(open_source(str(tud_campus)), 10)
+    assert source.info.first_index == 10 and source.info.frame_count == 62
+    frame = source.read()
+    expected = cv2.imread(str(tud_campus / "img1" / "000010.jpg"))
+    assert np.array_equal(frame, expected)
+    rest = 0
+    while source.read() is not None:
+        rest += 1
+    assert rest == 61
+    source.close()
+    assert start_at(open_source(str(tud_campus)), 1).info.first_index == 1
+    with pytest.raises(UserError, match="start at 1"):
+        start_at(open_source(str(tud_campus)), 0)
