@@ -2,13 +2,16 @@
 
     python -m bench.gui_fps [--source PATH] [--model PATH] [--tracker MEDIANFLOW]
                             [--interval 4] [--repeat 2] [--max-frames N] [--write-frames]
+                            [--kinds headless gui gui+timeline gui+record]
 
 Runs the same configuration (``Tracker.Scheduler: interval``, ``--interval``, the
 visual tracker ``--tracker``; every other key at its default, so a batch run with the
-regime controller off) alternately headless (``Pipeline.run`` in this process, as
+regime controller off; the look-ahead off, as the GUI always runs) alternately headless (``Pipeline.run`` in this process, as
 ``bench.pipeline_fps`` does) and with the GUI's main window open (:class:`objecttracker.gui.app.
 MainWindow`, the pipeline on its worker thread, the views redrawn at the screen's
-pace), ``--repeat`` times each after one warm-up run of each kind, and prints a
+pace; ``gui`` with the timeline hidden and no recording, ``gui+timeline`` with the
+timeline drawn, ``gui+record`` recording every annotated output frame to a video),
+``--repeat`` times each after one warm-up run of each kind, and prints a
 Markdown report: the pipeline FPS of every run (from the run's summary), the medians,
 and the ratio GUI / headless, plus the CPU time of the process and how many frames the
 GUI actually drew.
@@ -41,6 +44,7 @@ os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 
 WARMUP_FRAMES = 16
 PROG = "bench.gui_fps"
+KINDS = ("headless", "gui", "gui+timeline", "gui+record")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -59,6 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="stop each run after N frames (default: the whole source)")
     parser.add_argument("--write-frames", action="store_true",
                         help="write the per-frame YAML and results.txt in both kinds")
+    parser.add_argument("--kinds", nargs="+", default=list(KINDS), choices=KINDS,
+                        help="what to compare (default: all)")
     return parser
 
 
@@ -83,6 +89,7 @@ def make_config(args: argparse.Namespace, out_dir: str | None):  # -> Config
         "Tracker.Type": kind,
         "Tracker.Scheduler": "interval",
         "Tracker.Interval": args.interval,
+        "Tracker.Lookahead": False,  # as the GUI runs (gui.worker.open_run)
         "Logger.Status": out_dir is not None,
         "GUI.Enabled": False,
     }
@@ -106,7 +113,8 @@ def run_headless(config) -> dict[str, Any]:
     return summary
 
 
-def run_gui(config, app) -> tuple[dict[str, Any], dict[str, int], float]:
+def run_gui(config, app, kind: str = "gui",
+            record_dir: str | None = None) -> tuple[dict[str, Any], dict[str, int], float]:
     """One run with the main window open; returns its summary, frames drawn per view,
     and the display rate the window used."""
     from PyQt5.QtCore import QEventLoop, QTimer
@@ -114,8 +122,16 @@ def run_gui(config, app) -> tuple[dict[str, Any], dict[str, int], float]:
     from objecttracker.gui.app import MainWindow
     from objecttracker.gui.worker import open_run
 
+    if kind == "gui+record":  # the recording goes where the output would
+        config = config.with_overrides({"Logger.Status": True, "Logger.FrameFiles": False,
+                                        "Logger.Path": record_dir}, origin=PROG)
     window = MainWindow(config, opened=open_run(config))
+    window.set_timeline_visible(kind == "gui+timeline")
     window.show()
+    if kind == "gui+record":
+        while window.worker.opened_info() is None:
+            app.processEvents()
+        window.set_recording(True)
     loop = QEventLoop()
     poll = QTimer()
     poll.timeout.connect(lambda: None if window.worker.alive else loop.quit())
@@ -154,18 +170,22 @@ def main(argv: Sequence[str] | None = None) -> int:
             warm = config.with_overrides({"Source.MaxFrames": WARMUP_FRAMES}, origin=PROG)
             print(f"{PROG}: warm-up ({WARMUP_FRAMES} frames each, not counted)",
                   file=sys.stderr, flush=True)
-            run_headless(warm)
-            run_gui(warm, app)
+            record_dir = os.path.join(tmp, "recording")
+            for kind in args.kinds:
+                if kind == "headless":
+                    run_headless(warm)
+                else:
+                    run_gui(warm, app, kind, record_dir)
             rows: list[tuple[str, int, dict[str, Any], float, dict[str, int] | None]] = []
             started = time.monotonic()
             for rep in range(1, args.repeat + 1):
-                kinds = ("headless", "gui") if rep % 2 else ("gui", "headless")
+                kinds = list(args.kinds) if rep % 2 else list(reversed(args.kinds))
                 for kind in kinds:
                     before = cpu_seconds()
                     if kind == "headless":
                         summary, drawn = run_headless(config), None
                     else:
-                        summary, drawn, display_fps = run_gui(config, app)
+                        summary, drawn, display_fps = run_gui(config, app, kind, record_dir)
                     cpu = cpu_seconds() - before
                     rows.append((kind, rep, summary, cpu, drawn))
                     print(f"{PROG}: {kind:<8} run {rep}/{args.repeat}: "
@@ -238,14 +258,15 @@ def report(args: argparse.Namespace, argv: Sequence[str], rows, elapsed: float,
                      f"{summary['detections_run']} | {summary['fps_pipeline']:.2f} | "
                      f"{summary['fps_network']:.2f} | {summary['fps_tracker']:.2f} | "
                      f"{summary['wall_seconds']:.1f} | {cpu:.1f} | {shown} |")
-    headless, gui = med("headless", "fps_pipeline"), med("gui", "fps_pipeline")
-    ratio = gui / headless if headless else float("nan")
-    lines += [
-        "",
-        f"Median FPS pipeline: headless **{headless:.2f}**, GUI **{gui:.2f}**; "
-        f"ratio GUI / headless **{ratio:.3f}** ({(ratio - 1) * 100:+.1f} %). "
-        f"Median CPU s: headless {med_cpu('headless'):.1f}, GUI {med_cpu('gui'):.1f}.",
-    ]
+    kinds = list(dict.fromkeys(r[0] for r in rows))
+    lines += ["", "| kind | median FPS pipeline | vs headless | median CPU s |",
+              "|---|---:|---:|---:|"]
+    headless = med("headless", "fps_pipeline") if "headless" in kinds else float("nan")
+    for kind in kinds:
+        fps = med(kind, "fps_pipeline")
+        ratio = fps / headless if headless else float("nan")
+        lines.append(f"| {kind} | {fps:.2f} | {(ratio - 1) * 100:+.1f} % | "
+                     f"{med_cpu(kind):.1f} |")
     return "\n".join(lines)
 
 

@@ -376,7 +376,8 @@ class MainWindow(QMainWindow):
             ("&Run", "Re&cord the output", self.record_button.toggle, "Ctrl+Shift+R"),
             ("&Run", "Snapshot", self.save_snapshot_now, "S"),
             ("&View", "&Settings", self.settings_dock.toggleViewAction().trigger, "Ctrl+,"),
-            ("&View", "&Timeline", self._toggle_timeline, "Ctrl+T"),
+            ("&View", "&Timeline", lambda: self.set_timeline_visible(not self.timeline_enabled),
+             "Ctrl+T"),
         )
         self.actions: dict[str, QAction] = {}
         for menu, text, slot, key in entries:
@@ -513,9 +514,10 @@ class MainWindow(QMainWindow):
         self.statusBar().showMessage(f"snapshot saved to {saved}", 10_000)
         return saved
 
-    def _toggle_timeline(self) -> None:
-        self.timeline_enabled = not self.timeline_enabled
-        self.timeline.setVisible(self.timeline_enabled)
+    def set_timeline_visible(self, visible: bool) -> None:
+        """Show or hide the timeline; hidden, it is not drawn (its data still grows)."""
+        self.timeline_enabled = visible
+        self.timeline.setVisible(visible)
 
     def _speed_chosen(self, index: int) -> None:
         self.playback_realtime = bool(self.speed_combo.itemData(index))
