@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from PyQt5.QtCore import Qt, QTimer, QUrl
-from PyQt5.QtGui import QDesktopServices, QGuiApplication, QKeySequence
+from PyQt5.QtGui import QDesktopServices, QFontMetrics, QGuiApplication, QKeySequence
 from PyQt5.QtWidgets import (QAction, QApplication, QComboBox, QDockWidget, QDoubleSpinBox,
                              QFileDialog, QFormLayout, QGridLayout, QHBoxLayout, QLabel, QLineEdit,
                              QMainWindow, QPushButton, QSlider, QSpinBox, QVBoxLayout, QWidget)
@@ -181,6 +181,10 @@ class MainWindow(QMainWindow):
                                           "trackers keep every object they hold (D)")
         self.continuous_button.toggled.connect(self.set_continuous)
         self._label_continuous(continuous)
+        bold = self.continuous_button.font()
+        bold.setBold(True)  # the checked style: sized for its widest text
+        self.continuous_button.setMinimumWidth(
+            QFontMetrics(bold).horizontalAdvance("Detection: off") + 24)
 
         self.play_button = QPushButton("Pause")
         self.play_button.setToolTip("pause or play the source (Space)")
@@ -195,6 +199,7 @@ class MainWindow(QMainWindow):
         self.frame_slider.setToolTip("the source's frame; drag to seek (files and image "
                                      "folders: the run restarts there)")
         self.frame_slider.setMinimum(1)
+        self.frame_slider.setMinimumWidth(120)
         self.frame_slider.sliderReleased.connect(self._slider_released)
         self.frame_label = QLabel("frame 0")
         self.frame_label.setMinimumWidth(80)
@@ -343,7 +348,7 @@ class MainWindow(QMainWindow):
         form.addRow("", self.open_output_button)
         panel = QWidget()
         panel.setLayout(form)
-        panel.setMinimumWidth(200)
+        panel.setMinimumWidth(270)
         self.settings_dock = QDockWidget("Settings", self)
         self.settings_dock.setObjectName("settings")
         self.settings_dock.setFeatures(QDockWidget.DockWidgetMovable
