@@ -51,6 +51,9 @@ MAX_DISPLAY_FPS = 30.0
 STATUS_PERIOD = 0.25
 #: Frames the timeline follows (the user may pan back to older ones).
 TIMELINE_WINDOW = 600
+#: Timeline redraws per second: pyqtgraph draws in Python, under the GIL the pipeline's
+#: threads need (bench.gui_fps: at 20 Hz a run lost a third of its FPS).
+TIMELINE_RATE = 4.0
 VIDEO_FILTER = ("Videos and images (*.avi *.mp4 *.mkv *.mov *.mpg *.mpeg *.webm *.jpg "
                 "*.jpeg *.png *.bmp *.tif *.tiff *.webp);;All files (*)")
 MODEL_FILTER = "ONNX models (*.onnx);;All files (*)"
@@ -145,6 +148,7 @@ class MainWindow(QMainWindow):
         self.frame_log = FrameLog()  # every result's kind, for the timeline (worker thread)
         self.recording = OutputRecording()  # the Record button's video (worker thread)
         self.timeline_enabled = True
+        self._timeline_drawn_at = 0.0
         self.last_recording: Any = None  # the RecordingInfo of the last recording
         self._keep_paused = False
         self._stopping_since: float | None = None
@@ -258,7 +262,7 @@ class MainWindow(QMainWindow):
         self.error_label.setWordWrap(True)
         self.error_label.hide()
 
-        self.timeline = TimelineWidget(window=TIMELINE_WINDOW)
+        self.timeline = TimelineWidget(window=TIMELINE_WINDOW, max_rate=TIMELINE_RATE)
         self.timeline.setToolTip("per frame: detected / tracked / dropped, and the network, "
                                  "tracker and pipeline FPS")
         self.timeline.setFixedHeight(130)
@@ -711,9 +715,13 @@ class MainWindow(QMainWindow):
         records = [TimelineRecord(index, kind, *fps) for index, kind in self.frame_log.drain()]
         if records:
             self.timeline.add(records)
-        if self.timeline_enabled:
+        now = time.monotonic()
+        if self.timeline_enabled and (ended or now - self._timeline_drawn_at
+                                      >= 1.0 / TIMELINE_RATE):
+            # The marker moves only with a redraw: moving it repaints the whole plot.
+            self._timeline_drawn_at = now
             self.timeline.set_current(snap.latest.index if snap.latest else None)
-            self.timeline.refresh(force=ended)
+            self.timeline.refresh(force=True)
         if self.recording.error:
             self._show_error(f"recording stopped: {self.recording.error}")
             self.recording.error = None
