@@ -167,11 +167,13 @@ SCHEMA: tuple[Key, ...] = (
         "ones (down to Network.Confidence) only continue confirmed tracks", _fraction,
         "a number in (0, 1]"),
     Key("Tracker.MinHits", (int,), 2,
-        "detections that confirm a new track before it is shown (the first frame's are "
-        "shown at once)", **_range(1, 1000, integer=True)),
+        "detections that confirm a new track before it is shown (the first key frame's "
+        "and a Run now detection's are shown at once)", **_range(1, 1000, integer=True)),
     Key("Tracker.MaxAge", (int,), 30,
-        "frames a track may go without a matching detection before it is removed "
-        "(meanwhile it is lost: predicted, not shown, recoverable with its ID)",
+        "frames a track may go unseen, neither detected nor followed by its visual "
+        "tracker, before it is removed (a track its visual tracker holds lives on "
+        "without detections; one a key frame missed is lost meanwhile: predicted, not "
+        "shown, recoverable with its ID)",
         **_range(0, MAX_GAP, integer=True)),
     Key("Tracker.ScoreDecay", (int, float), 0.95,
         "factor per frame applied to a bridged track's last detection score", _fraction,
