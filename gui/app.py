@@ -44,9 +44,9 @@ from objecttracker.pipeline.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, 
 #: Seconds to wait for a stopped pipeline's threads (a stream read may block for 5 s).
 STOP_TIMEOUT = 30.0
 #: Most redraws per second: the screen's refresh rate, capped here.  Video sources run
-#: at 7-30 FPS; a batch run may output 60 FPS, and redrawing all of those would take
-#: CPU from the pipeline (on 2 cores) without showing anything the eye can follow.
-MAX_DISPLAY_FPS = 30.0
+#: at 7-30 FPS; a batch run may output 100 FPS, and every redraw takes CPU from the
+#: pipeline (on 2 cores, bench.gui_fps: 30 Hz cost 16 % of its FPS, 20 Hz 12 %).
+MAX_DISPLAY_FPS = 20.0
 #: Seconds between updates of the status line (its figures are 2-s averages anyway).
 STATUS_PERIOD = 0.25
 #: Frames the timeline follows (the user may pan back to older ones).
