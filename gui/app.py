@@ -47,6 +47,7 @@ STOP_TIMEOUT = 30.0
 #: at 7-30 FPS; a batch run may output 100 FPS, and every redraw takes CPU from the
 #: pipeline (on 2 cores, bench.gui_fps: 30 Hz cost 16 % of its FPS, 20 Hz 12 %).
 MAX_DISPLAY_FPS = 20.0
+STOPPING_TEXT = "stopping the running pipeline (the new run starts when it has ended)"
 #: Seconds between updates of the status line (its figures are 2-s averages anyway).
 STATUS_PERIOD = 0.25
 #: Frames the timeline follows (the user may pan back to older ones).
@@ -608,7 +609,7 @@ class MainWindow(QMainWindow):
         if self.worker is not None and self.worker.alive:
             self.worker.stop("stopped")
             self._stopping_since = time.monotonic()
-            self.status_label.setText("stopping the running pipeline…")
+            self.status_label.setText(STOPPING_TEXT)
         else:
             self._start_pending()
         return True
@@ -679,11 +680,6 @@ class MainWindow(QMainWindow):
             self._tick_ended(worker)  # the old run's end, then the new run
             self._start_pending()
             return
-        if self._stopping_since is not None \
-                and time.monotonic() - self._stopping_since > STOP_TIMEOUT:
-            self.status_label.setText(
-                f"the previous run has not stopped in {STOP_TIMEOUT:.0f} s (a call inside a "
-                "library); the new run starts when it has")
         snap = worker.mailbox.snapshot()
         if snap.seq == self._seq and not force_status:
             return
@@ -695,6 +691,12 @@ class MainWindow(QMainWindow):
         if ended or force_status or now - self._status_shown_at >= STATUS_PERIOD:
             self._status_shown_at = now
             text = format_status(snap.status)
+            if self._pending is not None:  # a restart waits for this run to end
+                stuck = self._stopping_since is not None \
+                    and now - self._stopping_since > STOP_TIMEOUT
+                text = (f"the previous run has not stopped in {STOP_TIMEOUT:.0f} s (a call "
+                        "inside a library); the new run starts when it has" if stuck
+                        else f"{STOPPING_TEXT} | {text}")
             if text != self.status_label.text():
                 self.status_label.setText(text)
         self._feed_timeline(snap, ended)
