@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 from objecttracker.core.assets import MODEL_NAME, VIDEO_NAME, asset_dir
@@ -27,3 +28,10 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
     return value
+
+
+def offscreen_without_display() -> None:
+    """Qt's ``offscreen`` platform unless ``DISPLAY`` names an X server (or the caller
+    chose a platform): the GUI benchmarks then need no screen."""
+    if not os.environ.get("DISPLAY"):
+        os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")

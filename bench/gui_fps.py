@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from bench.common import (DEFAULT_MODEL, DEFAULT_SOURCE, EXIT_BAD_INPUT, EXIT_OK, BenchError,
-                          positive_int)
+                          offscreen_without_display, positive_int)
 
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 
@@ -152,8 +152,7 @@ def run_gui(config, app, kind: str = "gui",
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
-    if not os.environ.get("DISPLAY"):
-        os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    offscreen_without_display()
     from objecttracker.core.errors import UserError
 
     try:

@@ -39,7 +39,9 @@ import time
 from pathlib import Path
 from typing import Callable, Sequence
 
-from bench.common import DEFAULT_SOURCE, EXIT_BAD_INPUT, EXIT_OK, SHARED, BenchError, positive_int
+from bench.common import (DEFAULT_SOURCE, EXIT_BAD_INPUT, EXIT_OK, SHARED, BenchError,
+                          offscreen_without_display, positive_int)
+from bench.pipeline_fps import cpu_model
 
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 
@@ -298,22 +300,10 @@ def matplotlib_version() -> str:
     return matplotlib.__version__
 
 
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as handle:
-            for line in handle:
-                if line.lower().startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine() or "unknown"
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
-    if not os.environ.get("DISPLAY"):
-        os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    offscreen_without_display()
     try:
         frames, frames_from = record_frames(args.source, min(args.record, 100))
         print(f"{PROG}: Timeline.add", file=sys.stderr)

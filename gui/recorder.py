@@ -37,6 +37,7 @@ import numpy as np
 
 from objecttracker.core.errors import UserError
 from objecttracker.gui.render import Size, fit
+from objecttracker.logger.folder import write_atomic
 
 __all__ = ["CODECS", "IMAGE_TYPES", "RecordingInfo", "VideoRecorder", "letterbox", "save_snapshot",
            "temporary_name"]
@@ -298,16 +299,10 @@ def save_snapshot(path: str | os.PathLike[str], frame: np.ndarray) -> Path:
                         f"{suffix}: {str(exc).strip().splitlines()[-1]}") from None
     if not ok:
         raise UserError(f"cannot save snapshot {target}: OpenCV cannot encode {suffix}")
-    tmp = temporary_name(target)
     try:
-        with open(tmp, "xb") as out:
-            out.write(encoded.tobytes())
-        os.chmod(tmp, FILE_MODE)
-        os.replace(tmp, target)
+        write_atomic(target, encoded.tobytes())
     except OSError as exc:
         raise UserError(f"cannot save snapshot {target}: {_reason(exc)}") from None
-    finally:
-        tmp.unlink(missing_ok=True)
     return target
 
 

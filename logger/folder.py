@@ -47,12 +47,14 @@ SNAPSHOT_FILES = "frame_" + "[0-9]" * 6 + ".png"
 INCOMPLETE = "incomplete"  # end_reason of a run that has not finished (or was killed)
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` so that readers see the old file or the whole new one."""
+def write_atomic(path: Path, data: str | bytes) -> None:
+    """Write ``data`` (text as UTF-8, or bytes) to ``path`` so that readers see the old
+    file or the whole new one."""
     tmp = path.with_name(f".{path.name}.tmp")
     try:
-        with open(tmp, "w", encoding="utf-8") as handle:
-            handle.write(text)
+        with (open(tmp, "wb") if isinstance(data, bytes)
+              else open(tmp, "w", encoding="utf-8")) as handle:
+            handle.write(data)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
