@@ -45,8 +45,10 @@ from objecttracker.pipeline.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, 
 STOP_TIMEOUT = 30.0
 #: Most redraws per second: the screen's refresh rate, capped here.  Video sources run
 #: at 7-30 FPS; a batch run may output 100 FPS, and every redraw takes CPU from the
-#: pipeline (on 2 cores, bench.gui_fps: 30 Hz cost 16 % of its FPS, 20 Hz 12 %).
+#: pipeline (on 2 cores; bench.gui_fps measures the cost).
 MAX_DISPLAY_FPS = 20.0
+#: Scaled frames kept for the next ticks (the input runs a few frames ahead).
+RESIZED_KEPT = 8
 STOPPING_TEXT = "stopping the running pipeline (the new run starts when it has ended)"
 #: Seconds between updates of the status line (its figures are 2-s averages anyway).
 STATUS_PERIOD = 0.25
@@ -150,6 +152,9 @@ class MainWindow(QMainWindow):
         self.recording = OutputRecording()  # the Record button's video (worker thread)
         self.timeline_enabled = True
         self._timeline_drawn_at = 0.0
+        # Frames scaled to their views, kept across ticks: the Input view's frame comes
+        # back in the Output and Tracker views a tick or two later.
+        self._resized: dict[tuple[int, tuple[int, int]], tuple[Any, Any]] = {}
         self.last_recording: Any = None  # the RecordingInfo of the last recording
         self._keep_paused = False
         self._stopping_since: float | None = None
@@ -738,14 +743,17 @@ class MainWindow(QMainWindow):
     def _show(self, snap: Snapshot) -> None:
         """Redraw the views whose content is new; a frame is scaled once for the views
         showing it (Output and Tracker usually show the same frame)."""
-        resized: dict[tuple[int, tuple[int, int]], Any] = {}
+        resized = self._resized
 
         def fitted(image: Any, view: FrameView) -> tuple[Any, float]:
             size = view.target_size((image.shape[1], image.shape[0]))
             key = (id(image), size)
-            if key not in resized:
-                resized[key] = scaled(image, size)
-            return resized[key], size[0] / image.shape[1]
+            entry = resized.get(key)
+            if entry is None or entry[0] is not image:  # (an id can be reused)
+                entry = resized[key] = (image, scaled(image, size))
+                while len(resized) > RESIZED_KEPT:
+                    resized.pop(next(iter(resized)))
+            return entry[1], size[0] / image.shape[1]
 
         camera = snap.camera
         if camera is not None and camera is not self.input_view.source:

@@ -9,6 +9,7 @@ cost per view does not grow with the source's resolution.
 from __future__ import annotations
 
 import colorsys
+from functools import lru_cache
 from typing import Iterable, Sequence
 
 import cv2
@@ -19,6 +20,13 @@ Size = tuple[int, int]  # width, height
 FONT = cv2.FONT_HERSHEY_SIMPLEX
 DETECTION_COLOR = (0, 200, 255)  # BGR: amber, for raw network detections
 TEXT_COLOR = (255, 255, 255)
+
+
+@lru_cache(maxsize=4096)
+def text_size(text: str, scale: float) -> tuple[tuple[int, int], int]:
+    """``cv2.getTextSize`` of a label, remembered: the same IDs and captions come back
+    every frame."""
+    return cv2.getTextSize(text, FONT, scale, 1)
 
 
 def fit(frame_size: Size, box: Size) -> Size:
@@ -57,7 +65,7 @@ def _label(canvas: np.ndarray, text: str, x: int, y: int, color: Sequence[int],
     With ``taken`` (the label boxes drawn so far), a label that would cover one is moved
     down a line at a time (into its own box), so close people keep readable IDs; its
     box is added to ``taken``."""
-    (tw, th), base = cv2.getTextSize(text, FONT, 0.42, 1)
+    (tw, th), base = text_size(text, 0.42)
     h, w = canvas.shape[:2]
     x = min(max(0, x), max(0, w - tw - 4))
     y = min(max(th + base + 2, y), h)
@@ -100,7 +108,7 @@ def draw_detections(canvas: np.ndarray, detections: Iterable, scale: float) -> n
 
 def draw_caption(canvas: np.ndarray, text: str) -> np.ndarray:
     """A caption in the top-left corner, white on translucent black."""
-    (tw, th), base = cv2.getTextSize(text, FONT, 0.5, 1)
+    (tw, th), base = text_size(text, 0.5)
     x1, y1 = min(canvas.shape[1], tw + 10), min(canvas.shape[0], th + base + 8)
     region = canvas[:y1, :x1]
     region[:] = (region.astype(np.uint16) * 2 // 5).astype(np.uint8)
