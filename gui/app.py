@@ -30,7 +30,7 @@ from PyQt5.QtWidgets import (QAction, QApplication, QComboBox, QDockWidget, QDou
 from objecttracker.core.errors import UserError
 from objecttracker.core.types import FrameResult, RunSummary
 from objecttracker.gui.recorder import OutputRecording, annotate, save_snapshot
-from objecttracker.gui.render import draw_caption, draw_detections, draw_tracks, scaled
+from objecttracker.gui.render import draw_caption, draw_detections, draw_tracks, fit, scaled
 from objecttracker.gui.timeline import FrameLog, TimelineRecord, TimelineWidget
 from objecttracker.gui.views import FrameView, bgr_to_qimage
 from objecttracker.gui.worker import OpenedRun, PipelineWorker, Snapshot, Status, open_run
@@ -745,8 +745,12 @@ class MainWindow(QMainWindow):
         showing it (Output and Tracker usually show the same frame)."""
         resized = self._resized
 
+        # One size for every view (the smallest canvas): a frame scaled for one view
+        # serves the others, this tick and the next ones.
+        canvas = min((view.canvas.width(), view.canvas.height()) for view in self.views.values())
+
         def fitted(image: Any, view: FrameView) -> tuple[Any, float]:
-            size = view.target_size((image.shape[1], image.shape[0]))
+            size = fit((image.shape[1], image.shape[0]), canvas)
             key = (id(image), size)
             entry = resized.get(key)
             if entry is None or entry[0] is not image:  # (an id can be reused)

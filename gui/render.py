@@ -111,6 +111,6 @@ def draw_caption(canvas: np.ndarray, text: str) -> np.ndarray:
     (tw, th), base = text_size(text, 0.5)
     x1, y1 = min(canvas.shape[1], tw + 10), min(canvas.shape[0], th + base + 8)
     region = canvas[:y1, :x1]
-    region[:] = (region.astype(np.uint16) * 2 // 5).astype(np.uint8)
+    cv2.convertScaleAbs(region, dst=region, alpha=0.4)  # darkened in place, in C++
     cv2.putText(canvas, text, (5, th + 4), FONT, 0.5, TEXT_COLOR, 1, cv2.LINE_AA)
     return canvas
