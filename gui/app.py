@@ -156,7 +156,6 @@ class MainWindow(QMainWindow):
         # back in the Output and Tracker views a tick or two later.
         self._resized: dict[tuple[int, tuple[int, int]], tuple[Any, Any]] = {}
         self.last_recording: Any = None  # the RecordingInfo of the last recording
-        self._keep_paused = False
         self._stopping_since: float | None = None
 
         self.setWindowTitle("objecttracker")
@@ -624,12 +623,11 @@ class MainWindow(QMainWindow):
         pending, self._pending = self._pending, None
         if pending is None:
             return
-        config, start_frame, self._keep_paused = pending
-        self._start_worker(config, start_frame=start_frame)
-        self._keep_paused = False
+        config, start_frame, paused = pending
+        self._start_worker(config, start_frame=start_frame, paused=paused)
 
     def _start_worker(self, config: Config, opened: OpenedRun | None = None, *,
-                      start_frame: int = 1) -> None:
+                      start_frame: int = 1, paused: bool = False) -> None:
         for view in self.views.values():
             view.clear()
         self._show_error(None)
@@ -647,26 +645,25 @@ class MainWindow(QMainWindow):
                                                   *self._extra_sinks],
                                      start_frame=start_frame,
                                      realtime_playback=self.playback_realtime,
-                                     paused=self._keep_paused)
+                                     paused=paused)
         self.runs_started += 1
-        self.play_button.setText("Play" if self._keep_paused else "Pause")
+        self.play_button.setText("Play" if paused else "Pause")
         for widget in (self.run_now_button, self.continuous_button, self.step_button,
                        self.stop_button):
             widget.setEnabled(True)
         self.worker.start()
 
-    def _stop_worker(self, reason: str, timeout: float = STOP_TIMEOUT) -> bool:
-        """Stop the worker and wait for it (closing only); ``False`` if it is still alive."""
+    def _stop_worker(self, reason: str) -> None:
+        """Stop the worker and wait for it (closing only: restarts never wait)."""
         worker = self.worker
         if worker is None:
-            return True
+            return
         worker.stop(reason)
-        if not worker.join(timeout):
-            print(f"objecttracker: the pipeline did not stop within {timeout:.0f} s",
+        if not worker.join(STOP_TIMEOUT):
+            print(f"objecttracker: the pipeline did not stop within {STOP_TIMEOUT:.0f} s",
                   file=sys.stderr)
-            return False
+            return
         self._tick()  # show and report its end
-        return True
 
     # -- display -------------------------------------------------------------------------
     def _tick(self, force_status: bool = False) -> None:

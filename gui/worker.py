@@ -377,11 +377,21 @@ class PipelineWorker:
 
     def set_paused(self, paused: bool) -> None:
         """Pause the source (the pipeline finishes the frames it holds) or play on."""
+        self._set_playback(paused=paused)
+
+    def set_realtime_playback(self, realtime: bool) -> None:
+        """Files: deliver frames at the source's rate (``True``) or as fast as possible."""
+        self._set_playback(realtime_playback=realtime)
+
+    def _set_playback(self, **changes: bool) -> None:
+        """Record a playback setting and hand both to the pipeline once it exists."""
         with self._lock:
             controls = self._controls
-            controls.paused = paused
+            for name, value in changes.items():
+                setattr(controls, name, value)
             if controls.pipeline is not None:
-                controls.pipeline.set_playback(paused=paused, realtime=controls.realtime_playback)
+                controls.pipeline.set_playback(paused=controls.paused,
+                                               realtime=controls.realtime_playback)
 
     def opened_info(self) -> Any:
         """The opened source's :class:`~objecttracker.camera.sources.SourceInfo` (size,
@@ -402,14 +412,6 @@ class PipelineWorker:
                 self._controls.pipeline.step()
             else:
                 self._controls.steps += 1
-
-    def set_realtime_playback(self, realtime: bool) -> None:
-        """Files: deliver frames at the source's rate (``True``) or as fast as possible."""
-        with self._lock:
-            controls = self._controls
-            controls.realtime_playback = realtime
-            if controls.pipeline is not None:
-                controls.pipeline.set_playback(paused=controls.paused, realtime=realtime)
 
     def stop(self, reason: str = "stopped") -> None:
         """End the run: ``stopped`` (window closed, restart), ``interrupted`` or

@@ -753,6 +753,8 @@ def test_recording_writes_every_output_frame(qtbot, open_window, tud_campus, yol
     per output frame (70), at the source's size; a snapshot is the annotated frame."""
     import cv2
 
+    from tests.test_gui_recorder import read_back
+
     out = tmp_path / "out"
     config = make_config(tud_campus, yolox_model, out)
     window, recorder = open_window(config)
@@ -770,16 +772,9 @@ def test_recording_writes_every_output_frame(qtbot, open_window, tud_campus, yol
     assert not window.record_button.isChecked()
     info = window.last_recording
     assert info.path == out / "annotated.mp4" and info.frames == 70
-    video = cv2.VideoCapture(str(info.path))
-    frames = 0
-    while True:
-        ok, frame = video.read()
-        if not ok:
-            break
-        frames += 1
-        assert frame.shape == (480, 640, 3)
-    video.release()
-    assert frames == 70 == len(recorder.rows) - 1
+    frames = read_back(info.path)
+    assert all(frame.shape == (480, 640, 3) for frame in frames)
+    assert len(frames) == 70 == len(recorder.rows) - 1
     no_partial_files(out)
 
 

@@ -158,7 +158,7 @@ def test_installed_public_api_and_library_example(installed: dict[str, Path]) ->
 def test_a_missing_model_says_how_to_fetch_it(installed: dict[str, Path], tmp_path: Path) -> None:
     proc = run_installed(installed, "objecttracker", "--no-gui", "--source",
                          str(shared_path("data", "mot15", "TUD-Campus")), "--output",
-                         str(tmp_path / "out"), "--set", f"Network.Model=asset:absent.onnx")
+                         str(tmp_path / "out"), "--set", "Network.Model=asset:absent.onnx")
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.count("\n") == 1 and "fetch-assets" in proc.stderr, proc.stderr
 
