@@ -13,8 +13,8 @@ pace; ``gui`` with the timeline hidden and no recording, ``gui+timeline`` with t
 timeline drawn, ``gui+record`` recording every annotated output frame to a video),
 ``--repeat`` times each after one warm-up run of each kind, and prints a
 Markdown report: the pipeline FPS of every run (from the run's summary), the medians,
-and the ratio GUI / headless, plus the CPU time of the process and how many frames the
-GUI actually drew.
+and the ratio GUI / headless, plus the CPU time of the process and of the GUI's own
+thread, and how many frames the GUI actually drew.
 
 Qt's platform is ``QT_QPA_PLATFORM`` when set, else the X server of ``DISPLAY`` (e.g.
 under ``xvfb-run -a``), else ``offscreen`` (no X server needed).
@@ -175,18 +175,21 @@ def main(argv: Sequence[str] | None = None) -> int:
                     run_headless(warm)
                 else:
                     run_gui(warm, app, kind, record_dir)
-            rows: list[tuple[str, int, dict[str, Any], float, dict[str, int] | None]] = []
+            rows: list[tuple[str, int, dict[str, Any], float, dict[str, int] | None,
+                     float | None]] = []
             started = time.monotonic()
             for rep in range(1, args.repeat + 1):
                 kinds = list(args.kinds) if rep % 2 else list(reversed(args.kinds))
                 for kind in kinds:
-                    before = cpu_seconds()
+                    before, gui_before = cpu_seconds(), time.thread_time()
                     if kind == "headless":
                         summary, drawn = run_headless(config), None
                     else:
                         summary, drawn, display_fps = run_gui(config, app, kind, record_dir)
                     cpu = cpu_seconds() - before
-                    rows.append((kind, rep, summary, cpu, drawn))
+                    # The GUI's own thread (this one; the pipeline runs on others).
+                    gui_cpu = None if drawn is None else time.thread_time() - gui_before
+                    rows.append((kind, rep, summary, cpu, drawn, gui_cpu))
                     print(f"{PROG}: {kind:<8} run {rep}/{args.repeat}: "
                           f"{summary['frames_out']} frames, {summary['fps_pipeline']:.2f} FPS "
                           f"pipeline, {summary['wall_seconds']:.1f} s wall, {cpu:.1f} s CPU"
@@ -222,8 +225,9 @@ def report(args: argparse.Namespace, argv: Sequence[str], rows, elapsed: float,
     def med(kind: str, key: str) -> float:
         return statistics.median(r[2][key] for r in rows if r[0] == kind)
 
-    def med_cpu(kind: str) -> float:
-        return statistics.median(r[3] for r in rows if r[0] == kind)
+    def med_cpu(kind: str, column: int = 3) -> float | None:
+        values = [r[column] for r in rows if r[0] == kind and r[column] is not None]
+        return statistics.median(values) if values else None
 
     from PyQt5.QtCore import PYQT_VERSION_STR, QT_VERSION_STR
 
@@ -247,25 +251,27 @@ def report(args: argparse.Namespace, argv: Sequence[str], rows, elapsed: float,
         f"{elapsed:.0f} s in all",
         "",
         "| kind | run | frames | detections | FPS pipeline | FPS network | FPS tracker | "
-        "wall s | CPU s | frames drawn (input/output/network/tracker) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+        "wall s | CPU s | GUI thread CPU s | frames drawn (input/output/network/tracker) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
-    for kind, rep, summary, cpu, drawn in rows:
+    for kind, rep, summary, cpu, drawn, gui_cpu in rows:
         shown = "/".join(str(drawn[k]) for k in ("input", "output", "network", "tracker")) \
             if drawn else "-"
         lines.append(f"| {kind} | {rep} | {summary['frames_out']} | "
                      f"{summary['detections_run']} | {summary['fps_pipeline']:.2f} | "
                      f"{summary['fps_network']:.2f} | {summary['fps_tracker']:.2f} | "
-                     f"{summary['wall_seconds']:.1f} | {cpu:.1f} | {shown} |")
+                     f"{summary['wall_seconds']:.1f} | {cpu:.1f} | "
+                     f"{'-' if gui_cpu is None else f'{gui_cpu:.2f}'} | {shown} |")
     kinds = list(dict.fromkeys(r[0] for r in rows))
-    lines += ["", "| kind | median FPS pipeline | vs headless | median CPU s |",
-              "|---|---:|---:|---:|"]
+    lines += ["", "| kind | median FPS pipeline | vs headless | median CPU s | "
+              "median GUI thread CPU s |", "|---|---:|---:|---:|---:|"]
     headless = med("headless", "fps_pipeline") if "headless" in kinds else float("nan")
     for kind in kinds:
         fps = med(kind, "fps_pipeline")
         ratio = fps / headless if headless else float("nan")
+        gui_cpu = med_cpu(kind, 5)
         lines.append(f"| {kind} | {fps:.2f} | {(ratio - 1) * 100:+.1f} % | "
-                     f"{med_cpu(kind):.1f} |")
+                     f"{med_cpu(kind):.1f} | {'-' if gui_cpu is None else f'{gui_cpu:.2f}'} |")
     return "\n".join(lines)
 
 

@@ -47,6 +47,11 @@ STOP_TIMEOUT = 30.0
 #: at 7-30 FPS; a batch run may output 100 FPS, and every redraw takes CPU from the
 #: pipeline (on 2 cores; bench.gui_fps measures the cost).
 MAX_DISPLAY_FPS = 20.0
+#: Most redraws per second of the Input, Network and Tracker views (the Output view
+#: follows the display timer): they are there to compare, not to watch, and each
+#: redraw scales another frame (bench.gui_fps).  A view skipped for the rate is drawn
+#: on a later tick even when no new result comes (a paused run shows its last frame).
+SECONDARY_DISPLAY_FPS = 10.0
 #: Scaled frames kept for the next ticks (the input runs a few frames ahead).
 RESIZED_KEPT = 8
 STOPPING_TEXT = "stopping the running pipeline (the new run starts when it has ended)"
@@ -142,6 +147,7 @@ class MainWindow(QMainWindow):
         self._extra_sinks = list(extra_sinks)
         self._closed = False
         self._seq = -1
+        self._views_behind = False  # a view skipped for its rate waits for a tick
         self._reported = False
         self._status_shown_at = 0.0
         self.pending_signal: int | None = None  # set by a signal handler, acted on by the timer
@@ -683,7 +689,7 @@ class MainWindow(QMainWindow):
             self._start_pending()
             return
         snap = worker.mailbox.snapshot()
-        if snap.seq == self._seq and not force_status:
+        if snap.seq == self._seq and not force_status and not self._views_behind:
             return
         self._seq = snap.seq
         if self.isVisible():
@@ -702,7 +708,8 @@ class MainWindow(QMainWindow):
             if text != self.status_label.text():
                 self.status_label.setText(text)
         self._feed_timeline(snap, ended)
-        camera = snap.camera
+        # The slider and its label follow the Input view, at its rate.
+        camera = self.input_view.source if self.isVisible() else snap.camera
         if camera is not None and not self.frame_slider.isSliderDown():
             total = snap.status.total
             self.frame_slider.setMaximum(total or max(self.frame_slider.maximum(), camera.index))
@@ -738,15 +745,16 @@ class MainWindow(QMainWindow):
             self._run_ended(worker, worker.mailbox.snapshot())
 
     def _show(self, snap: Snapshot) -> None:
-        """Redraw the views whose content is new; a frame is scaled once for the views
-        showing it (Output and Tracker usually show the same frame)."""
+        """Redraw the views whose content is new: Output on every tick, the others at
+        most :data:`SECONDARY_DISPLAY_FPS` times a second.  A frame is scaled once for
+        the views showing it (Output and Tracker usually show the same frame)."""
         resized = self._resized
-
+        now = time.monotonic()
         # One size for every view (the smallest canvas): a frame scaled for one view
         # serves the others, this tick and the next ones.
         canvas = min((view.canvas.width(), view.canvas.height()) for view in self.views.values())
 
-        def fitted(image: Any, view: FrameView) -> tuple[Any, float]:
+        def fitted(image: Any) -> tuple[Any, float]:
             size = fit((image.shape[1], image.shape[0]), canvas)
             key = (id(image), size)
             entry = resized.get(key)
@@ -754,37 +762,35 @@ class MainWindow(QMainWindow):
                 entry = resized[key] = (image, scaled(image, size))
                 while len(resized) > RESIZED_KEPT:
                     resized.pop(next(iter(resized)))
-            return entry[1], size[0] / image.shape[1]
+            return entry[1].copy(), size[0] / image.shape[1]
 
-        camera = snap.camera
-        if camera is not None and camera is not self.input_view.source:
-            picture, _ = fitted(camera.image, self.input_view)
-            picture = draw_caption(picture.copy(), f"frame {camera.index}")
-            self.input_view.show_image(bgr_to_qimage(picture), camera.index)
-            self.input_view.source = camera
-        latest = snap.latest
-        if latest is not None and latest is not self.output_view.source:
-            picture, scale = fitted(latest.image, self.output_view)
-            picture = draw_tracks(picture.copy(), latest.objects, scale)
-            draw_caption(picture, f"frame {latest.index}  {latest.source}  "
-                                  f"{len(latest.objects)} objects")
-            self.output_view.show_image(bgr_to_qimage(picture), latest.index)
-            self.output_view.source = latest
-        tracked = snap.tracker
-        if tracked is not None and tracked is not self.tracker_view.source:
-            picture, scale = fitted(tracked.image, self.tracker_view)
-            picture = draw_tracks(picture.copy(), tracked.objects, scale, labels=False)
-            draw_caption(picture, f"frame {tracked.index}  {len(tracked.objects)} tracks")
-            self.tracker_view.show_image(bgr_to_qimage(picture), tracked.index)
-            self.tracker_view.source = tracked
-        network = snap.network
-        if network is not None and network is not self.network_view.source:
-            picture, scale = fitted(network.image, self.network_view)
-            picture = draw_detections(picture.copy(), network.detections, scale)
-            draw_caption(picture, f"frame {network.index}  {len(network.detections)} "
-                                  f"detections  {network.seconds * 1000:.0f} ms")
-            self.network_view.show_image(bgr_to_qimage(picture), network.index)
-            self.network_view.source = network
+        self._views_behind = False
+        contents = ((self.output_view, snap.latest), (self.input_view, snap.camera),
+                    (self.tracker_view, snap.tracker), (self.network_view, snap.network))
+        for view, content in contents:
+            if content is None or content is view.source:
+                continue
+            if view is not self.output_view \
+                    and now - view.shown_at < 1.0 / SECONDARY_DISPLAY_FPS:
+                self._views_behind = True  # drawn on a later tick
+                continue
+            picture, scale = fitted(content.image)
+            if view is self.input_view:
+                caption = f"frame {content.index}"
+            elif view is self.output_view:
+                draw_tracks(picture, content.objects, scale)
+                caption = f"frame {content.index}  {content.source}  " \
+                          f"{len(content.objects)} objects"
+            elif view is self.tracker_view:
+                draw_tracks(picture, content.objects, scale, labels=False)
+                caption = f"frame {content.index}  {len(content.objects)} tracks"
+            else:
+                draw_detections(picture, content.detections, scale)
+                caption = f"frame {content.index}  {len(content.detections)} " \
+                          f"detections  {content.seconds * 1000:.0f} ms"
+            draw_caption(picture, caption)
+            view.show_image(bgr_to_qimage(picture), content.index)
+            view.source, view.shown_at = content, now
 
     def _run_ended(self, worker: PipelineWorker, snap: Snapshot) -> None:
         if self.recording.recording:

@@ -13,6 +13,10 @@ from PyQt5.QtWidgets import QFrame, QLabel, QSizePolicy, QVBoxLayout, QWidget
 from objecttracker.gui.render import Size, fit
 
 BACKGROUND = QColor(24, 24, 24)
+#: A picture up to this fraction smaller than its canvas is shown as it is: the views
+#: share one rendering size (the smallest canvas), and rescaling a frame in Qt for a
+#: pixel or two of difference cost more than all the drawing.
+SCALE_SLACK = 0.05
 
 
 def bgr_to_qimage(image: np.ndarray) -> QImage:
@@ -71,7 +75,8 @@ class ImageCanvas(QLabel):
             self.clear()
             return
         size = fit((image.width(), image.height()), (self.width(), self.height()))
-        if size != (image.width(), image.height()):
+        if not (size[0] * (1 - SCALE_SLACK) <= image.width() <= size[0]
+                and size[1] * (1 - SCALE_SLACK) <= image.height() <= size[1]):
             image = image.scaled(size[0], size[1], Qt.IgnoreAspectRatio,
                                  Qt.SmoothTransformation)
         self.setPixmap(QPixmap.fromImage(image))
@@ -111,6 +116,7 @@ class FrameView(QFrame):
         self.frames_shown = 0
         self.last_index: int | None = None
         self.source: object = None  # what was last rendered (to skip re-rendering it)
+        self.shown_at = float("-inf")  # time.monotonic() of the last redraw
 
     def target_size(self, frame_size: Size) -> Size:
         """The size to render a frame of ``frame_size`` at, to fill the canvas."""
