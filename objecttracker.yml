@@ -28,7 +28,9 @@ Network:
   Classes: [person]    # classes to keep; [] = all
   Confidence: 0.3      # minimum detection score
   Nms: 0.45            # NMS IoU threshold
-  InputSize: null      # network input side; null = the model's own size
+  InputSize: null      # network input side; null = the model's own size; auto = per
+                       # detection, the largest of InputSizes that fits the frame budget
+  InputSizes: null     # auto's ladder; null = 3/4, 1 and 3/2 of the model's own size
 
 Tracker:
   Lib: opencv          # opencv | dlib
@@ -36,12 +38,15 @@ Tracker:
   PsrThreshold: 7.0    # dlib: peak-to-side-lobe ratio under which a track fails
   Scheduler: interval  # buffer (thesis: detect when the network is free) | interval | every_frame | adaptive
   Interval: 4          # detect on every N-th frame with the interval scheduler
-  Adaptive:            # Scheduler: adaptive (detect when it pays, reasons in frame files)
-    MaxInterval: 8     # longest run of frames without a detection
-    ChangeThreshold: 6.0   # mean grey-level change since the last detection
-    BorderThreshold: 10.0  # the same in the border band (new objects enter there)
+  Adaptive:            # Scheduler: adaptive (detect when the tracks need it, reasons in frame files)
+    MaxInterval: 6     # longest run of frames without a detection
+    OverlapIou: 0.05   # tracks touch at this IoU: detect as they meet and as they part
+    MotionLimit: 1.0   # detect before a track has moved this many box widths
+    ConfirmInterval: 2 # frames a new track waits for the detection that confirms it
+    BorderThreshold: 10.0  # grey-level change in the border band (new objects enter)
     BorderFraction: 0.1    # border band width, fraction of the frame side
-    TargetFps: null    # throughput budget for spacing detections; null = none
+  TargetFps: null      # batch runs' throughput budget (adaptive spacing, InputSize auto);
+                       # live runs use the source's rate; null = none
   Lookahead: true      # wait for the next detection and interpolate between the two
                        # (more accurate bridging, up to one interval more delay)
   IouThreshold: 0.2    # a detection overlapping a track this much keeps its ID

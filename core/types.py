@@ -58,6 +58,7 @@ class FrameResult:
     error: str | None = None
     schedule: str = ""  # the scheduler's reason to detect on this frame, or not to
     decisions: list[dict[str, Any]] = field(default_factory=list)  # policy inputs + outputs
+    network: dict[str, Any] | None = None  # key frame, InputSize auto: the side and why
     image: Any = field(default=None, repr=False)  # the frame, for display sinks; not logged
     captured_at: float = field(default=0.0, repr=False)  # monotonic capture time; not logged
 
@@ -80,6 +81,8 @@ class FrameResult:
                 self.error), "reason": self.schedule}
             if self.decisions:
                 record["schedule"]["decisions"] = self.decisions
+        if self.network:
+            record["network"] = self.network
         if self.drop_reason:
             record["drop_reason"] = self.drop_reason
         if self.error:

@@ -61,9 +61,21 @@ class RecordingDetector(Detector):
         self.inner = inner
         self.listener = listener
 
+    @property
+    def input_sizes(self) -> tuple[int, ...]:
+        return self.inner.input_sizes
+
+    @property
+    def own_side(self) -> int | None:
+        return self.inner.own_side
+
     def detect(self, frame: np.ndarray, frame_index: int | None = None) -> list[Detection]:
+        return self.detect_at(frame, frame_index, None)
+
+    def detect_at(self, frame: np.ndarray, frame_index: int | None,
+                  size: int | None) -> list[Detection]:
         started = time.perf_counter()
-        detections = self.inner.detect(frame, frame_index)
+        detections = self.inner.detect_at(frame, frame_index, size)
         listener = self.listener
         if listener is not None:
             listener(NetworkOutput(frame_index, frame, list(detections),

@@ -21,6 +21,24 @@ class Detector(abc.ABC):
         detectors ignore it, a detections-file detector looks its rows up by it.
         """
 
+    @property
+    def input_sizes(self) -> tuple[int, ...]:
+        """The input sides :meth:`detect_at` can run at, smallest first (``()``: one,
+        the detector's own; ``Network.InputSize: auto`` builds a
+        :class:`~objecttracker.network.ladder.SizeLadder`)."""
+        return ()
+
+    @property
+    def own_side(self) -> int | None:
+        """With several :attr:`input_sizes`: the model's own (used without a budget)."""
+        return None
+
+    def detect_at(self, frame: np.ndarray, frame_index: int | None,
+                  size: int | None) -> list[Detection]:
+        """:meth:`detect` at input side ``size`` (one of :attr:`input_sizes`; ``None``
+        or a detector with one size: its own)."""
+        return self.detect(frame, frame_index)
+
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release the backend's resources (sessions, threads)."""
 

@@ -36,8 +36,9 @@ from typing import Any, Iterator
 import numpy as np
 
 from objecttracker.core.types import Detection
-from objecttracker.pipeline.policies import (ARRIVAL, NETWORK_FREE, RUN_NOW, TRACKER_ALARM,
-                                             Decision, IntervalPolicy, Observation,
+from objecttracker.pipeline.policies import (ARRIVAL, KEY_FRAME, NETWORK_FREE, RUN_NOW,
+                                             TRACKER_ALARM, Decision, IntervalPolicy,
+                                             Observation,
                                              SchedulingPolicy)
 
 COST_SMOOTHING = 0.2  # weight of a new cost measurement in the running means
@@ -61,6 +62,9 @@ class FrameSlot:
     detection_seconds: float = 0.0
     decisions: list[dict[str, Any]] = field(default_factory=list)  # observation + decision
     thumb: np.ndarray | None = None  # for policies that measure scene change
+    undecided: bool = False  # waiting for a planning policy's plan (see the buffer)
+    gap: int | None = None  # key frame: frames since the previous one (None: the first)
+    network: dict[str, Any] | None = None  # key frame: the input side chosen, and why
 
     @property
     def schedule_reason(self) -> str:
@@ -125,6 +129,10 @@ class DelayedRealTimeBuffer:
         self._last_key_index: int | None = None
         self._key_thumb: np.ndarray | None = None
         self._alarm: str | None = None  # a tracker alarm no key frame has answered yet
+        # A planning policy's plan: (key frame it was made for, gap, reason), and the
+        # frames that arrived after that key frame before its plan did, in order.
+        self._plan: tuple[int, int, str] | None = None
+        self._undecided: deque[FrameSlot] = deque()
         self._requested = False  # Run now with no frame to put it on yet
         self._paused = False
         # Playback (the GUI's transport): the source paused, frames allowed while paused,
@@ -251,7 +259,11 @@ class DelayedRealTimeBuffer:
                 slot = FrameSlot(index, timestamp, now, image, thumb=thumb)
                 self._held += 1
                 self._slots.append(slot)
-                self._decide(slot, ARRIVAL)
+                if self._awaiting_plan():
+                    slot.undecided = True
+                    self._undecided.append(slot)
+                else:
+                    self._decide(slot, ARRIVAL)
             self._cond.notify_all()
             return True
 
@@ -272,27 +284,57 @@ class DelayedRealTimeBuffer:
             self._cond.notify_all()
 
     # -- scheduling (under the lock) -----------------------------------------------------
+    def _current_plan(self) -> tuple[int, str] | None:
+        """The plan made for the last key frame, ``(gap, reason)``, if there is one."""
+        plan = self._plan
+        if plan is None or plan[0] != self._last_key_index:
+            return None
+        return plan[1], plan[2]
+
+    def _awaiting_plan(self) -> bool:
+        """A planning policy has a key frame whose plan is not made yet: decisions on
+        the frames after it wait (they are then made in order, from the plan)."""
+        return (self._policy.plans and self._last_key_index is not None
+                and (bool(self._undecided) or self._current_plan() is None))
+
+    def _settle(self, through: FrameSlot | None = None) -> None:
+        """Decide the waiting frames in order: while a plan exists (they stop at a new
+        key frame), or, with ``through``, every one up to that frame whatever the plan
+        (the tracker has reached it, or Run now chose a frame after them)."""
+        while self._undecided:
+            if through is None and self._current_plan() is None:
+                return
+            slot = self._undecided.popleft()
+            slot.undecided = False
+            if slot is not through:
+                self._decide(slot, ARRIVAL)
+            if through is not None and slot.index >= through.index:
+                return
+
     def _observe(self, slot: FrameSlot, event: str, requested: bool = False,
-                 alarm: str | None = None) -> Observation:
+                 alarm: str | None = None, **extra: Any) -> Observation:
         since = None if self._last_key_index is None else slot.index - self._last_key_index
-        change = border = None
+        border = None
         if self._policy.needs_change and slot.thumb is not None and self._key_thumb is not None:
-            change, border = (round(v, 3) for v in
-                              self._policy.measure_change(slot.thumb, self._key_thumb))
+            border = round(self._policy.measure_change(slot.thumb, self._key_thumb), 3)
+        plan = self._current_plan() if self._policy.plans else None
         return Observation(
             frame=slot.index, event=event, since_key=since,
             network_busy=self._detecting is not None or bool(self._pending),
             backlog=len(self._slots), regime=self._regime,
             detect_ms=_ms(self._detect_seconds), track_ms=_ms(self._track_seconds),
             paused=self._paused, requested=requested or self._requested,
-            alarm=alarm or self._alarm, change=change, border_change=border)
+            alarm=alarm or self._alarm, border_change=border,
+            planned=plan[0] if plan else None, plan_reason=plan[1] if plan else None,
+            **extra)
 
     def _decide(self, slot: FrameSlot, event: str, **observed: Any) -> Decision:
         """Ask the policy about ``slot`` at ``event``; record both; mark a key frame."""
         obs = self._observe(slot, event, **observed)
         decision = self._policy.decide(obs)
-        slot.decisions.append({**obs.as_record(), "detect": decision.detect,
-                               "reason": decision.reason})
+        slot.decisions.append({**obs.as_record(), **decision.as_record()})
+        if event == KEY_FRAME:
+            return decision
         if decision.detect and not slot.key:
             slot.requested = obs.requested  # Run now: its new tracks are shown at once
             self._mark_key(slot)
@@ -300,6 +342,8 @@ class DelayedRealTimeBuffer:
 
     def _mark_key(self, slot: FrameSlot) -> None:
         slot.key = True
+        if self._last_key_index is not None and slot.index > self._last_key_index:
+            slot.gap = slot.index - self._last_key_index
         if self._last_key_index is None or slot.index >= self._last_key_index:
             self._last_key_index = slot.index
             if slot.thumb is not None:
@@ -355,6 +399,12 @@ class DelayedRealTimeBuffer:
                     self._decide(newest, NETWORK_FREE)
             self._cond.notify_all()
 
+    @property
+    def track_ms(self) -> float | None:
+        """The running mean of tracking one frame, in ms (``None`` before the first)."""
+        with self._cond:
+            return _ms(self._track_seconds)
+
     @staticmethod
     def _smooth(mean: float | None, value: float) -> float:
         return value if mean is None else mean + COST_SMOOTHING * (value - mean)
@@ -371,6 +421,8 @@ class DelayedRealTimeBuffer:
         with self._cond:
             newest = next(self._untracked(), None)
             if newest is not None:
+                if newest.undecided:  # the frames before it are decided first
+                    self._settle(through=newest)
                 self._decide(newest, RUN_NOW, requested=True)
             else:
                 self._requested = True
@@ -409,6 +461,10 @@ class DelayedRealTimeBuffer:
                         if head.first > head.last:
                             self._slots.popleft()
                         return slot, waited_for_input, len(self._slots)
+                    if head.undecided:  # no plan came (none can now): decide it
+                        self._settle(through=head)
+                        self._decide(head, ARRIVAL)
+                        continue
                     if not head.key or head.detection_done:
                         self._slots.popleft()
                         self._awaiting = None
@@ -451,6 +507,24 @@ class DelayedRealTimeBuffer:
                 self._decide(following, TRACKER_ALARM, alarm=alarm)
             if not (isinstance(following, FrameSlot) and following.key):
                 self._alarm = alarm  # unanswered: pending for the next observations
+            self._cond.notify_all()
+
+    def report_key_frame(self, slot: FrameSlot, tracks: list[Any],
+                         frame_size: tuple[int, int]) -> None:
+        """The tracker has folded key frame ``slot`` (detections, or a failed detection)
+        into ``tracks`` (:class:`~objecttracker.tracker.multi.TrackMotion`): a planning
+        policy plans the next key frame from them, and the frames waiting for that plan
+        are decided.  Recorded with the frame's decisions (event ``key_frame``)."""
+        if not self._policy.plans:
+            return
+        with self._cond:
+            rounded = tuple(type(t)(*(round(float(v), 2) for v in t[:6]), int(t[6]),
+                                    bool(t[7])) for t in tracks)
+            decision = self._decide(slot, KEY_FRAME, tracks=rounded,
+                                    frame_size=(int(frame_size[0]), int(frame_size[1])))
+            if slot.index == self._last_key_index and decision.next_in is not None:
+                self._plan = (slot.index, decision.next_in, decision.reason)
+                self._settle()
             self._cond.notify_all()
 
     # -- output side (tracker -> writers/GUI) ------------------------------------------

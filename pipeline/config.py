@@ -53,6 +53,10 @@ class Key:
     path: bool = False  # resolve relative to the config file
 
 
+def _input_side(value: int) -> bool:
+    return 32 <= value <= 4096 and value % 32 == 0
+
+
 def _fraction(value: float) -> bool:
     return 0.0 < value <= 1.0
 
@@ -113,11 +117,18 @@ SCHEMA: tuple[Key, ...] = (
         _fraction, "a number in (0, 1]"),
     Key("Network.Nms", (int, float), 0.45, "IoU threshold of non-maximum suppression",
         _fraction, "a number in (0, 1]"),
-    Key("Network.InputSize", (int,), None,
+    Key("Network.InputSize", (int, str), None,
         "network input side in pixels (null: the model's own, or the architecture's "
-        "default for a dynamic-input model)",
-        lambda v: 32 <= v <= 4096 and v % 32 == 0, "a multiple of 32 from 32 to 4096",
-        nullable=True),
+        "default for a dynamic-input model; auto: per detection, the largest of "
+        "Network.InputSizes whose measured cost fits the frame budget)",
+        lambda v: v == "auto" or (isinstance(v, int) and _input_side(v)),
+        "a multiple of 32 from 32 to 4096, or auto", nullable=True),
+    Key("Network.InputSizes", (list,), None,
+        "the input sides Network.InputSize: auto chooses from (null: 3/4, 1 and 3/2 of "
+        "the model's own, in multiples of 32)",
+        lambda v: bool(v) and all(isinstance(x, int) and not isinstance(x, bool)
+                                  and _input_side(x) for x in v),
+        "a list of multiples of 32 from 32 to 4096", nullable=True),
     Key("Tracker.Lib", (str,), "opencv", "visual tracker library",
         lambda v: v.lower() in TRACKER_LIBS, f"one of {', '.join(TRACKER_LIBS)}"),
     Key("Tracker.Type", (str,), "MEDIANFLOW",
@@ -133,21 +144,29 @@ SCHEMA: tuple[Key, ...] = (
         lambda v: v in SCHEDULERS, f"one of {', '.join(SCHEDULERS)}"),
     Key("Tracker.Interval", (int,), 4, "N for the interval scheduler",
         **_range(1, MAX_GAP, integer=True)),
-    Key("Tracker.Adaptive.MaxInterval", (int,), 8,
+    Key("Tracker.Adaptive.MaxInterval", (int,), 6,
         "adaptive scheduler: longest run of frames without a detection",
         **_range(1, MAX_GAP, integer=True)),
-    Key("Tracker.Adaptive.ChangeThreshold", (int, float), 6.0,
-        "adaptive: detect when the mean grey-level change since the last detection "
-        "reaches this", **_range(0, 255, open_low=True)),
     Key("Tracker.Adaptive.BorderThreshold", (int, float), 10.0,
-        "adaptive: the same for the border band, where new objects enter",
+        "adaptive: detect when the mean grey-level change in the border band (where new "
+        "objects enter) since the last detection reaches this",
         **_range(0, 255, open_low=True)),
+    Key("Tracker.Adaptive.OverlapIou", (int, float), 0.05,
+        "adaptive: detect before two tracks come to overlap this much (IoU) more than "
+        "they do at a detection", _fraction, "a number in (0, 1]"),
+    Key("Tracker.Adaptive.MotionLimit", (int, float), 1.0,
+        "adaptive: detect before a track has moved this many box widths since its "
+        "detection", **_range(0, 100, open_low=True)),
+    Key("Tracker.Adaptive.ConfirmInterval", (int,), 2,
+        "adaptive: frames a new (tentative) track waits for the detection that confirms it",
+        **_range(1, MAX_GAP, integer=True)),
     Key("Tracker.Adaptive.BorderFraction", (int, float), 0.1,
         "adaptive: width of the border band as a fraction of the frame side",
         lambda v: 0 < v <= 0.5, "a number in (0, 0.5]"),
-    Key("Tracker.Adaptive.TargetFps", (int, float), None,
-        "adaptive: throughput budget; detections are spaced so that the measured "
-        "detect and track costs fit it (null: no budget)",
+    Key("Tracker.TargetFps", (int, float), None,
+        "throughput budget of a batch run (live runs use the source's rate): the "
+        "adaptive scheduler spaces detections and Network.InputSize: auto sizes them "
+        "so that the measured costs fit it (null: no budget)",
         **_range(0, MAX_RATE, open_low=True), nullable=True),
     Key("Tracker.Lookahead", (bool,), True,
         "hold the frames between two detections until the second one and interpolate "

@@ -17,6 +17,12 @@ Decisions are asked for on *events*:
   ``buffer`` policy claims the newest frame the tracker has not reached);
 * ``tracker_alarm``: the tracker lost a track (``adaptive`` re-decides the next frame
   the tracker will take);
+* ``key_frame``: the tracker has folded a key frame's detections into its tracks; a
+  *planning* policy (``adaptive``) answers with the gap to the next key frame
+  (:attr:`Decision.next_in`), from where the tracks are and where they are heading
+  (:attr:`Observation.tracks`).  Until that plan exists the buffer decides nothing about
+  the frames after the key frame, so decisions are made in frame order, each from
+  complete information, whatever the threads' timing;
 * ``run_now``: the GUI's *Run now* (``requested``); *Run continuous* off is the
   ``paused`` flag of every observation.
 
@@ -28,13 +34,19 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import asdict, dataclass, fields
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable, Mapping, Sequence
 
 import cv2
 import numpy as np
 
+from objecttracker.tracker.geometry import iou_matrix
+from objecttracker.tracker.multi import TrackMotion
+
 ARRIVAL, NETWORK_FREE, TRACKER_ALARM, RUN_NOW = "arrival", "network_free", "tracker_alarm", "run_now"
+KEY_FRAME = "key_frame"
 THUMBNAIL_SIZE = (64, 48)  # width, height of the adaptive policy's change thumbnails
+#: Pixels from the frame's edge at which a box counts as reaching it (adaptive plan).
+EDGE_PX = 1.0
 
 
 @dataclass(frozen=True)
@@ -46,8 +58,8 @@ class Observation:
     the ones decided on.
     """
 
-    frame: int  # the frame decided about (1-based)
-    event: str  # ARRIVAL | NETWORK_FREE | TRACKER_ALARM | RUN_NOW
+    frame: int  # the frame decided about (1-based); KEY_FRAME: the key frame folded
+    event: str  # ARRIVAL | NETWORK_FREE | TRACKER_ALARM | RUN_NOW | KEY_FRAME
     since_key: int | None  # frames since the last key frame (None: no key frame yet)
     network_busy: bool  # a detection is running or queued
     backlog: int  # records waiting for the tracker (a run of drops counts once)
@@ -57,18 +69,32 @@ class Observation:
     paused: bool = False  # GUI: Run continuous is off
     requested: bool = False  # GUI: Run now
     alarm: str | None = None  # the tracker's report (track_lost) not yet answered
-    change: float | None = None  # adaptive: mean grey-level change since the last key frame
-    border_change: float | None = None  # adaptive: the same in the border band
+    # adaptive: mean grey-level change in the border band since the last key frame
+    border_change: float | None = None
+    planned: int | None = None  # adaptive: the gap to the next key frame, as planned
+    plan_reason: str | None = None  # adaptive: why the plan chose that gap
+    tracks: tuple[TrackMotion, ...] | None = None  # KEY_FRAME: the tracks after folding
+    frame_size: tuple[int, int] | None = None  # KEY_FRAME: width, height
 
     def as_record(self) -> dict[str, Any]:
-        """The observation as a frame-file mapping (``None`` and ``False`` left out)."""
-        return {k: v for k, v in asdict(self).items() if v is not None and v is not False}
+        """The observation as a frame-file mapping (``None`` and ``False`` left out;
+        tracks as lists ``[x, y, w, h, vx, vy, hits, confirmed]``)."""
+        record = {k: v for k, v in asdict(self).items() if v is not None and v is not False}
+        if self.tracks is not None:
+            record["tracks"] = [list(t) for t in self.tracks]
+        if self.frame_size is not None:
+            record["frame_size"] = list(self.frame_size)
+        return record
 
     @classmethod
     def from_record(cls, record: Mapping[str, Any]) -> Observation:
         """The inverse of :meth:`as_record` (extra keys, such as the decision, ignored)."""
         names = {f.name for f in fields(cls)}
         values = {k: v for k, v in record.items() if k in names}
+        if values.get("tracks") is not None:
+            values["tracks"] = tuple(TrackMotion(*t) for t in values["tracks"])
+        if values.get("frame_size") is not None:
+            values["frame_size"] = tuple(values["frame_size"])
         values.setdefault("since_key", None)
         values.setdefault("detect_ms", None)
         values.setdefault("track_ms", None)
@@ -78,10 +104,18 @@ class Observation:
 
 @dataclass(frozen=True)
 class Decision:
-    """Detect on the frame or not, and why (the reason goes into the frame file)."""
+    """Detect on the frame or not, and why (the reason goes into the frame file); a
+    plan (``KEY_FRAME``) gives the gap to the next key frame in ``next_in``."""
 
     detect: bool
     reason: str
+    next_in: int | None = None
+
+    def as_record(self) -> dict[str, Any]:
+        record: dict[str, Any] = {"detect": self.detect, "reason": self.reason}
+        if self.next_in is not None:
+            record["next_in"] = self.next_in
+        return record
 
 
 class SchedulingPolicy(ABC):
@@ -89,10 +123,14 @@ class SchedulingPolicy(ABC):
 
     name: str = ""
     events: frozenset[str] = frozenset({ARRIVAL, RUN_NOW})
-    needs_change: bool = False  # the buffer measures Observation.change for this policy
+    needs_change: bool = False  # the buffer measures Observation.border_change for it
+    plans: bool = False  # answers KEY_FRAME with a plan; frames wait for it (see above)
 
     def decide(self, obs: Observation) -> Decision:
-        """The decision for ``obs``: GUI commands first, then the policy's own rule."""
+        """The decision for ``obs``: GUI commands first (a plan is made regardless:
+        it only says when the next detection is due), then the policy's own rule."""
+        if obs.event == KEY_FRAME:
+            return self._rule(obs)
         if obs.requested:
             return Decision(True, "requested")
         if obs.paused:
@@ -103,8 +141,8 @@ class SchedulingPolicy(ABC):
     def _rule(self, obs: Observation) -> Decision:
         """The policy's rule, with detection enabled and nothing requested."""
 
-    def measure_change(self, thumb: np.ndarray, key_thumb: np.ndarray) -> tuple[float, float]:
-        """``(change, border_change)`` between a frame's thumbnail and the last key frame's."""
+    def measure_change(self, thumb: np.ndarray, key_thumb: np.ndarray) -> float:
+        """The border change between a frame's thumbnail and the last key frame's."""
         raise NotImplementedError(f"{self.name} does not measure change")
 
 
@@ -146,29 +184,54 @@ def thumbnail(frame: np.ndarray) -> np.ndarray:
 
 
 class AdaptivePolicy(SchedulingPolicy):
-    """``adaptive``: detect when it pays.  In this order:
+    """``adaptive``: detect when bridging without a detection is about to go wrong.
 
-    1. the first frame, and any frame ``max_interval`` frames after the last detection;
-    2. never sooner than the budget allows: with a throughput target ``target_fps``, a
-       detection costing ``d`` and a tracked frame ``t``, detecting every ``k``-th frame
-       costs ``(d + (k - 1) t) / k`` per frame, so ``k >= (d - t) / (1/target - t)``;
-    3. a track the tracker lost (``track_lost``) → the next frame;
-    4. change near the borders, where new objects enter, since the last detection;
-    5. change anywhere in the scene since the last detection.
+    **The plan** (``key_frame``): once the tracker has folded a key frame's detections,
+    every track is extrapolated at its Kalman velocity, one frame at a time up to
+    ``max_interval`` frames, and the next detection is due on the first frame where
+
+    * a tentative track has waited ``confirm_interval`` frames for the detection that
+      confirms it (``new_track``);
+    * two tracks apart now (IoU below ``overlap_iou``) come into contact: the detection
+      comes as the occlusion begins, while both are still seen (``occlusion``); two
+      tracks in contact now come apart: the detection comes once both are seen again,
+      none while one hides the other, when detections merge and swap identities
+      (``separation``);
+    * a track's box, clear of the frame's edge now, reaches it: the object starts to
+      leave (``border``; one already at the edge triggers nothing more);
+    * a track has moved ``motion_limit`` box widths from where it was detected, where
+      extrapolating and visual trackers drift most (``motion``);
+    * else ``max_interval`` frames on (``max_interval``; ``empty`` without tracks).
+
+    The gap is never shorter than the throughput budget allows: with a target
+    ``target_fps``, a detection costing ``d`` and a tracked frame ``t``, detecting every
+    ``k``-th frame costs ``(d + (k - 1) t) / k`` per frame, so
+    ``k >= (d - t) / (1/target - t)`` (``budget``).
+
+    **On arrival**, in this order: the first frame; the budget; change in the border
+    band since the last key frame, where new objects enter (``border_change``); a track
+    the tracker lost (``track_lost``); the plan's frame (the plan's reason); else
+    ``planned`` (``no_plan`` for a frame that had to be decided before the plan).  Every input is in the observation, so a run replays exactly.
     """
 
     name = "adaptive"
-    events = frozenset({ARRIVAL, TRACKER_ALARM, RUN_NOW})
+    events = frozenset({ARRIVAL, TRACKER_ALARM, RUN_NOW, KEY_FRAME})
     needs_change = True
+    plans = True
 
-    def __init__(self, max_interval: int = 8, change_threshold: float = 6.0,
-                 border_threshold: float = 10.0, border_fraction: float = 0.1,
-                 target_fps: float | None = None) -> None:
+    def __init__(self, max_interval: int = 6, border_threshold: float = 10.0,
+                 border_fraction: float = 0.1, target_fps: float | None = None, *,
+                 overlap_iou: float = 0.05, motion_limit: float = 1.0,
+                 confirm_interval: int = 2) -> None:
+        if max_interval < 1 or confirm_interval < 1:
+            raise ValueError("max_interval and confirm_interval must be at least 1")
         self.max_interval = max_interval
-        self.change_threshold = change_threshold
         self.border_threshold = border_threshold
         self.border_fraction = border_fraction
         self.target_fps = target_fps
+        self.overlap_iou = overlap_iou
+        self.motion_limit = motion_limit
+        self.confirm_interval = confirm_interval
 
     def min_interval(self, obs: Observation) -> int:
         """The shortest detection interval the throughput budget allows (1 without one)."""
@@ -182,29 +245,78 @@ class AdaptivePolicy(SchedulingPolicy):
         return max(1, min(self.max_interval, math.ceil(needed)))
 
     def _rule(self, obs: Observation) -> Decision:
+        if obs.event == KEY_FRAME:
+            return self.plan(obs)
         if obs.since_key is None:
             return Decision(True, "first_frame")
-        if obs.since_key >= self.max_interval:
-            return Decision(True, "max_interval")
         if obs.since_key < self.min_interval(obs):
             return Decision(False, "budget")
+        if obs.border_change is not None and obs.border_change >= self.border_threshold:
+            return Decision(True, "border_change")
         if obs.alarm is not None:
             return Decision(True, obs.alarm)
         if obs.event == TRACKER_ALARM:
-            return Decision(False, "static")  # an alarm without one pending: nothing to do
-        if obs.border_change is not None and obs.border_change >= self.border_threshold:
-            return Decision(True, "border_change")
-        if obs.change is not None and obs.change >= self.change_threshold:
-            return Decision(True, "scene_change")
-        return Decision(False, "static")
+            return Decision(False, "planned")  # an alarm without one pending: nothing to do
+        if obs.planned is None:
+            return Decision(False, "no_plan")  # decided before its plan (Run now)
+        if obs.since_key >= obs.planned:
+            return Decision(True, obs.plan_reason or "planned")
+        return Decision(False, "planned")
 
-    def measure_change(self, thumb: np.ndarray, key_thumb: np.ndarray) -> tuple[float, float]:
+    def plan(self, obs: Observation) -> Decision:
+        """The gap to the next key frame after the key frame ``obs`` reports."""
+        shortest = self.min_interval(obs)
+        gap, reason = self.first_risk(obs.tracks or (), obs.frame_size)
+        if gap < shortest:
+            return Decision(False, "budget", shortest)
+        return Decision(False, reason, gap)
+
+    def first_risk(self, tracks: Sequence[TrackMotion],
+                   frame_size: tuple[int, int] | None) -> tuple[int, str]:
+        """``(frames ahead, reason)`` of the first risk the tracks run into, or
+        ``(max_interval, "max_interval" | "empty")`` when none within the limit."""
+        if not tracks:
+            return self.max_interval, "empty"
+        boxes = np.array([t[:4] for t in tracks], np.float64)
+        velocity = np.array([(t.vx, t.vy, 0.0, 0.0) for t in tracks], np.float64)
+        confirmed = np.array([t.confirmed for t in tracks])
+        pairs = np.triu(np.ones((len(tracks), len(tracks)), bool), 1)
+        in_contact = (iou_matrix(boxes, boxes) >= self.overlap_iou) & pairs
+        now_out = self._at_edge(boxes, frame_size) if frame_size is not None else None
+        for ahead in range(1, self.max_interval + 1):
+            if ahead >= self.confirm_interval and not confirmed.all():
+                return ahead, "new_track"
+            future = boxes + velocity * ahead
+            if len(tracks) > 1:
+                contact = (iou_matrix(future, future) >= self.overlap_iou) & pairs
+                if (contact & ~in_contact).any():
+                    return ahead, "occlusion"
+                if (in_contact & ~contact).any():
+                    return ahead, "separation"
+            if now_out is not None and frame_size is not None \
+                    and (self._at_edge(future, frame_size) & ~now_out).any():
+                return ahead, "border"
+            if (np.hypot(velocity[:, 0], velocity[:, 1]) * ahead
+                    >= self.motion_limit * np.maximum(boxes[:, 2], 1.0)).any():
+                return ahead, "motion"
+        return self.max_interval, "max_interval"
+
+    @staticmethod
+    def _at_edge(boxes: np.ndarray, frame_size: tuple[int, int]) -> np.ndarray:
+        """Which boxes reach the frame's edge (within :data:`EDGE_PX`): detections are
+        clipped to the frame, so a leaving object's box stays there as it shrinks."""
+        width, height = frame_size
+        x, y, w, h = boxes.T
+        out = np.maximum.reduce([-x, x + w - width, -y, y + h - height])
+        return out >= -EDGE_PX
+
+    def measure_change(self, thumb: np.ndarray, key_thumb: np.ndarray) -> float:
         diff = np.abs(thumb - key_thumb)
         h, w = diff.shape
         bh, bw = max(1, round(h * self.border_fraction)), max(1, round(w * self.border_fraction))
         border = np.zeros(diff.shape, bool)
         border[:bh, :] = border[-bh:, :] = border[:, :bw] = border[:, -bw:] = True
-        return float(diff.mean()), float(diff[border].mean())
+        return float(diff[border].mean())
 
 
 class LatencyFirstPolicy(SchedulingPolicy):
@@ -232,6 +344,7 @@ class LatencyFirstPolicy(SchedulingPolicy):
         self.name = base.name
         self.events = base.events
         self.needs_change = base.needs_change
+        self.plans = base.plans
 
     def _rule(self, obs: Observation) -> Decision:
         decision = self.base._rule(obs)  # GUI commands were handled by decide()
@@ -250,8 +363,42 @@ class LatencyFirstPolicy(SchedulingPolicy):
             return False
         return obs.detect_ms + (obs.track_ms or 0.0) <= self.max_latency_ms
 
-    def measure_change(self, thumb: np.ndarray, key_thumb: np.ndarray) -> tuple[float, float]:
+    def measure_change(self, thumb: np.ndarray, key_thumb: np.ndarray) -> float:
         return self.base.measure_change(thumb, key_thumb)
+
+
+def choose_input_size(sizes: Sequence[int], costs: Mapping[int, float | None],
+                      budget_ms: float | None, own_side: int) -> tuple[int, str]:
+    """``Network.InputSize: auto``: the input side of one detection, and why.
+
+    The largest side whose measured cost (running mean, ms) fits ``budget_ms``
+    (``fits``); the smallest when none does (``over_budget``); the model's own side
+    ``own_side`` without a budget (``no_budget``: a batch run without
+    ``Tracker.TargetFps`` has no frame rate to keep up with).  Pure, so a run's choices
+    replay from their records (:func:`replay_sizes`).
+    """
+    if budget_ms is None:
+        return own_side, "no_budget"
+    fitting = [s for s in sizes if costs.get(s) is not None and costs[s] <= budget_ms]  # type: ignore[operator]
+    if fitting:
+        return max(fitting), "fits"
+    return min(sizes), "over_budget"
+
+
+def replay_sizes(frames: Iterable[Mapping[str, Any]]) -> list[tuple[int, int, int]]:
+    """Re-choose every recorded input side (``network`` in the frame files); returns
+    ``(frame, recorded, replayed)`` for every choice that comes out differently."""
+    mismatches = []
+    for frame in frames:
+        record = frame.get("network")
+        if not record:
+            continue
+        costs = {int(k): v for k, v in (record.get("costs") or {}).items()}
+        replayed, _ = choose_input_size(record["sizes"], costs, record.get("budget_ms"),
+                                        record["own_side"])
+        if replayed != record["input_size"]:
+            mismatches.append((frame["frame"], record["input_size"], replayed))
+    return mismatches
 
 
 def make_policy(config: Mapping[str, Any], *, live: bool,
@@ -265,10 +412,12 @@ def make_policy(config: Mapping[str, Any], *, live: bool,
     elif scheduler == "adaptive":
         policy = AdaptivePolicy(
             max_interval=config["Tracker.Adaptive.MaxInterval"],
-            change_threshold=config["Tracker.Adaptive.ChangeThreshold"],
             border_threshold=config["Tracker.Adaptive.BorderThreshold"],
             border_fraction=config["Tracker.Adaptive.BorderFraction"],
-            target_fps=config["Tracker.Adaptive.TargetFps"])
+            target_fps=config["Tracker.TargetFps"],
+            overlap_iou=config["Tracker.Adaptive.OverlapIou"],
+            motion_limit=config["Tracker.Adaptive.MotionLimit"],
+            confirm_interval=config["Tracker.Adaptive.ConfirmInterval"])
     elif scheduler == "every_frame":
         policy = IntervalPolicy(1, "every_frame")
     else:
@@ -289,7 +438,7 @@ def replay(policy: SchedulingPolicy,
     mismatches = []
     for frame in frames:
         for record in (frame.get("schedule") or {}).get("decisions", ()):
-            recorded = Decision(record["detect"], record["reason"])
+            recorded = Decision(record["detect"], record["reason"], record.get("next_in"))
             replayed = policy.decide(Observation.from_record(record))
             if replayed != recorded:
                 mismatches.append((frame["frame"], recorded, replayed))

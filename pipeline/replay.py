@@ -6,7 +6,8 @@ Every frame file of a run holds, under ``schedule.decisions``, each observation 
 scheduling policy was given and what it decided (:mod:`objecttracker.pipeline.policies`).  This
 rebuilds the policy from the run's ``summary.yml`` (its configuration, whether it was
 live, the source's frame rate), feeds it every recorded observation — no frames, no
-threads, no clock — and reports the decisions that come out differently.  With no
+threads, no clock — and reports the decisions that come out differently; with
+``Network.InputSize: auto`` it re-chooses every recorded input side as well.  With no
 ``--set`` that must be none (exit 0); with ``--set`` it shows how another policy or
 setting would have decided on the same observations.
 """
@@ -15,7 +16,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -25,7 +26,8 @@ from objecttracker.core.errors import UserError
 from objecttracker.core.types import RunSummary
 from objecttracker.logger.folder import INCOMPLETE
 from objecttracker.pipeline.config import flat_keys, load_config, parse_override
-from objecttracker.pipeline.policies import Decision, SchedulingPolicy, make_policy, replay
+from objecttracker.pipeline.policies import (Decision, SchedulingPolicy, make_policy, replay,
+                                             replay_sizes)
 
 PROG = "objecttracker.pipeline.replay"
 
@@ -36,6 +38,8 @@ class ReplayReport:
 
     decisions: int
     mismatches: list[tuple[int, Decision, Decision]]  # (frame, recorded, replayed)
+    sizes: int = 0  # input sides chosen (Network.InputSize: auto)
+    size_mismatches: list[tuple[int, int, int]] = field(default_factory=list)
 
 
 def policy_for_run(summary: RunSummary,
@@ -69,7 +73,8 @@ def replay_run(folder: str | Path, overrides: Mapping[str, Any] | None = None) -
         raise UserError(f"{folder}: no frame files (run with Logger.FrameFiles: true)")
     policy = policy_for_run(summary, overrides)
     count = sum(len((f.get("schedule") or {}).get("decisions", ())) for f in frames)
-    return ReplayReport(count, replay(policy, frames))
+    sizes = sum(1 for f in frames if f.get("network"))
+    return ReplayReport(count, replay(policy, frames), sizes, replay_sizes(frames))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -88,8 +93,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     for frame, recorded, replayed in report.mismatches[:20]:
         print(f"frame {frame}: recorded {recorded.detect} ({recorded.reason}), "
               f"replayed {replayed.detect} ({replayed.reason})")
+    for frame, recorded_side, replayed_side in report.size_mismatches[:20]:
+        print(f"frame {frame}: input side recorded {recorded_side}, replayed {replayed_side}")
     print(f"{report.decisions} decisions replayed, {len(report.mismatches)} differ")
-    return 0 if not report.mismatches or args.set else 1
+    if report.sizes:
+        print(f"{report.sizes} input sides replayed, {len(report.size_mismatches)} differ")
+    return 0 if not (report.mismatches or report.size_mismatches) or args.set else 1
 
 
 if __name__ == "__main__":

@@ -24,11 +24,12 @@ from objecttracker.camera.sources import FrameSource, SourceReadError, open_sour
 from objecttracker.core.errors import ConfigError, UserError
 from objecttracker.core.types import FrameResult, RunSummary
 from objecttracker.network.base import Detector, sanitize_detections
+from objecttracker.network.ladder import AUTO_SIZE, SizeLadder, default_ladder
 from objecttracker.network.registry import create_detector
-from objecttracker.pipeline.buffer import (NOTHING_YET, DelayedRealTimeBuffer, FrameSlot,
-                                           StageStalled)
+from objecttracker.pipeline.buffer import (COST_SMOOTHING, NOTHING_YET, DelayedRealTimeBuffer,
+                                           FrameSlot, StageStalled)
 from objecttracker.pipeline.config import Config
-from objecttracker.pipeline.policies import make_policy, thumbnail
+from objecttracker.pipeline.policies import choose_input_size, make_policy, thumbnail
 from objecttracker.pipeline.regime import Regime, RegimeController
 from objecttracker.pipeline.signals import SIGNAL_POLL, Interrupted, StopSignals
 from objecttracker.tracker.lookahead import LookaheadBridge
@@ -92,25 +93,41 @@ def spin_wait(config: Config) -> bool:
 
 
 def build_detector(config: Config) -> Detector:
-    """The detector the config asks for (errors are :class:`UserError`)."""
-    return create_detector(
-        config["Network.Architecture"], config["Network.Model"],
-        confidence=config["Network.Confidence"], nms=config["Network.Nms"],
-        input_size=config["Network.InputSize"], classes=config["Network.Classes"],
-        dataset=config["Network.Dataset"], backend=config["Network.Backend"],
-        threads=inference_threads(config), spin_wait=spin_wait(config),
-        providers=config["Network.Providers"],
-        opencv_backend=config["Network.OpencvBackend"],
-        opencv_target=config["Network.OpencvTarget"])
+    """The detector the config asks for (errors are :class:`UserError`); with
+    ``Network.InputSize: auto``, a :class:`~objecttracker.network.ladder.SizeLadder`."""
+    def build_at(side: int | None) -> Detector:
+        return create_detector(
+            config["Network.Architecture"], config["Network.Model"],
+            confidence=config["Network.Confidence"], nms=config["Network.Nms"],
+            input_size=side, classes=config["Network.Classes"],
+            dataset=config["Network.Dataset"], backend=config["Network.Backend"],
+            threads=inference_threads(config), spin_wait=spin_wait(config),
+            providers=config["Network.Providers"],
+            opencv_backend=config["Network.OpencvBackend"],
+            opencv_target=config["Network.OpencvTarget"])
+
+    if config["Network.InputSize"] != AUTO_SIZE:
+        return build_at(config["Network.InputSize"])
+    own = build_at(None)
+    own_side = getattr(own, "input_size", None)
+    if own_side is None:  # a detections file: nothing to resize
+        return own
+    sizes = tuple(config["Network.InputSizes"] or default_ladder(own_side))
+    if own_side not in sizes:
+        own.close()
+    return SizeLadder.build(sizes, own_side,
+                            lambda side: own if side == own_side else build_at(side))
 
 
 def probe_detector(detector: Detector, size: tuple[int, int] | None, model: str) -> None:
-    """Run ``detector`` once on a blank frame of the source's ``(width, height)``, so a
-    model that cannot run on these frames (wrong input channels or type, a second
-    input) is one :class:`UserError` before the run, not an error on every key frame."""
+    """Run ``detector`` once on a blank frame of the source's ``(width, height)`` (at
+    every input side it has), so a model that cannot run on these frames (wrong input
+    channels or type, a second input) is one :class:`UserError` before the run, not an
+    error on every key frame."""
     width, height = size or (640, 480)
     try:
-        detector.detect(np.zeros((height, width, 3), np.uint8), 0)
+        for side in detector.input_sizes or (None,):
+            detector.detect_at(np.zeros((height, width, 3), np.uint8), 0, side)
     except UserError:
         raise
     except Exception as exc:  # noqa: BLE001 - runtimes raise their own types
@@ -216,6 +233,9 @@ class Pipeline:
         self.frame_period = 1.0 / info.fps if self.live and info.fps else 0.0
         self.buffer = DelayedRealTimeBuffer(config["Source.BufferSize"], self.policy,
                                             live=self.live, read_slack=self.frame_period)
+        # Input side -> running mean cost (ms), owned by the network thread once it runs.
+        self._size_costs: dict[int, float] = self._calibrate_sizes() \
+            if self.detector.input_sizes else {}
         self.max_frames: int | None = config["Source.MaxFrames"]
         self._camera = _Counters()
         self._network = _Counters()
@@ -270,17 +290,68 @@ class Pipeline:
         self._camera.frames = index - first + 1
         self.buffer.finish(reason)
 
+    # -- input size (Network.InputSize: auto) ----------------------------------------
+    def _calibrate_sizes(self) -> dict[int, float]:
+        """Each input side's cost in ms (a blank frame of the source's size, the
+        second of two runs), the running means' starting points."""
+        width, height = self.source.info.size or (640, 480)
+        blank = np.zeros((height, width, 3), np.uint8)
+        costs = {}
+        for side in self.detector.input_sizes:
+            for _ in range(2):
+                started = time.perf_counter()
+                self.detector.detect_at(blank, 0, side)
+            costs[side] = round((time.perf_counter() - started) * 1000.0, 3)
+        return costs
+
+    def _detection_budget(self, slot: FrameSlot) -> float | None:
+        """What one detection may cost, in ms: over the frames since the previous key
+        frame (``gap``), each frame's period less its tracking; a live run also keeps
+        it within ``Live.MaxLatency``.  The period is the source's in a live run, else
+        ``1 / Tracker.TargetFps``; neither: no budget."""
+        target = self.config["Tracker.TargetFps"]
+        if self.live and self.frame_period:
+            period = self.frame_period * 1000.0
+        elif target:
+            period = 1000.0 / target
+        else:
+            return None
+        budget = (slot.gap or 1) * (period - (self.buffer.track_ms or 0.0))
+        if self.live:
+            budget = min(budget, float(self.config["Live.MaxLatency"]))
+        return round(budget, 3)
+
+    def _choose_size(self, slot: FrameSlot) -> int | None:
+        """The input side for ``slot``'s detection (recorded on it); ``None``: one size."""
+        sizes = self.detector.input_sizes
+        if not sizes:
+            return None
+        budget = self._detection_budget(slot)
+        own = self.detector.own_side or sizes[0]
+        side, reason = choose_input_size(sizes, self._size_costs, budget, own)
+        slot.network = {"input_size": side, "reason": reason, "budget_ms": budget,
+                        "sizes": list(sizes), "own_side": own,
+                        "costs": {k: round(v, 3) for k, v in self._size_costs.items()}}
+        return side
+
     def _network_body(self) -> None:
         while (slot := self.buffer.next_detection_job()) is not None:
             started = time.perf_counter()
+            side = None
             try:
                 height, width = slot.image.shape[:2]
+                side = self._choose_size(slot)
                 detections = sanitize_detections(
-                    self.detector.detect(slot.image, slot.index), width, height)
+                    self.detector.detect_at(slot.image, slot.index, side), width, height)
                 error = None
             except Exception as exc:  # noqa: BLE001 - one frame's failure, logged with it
                 detections, error = None, f"{type(exc).__name__}: {exc}"
             seconds = time.perf_counter() - started
+            if side is not None and error is None:
+                mean = self._size_costs.get(side)
+                cost = seconds * 1000.0
+                self._size_costs[side] = cost if mean is None \
+                    else mean + COST_SMOOTHING * (cost - mean)
             self._network.frames += 1
             self._network.busy_seconds += seconds
             self.buffer.post_detections(slot, detections, error, seconds)
@@ -309,7 +380,10 @@ class Pipeline:
             regime = controller.regime if controller else Regime.NORMAL
             work_started = time.monotonic()
             result = self._process(mot, slot, regime, backlog)
+            size = None if slot.image is None else (slot.image.shape[1], slot.image.shape[0])
             self.buffer.release(slot)
+            if slot.key and size is not None:  # a planning policy plans from the tracks
+                self.buffer.report_key_frame(slot, mot.motion(), size)
             now = time.monotonic()
             if result.source != "dropped":  # only real work measures the capacity
                 self._tracker.frames += 1
@@ -368,6 +442,7 @@ class Pipeline:
         if slot.detection_error:
             self._detection_errors += 1
             self._first_detection_error = self._first_detection_error or slot.detection_error
+        result.network = slot.network
         if self.keep_images:
             result.image = slot.image
         return result

@@ -9,14 +9,16 @@ in the replay — which must reproduce every decision.
 from __future__ import annotations
 
 import pytest
+import yaml
 
-from objecttracker.logger.writers import RunWriter
 from objecttracker.core.errors import UserError
-from objecttracker.pipeline.policies import (ARRIVAL, NETWORK_FREE, AdaptivePolicy, Decision,
-                               IntervalPolicy, LatencyFirstPolicy, NetworkFreePolicy,
-                               Observation)
+from objecttracker.logger.writers import RunWriter
+from objecttracker.pipeline.policies import (ARRIVAL, KEY_FRAME, NETWORK_FREE, AdaptivePolicy,
+                                             Decision, IntervalPolicy, LatencyFirstPolicy,
+                                             NetworkFreePolicy, Observation)
 from objecttracker.pipeline.replay import load_frames, replay_run
 from objecttracker.pipeline.runner import Pipeline
+from objecttracker.tracker.multi import TrackMotion
 from tests.test_pipeline import assert_every_frame_once, make_config
 
 TUD_FRAMES = 40
@@ -72,14 +74,19 @@ def test_latency_first_defers_a_due_detection_while_the_network_is_busy():
 
 
 def test_observation_survives_its_frame_file_record():
-    obs = observation(alarm="track_lost", change=3.25, paused=True)
+    obs = observation(alarm="track_lost", border_change=3.25, paused=True, planned=4,
+                      plan_reason="occlusion")
     assert Observation.from_record({**obs.as_record(), "detect": True, "reason": "x"}) == obs
+    plan = observation(event=KEY_FRAME, frame_size=(640, 480),
+                       tracks=(TrackMotion(10.5, 20.0, 30.0, 60.0, 1.25, -0.5, 3, True),))
+    record = yaml.safe_load(yaml.safe_dump({**plan.as_record(), "next_in": 3}))
+    assert Observation.from_record(record) == plan
 
 
 SCHEDULES = [
     ("interval", {}), ("every_frame", {}), ("buffer", {}),
     ("adaptive", {"Tracker.Adaptive.MaxInterval": 6}),
-    ("adaptive", {"Tracker.Adaptive.TargetFps": 40, "Tracker.Type": "MOSSE"}),
+    ("adaptive", {"Tracker.TargetFps": 40, "Tracker.Type": "MOSSE"}),
 ]
 
 

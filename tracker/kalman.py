@@ -58,6 +58,11 @@ class BoxKalman:
         self._kf.correct(_to_measurement(box))
 
     @property
+    def velocity(self) -> tuple[float, float]:
+        """The centre's estimated motion, pixels per frame ``(vx, vy)``."""
+        return float(self._kf.statePost[4, 0]), float(self._kf.statePost[5, 0])
+
+    @property
     def box(self) -> Box:
         cx, cy, w, h = (float(v) for v in self._kf.statePost[:4, 0])
         return (cx - w / 2.0, cy - h / 2.0, w, h)

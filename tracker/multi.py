@@ -48,7 +48,7 @@ import itertools
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -67,6 +67,20 @@ class TrackState(str, Enum):
     TENTATIVE = "tentative"
     CONFIRMED = "confirmed"
     LOST = "lost"
+
+
+class TrackMotion(NamedTuple):
+    """Where a track is and where it is heading: what a scheduler plans from
+    (:meth:`MultiObjectTracker.motion`)."""
+
+    x: float
+    y: float
+    w: float
+    h: float
+    vx: float  # centre motion, pixels per frame (the Kalman filter's estimate)
+    vy: float
+    hits: int  # detections that placed it
+    confirmed: bool  # shown (False: tentative, waiting for Tracker.MinHits)
 
 
 @dataclass
@@ -175,6 +189,12 @@ class MultiObjectTracker:
         (what a look-ahead needs to fill in a track that is shown only later)."""
         return [t.as_object(self.score_decay) for t in self._tracks
                 if t.frames_since_detection == 0 and t.state is not TrackState.LOST]
+
+    def motion(self) -> list[TrackMotion]:
+        """Every track that is not lost, tentative ones included, with its velocity."""
+        return [TrackMotion(*t.box, *t.kalman.velocity, t.hits,
+                            t.state is TrackState.CONFIRMED)
+                for t in self._tracks if t.state is not TrackState.LOST]
 
     # -- detection frames ------------------------------------------------------------
     def update(self, frame: np.ndarray, detections: list[Detection], *,
