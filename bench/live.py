@@ -1,6 +1,6 @@
 """Live mode: latency, drops, accuracy and memory of live runs with the default config.
 
-    python -m bench.live [--cases pets7,tud25,pets25,heavy960,mem1080] [--frames N]
+    python -m bench.live [--cases pets7,tud25,pets25,heavy960,mem1080|grid] [--frames N]
 
 Each case runs the real pipeline (default configuration, YOLOX-nano, MEDIANFLOW,
 interval 4, look-ahead on, ``Live.MaxLatency`` 50 ms) in a process of its own, so its
@@ -16,6 +16,10 @@ peak RSS is its own:
   look-ahead's worst case.
 
 The offline default runs (``pets_offline``, ``tud_offline``) are scored beside them.
+``--cases grid``: TUD-Campus at 25 fps with every fixed (``Network.InputSize``,
+``Tracker.Interval``) pair of 320/416/640 × 1/2/4/8, ``Network.InputSize: auto``
+(``tud25_auto``) and auto with the adaptive scheduler (``tud25_auto_adaptive``); the
+``sides`` column counts the detections per input side.
 Printed: capture→result latency p50/p95/max over the processed frames, drops by
 reason, detections, the detector's own mean latency, MOTA/IDF1 (devkit GT convention,
 ``evaluation.mot``), peak RSS and RSS at the first and last quarter of the run, and the
@@ -56,6 +60,17 @@ CASES: dict[str, tuple[str, bool, dict[str, Any]]] = {
     "tud25": ("TUD-Campus", True, {}),
     "mem1080": ("1080p", False, {"Tracker.Interval": 100000, "Tracker.MaxAge": 100000}),
 }
+#: The operating-point grid at 25 fps (TUD-Campus): every fixed (input side, interval)
+#: pair, and the automatic one (``Network.InputSize: auto``, the default interval 4).
+GRID_SIDES, GRID_INTERVALS = (320, 416, 640), (1, 2, 4, 8)
+for _side in GRID_SIDES:
+    for _interval in GRID_INTERVALS:
+        CASES[f"tud25_{_side}_i{_interval}"] = (
+            "TUD-Campus", True, {"Network.InputSize": _side, "Tracker.Interval": _interval})
+CASES["tud25_auto"] = ("TUD-Campus", True, {"Network.InputSize": "auto"})
+CASES["tud25_auto_adaptive"] = ("TUD-Campus", True, {"Network.InputSize": "auto",
+                                                     "Tracker.Scheduler": "adaptive"})
+GRID_CASES = tuple(c for c in CASES if c.startswith("tud25_"))
 DEFAULT_CASES = ("pets_offline", "pets7", "tud_offline", "tud25", "pets25", "heavy960",
                  "mem1080")
 FRAMES_1080P = 300
@@ -104,8 +119,12 @@ def run_case(name: str, frames: int | None) -> dict[str, Any]:
         drops: dict[str, int] = {}
         hyp: dict[int, np.ndarray] = {}
         rss: list[float] = []
+        sides: dict[int, int] = {}
 
         def sink(result) -> None:
+            if result.network:
+                side = result.network["input_size"]
+                sides[side] = sides.get(side, 0) + 1
             hyp[result.index] = np.array([[o.id, *o.box, o.score] for o in result.objects],
                                          dtype=float).reshape(-1, 6)
             if result.source == "dropped":
@@ -132,6 +151,7 @@ def run_case(name: str, frames: int | None) -> dict[str, Any]:
         else None,
         "frame_mib": round(width * height * 3 / 2**20, 2),
         "buffer_size": config["Source.BufferSize"],
+        "sides": {str(k): v for k, v in sorted(sides.items())},
     }
     if seq is not None:
         score = evaluate_sequence(seq, hyp, last_frame=summary["frames_in"])
@@ -141,7 +161,7 @@ def run_case(name: str, frames: int | None) -> dict[str, Any]:
 
 
 def table(rows: list[dict[str, Any]]) -> str:
-    header = ["case", "frames", "detections", "drops", "latency p50/p95/max ms",
+    header = ["case", "frames", "detections", "sides", "drops", "latency p50/p95/max ms",
               "detector ms", "frame period ms", "MOTA", "IDF1", "peak RSS MiB",
               "RSS 1st quarter → end MiB"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
@@ -151,7 +171,8 @@ def table(rows: list[dict[str, Any]]) -> str:
             if row["rss_quarters_mib"] else "-"
         drops = ", ".join(f"{n} {why}" for why, n in row["drops"].items()) or "0"
         lines.append("| " + " | ".join(str(v) for v in [
-            row["case"], row["frames"], row["detections"], drops, latency,
+            row["case"], row["frames"], row["detections"],
+            ", ".join(f"{k}×{n}" for k, n in row.get("sides", {}).items()) or "-", drops, latency,
             row["detector_ms"] or "-", row["frame_period_ms"] or "-", row.get("mota", "-"),
             row.get("idf1", "-"), row["peak_rss_mib"], quarters]) + " |")
     return "\n".join(lines)
@@ -160,7 +181,8 @@ def table(rows: list[dict[str, Any]]) -> str:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=f"python -m {PROG}", description=__doc__.split("\n")[0])
     parser.add_argument("--cases", default=",".join(DEFAULT_CASES),
-                        help=f"comma-separated, from {', '.join(CASES)}")
+                        help=f"comma-separated, from {', '.join(CASES)}; 'grid': the "
+                        "25 fps operating-point grid (tud25_SIDE_iINTERVAL and tud25_auto)")
     parser.add_argument("--frames", type=positive_int, default=None,
                         help="stop every case after N frames (default: whole sequences)")
     parser.add_argument("--one", help=argparse.SUPPRESS)  # a child process: one case, JSON out
@@ -174,6 +196,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(json.dumps(run_case(args.one, args.frames)))
             return EXIT_OK
         cases = [c.strip() for c in args.cases.split(",") if c.strip()]
+        cases = [g for c in cases for g in (GRID_CASES if c == "grid" else (c,))]
         unknown = [c for c in cases if c not in CASES]
         if unknown:
             raise BenchError(f"unknown case {unknown[0]!r} (one of {', '.join(CASES)})")

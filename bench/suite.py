@@ -12,7 +12,9 @@ For each sequence it runs, each in its own child process (``python -m bench.suit
   the mean of both runs and every FPS is also given as a ratio to it;
 * ``every_frame``; ``interval`` 2/4/8 × MOSSE, MEDIANFLOW, KCF; interval 4 with the
   motion model alone (``NONE``) and MOSSE/MEDIANFLOW without ``Tracker.Lookahead``; the
-  ``buffer`` scheduler (MEDIANFLOW); ``adaptive`` (MEDIANFLOW and MOSSE);
+  ``buffer`` scheduler (MEDIANFLOW); ``adaptive`` (MEDIANFLOW, MOSSE, KCF, the motion
+  model); the automatic operating point (``Network.InputSize: auto`` with a 50 FPS
+  ``Tracker.TargetFps``, on interval 4 and on adaptive);
 
 and measures end-to-end FPS, per-stage mean time (decode: the camera thread's
 ``read()``; detect: the network thread's busy time per detection; track: the tracker's
@@ -81,6 +83,9 @@ def spec(label: str, sequence: str, scheduler: str | None = None, tracker: str =
 
 
 NO_LOOKAHEAD = {"Tracker.Lookahead": False}
+#: The automatic operating point in batch: the input side from a throughput target.
+AUTO_TARGET = 50
+AUTO = {"Network.InputSize": "auto", "Tracker.TargetFps": AUTO_TARGET}
 
 
 def main_configs(sequence: str, quick: bool) -> list[dict[str, Any]]:
@@ -103,17 +108,23 @@ def main_configs(sequence: str, quick: bool) -> list[dict[str, Any]]:
                 spec("buffer MEDIANFLOW", sequence, "buffer"),
                 spec("adaptive MEDIANFLOW", sequence, "adaptive"),
                 spec("adaptive MOSSE", sequence, "adaptive", "MOSSE"),
+                spec("adaptive KCF", sequence, "adaptive", "KCF"),
+                spec("adaptive NONE (motion only)", sequence, "adaptive", "NONE"),
+                spec(f"auto: interval 4 MEDIANFLOW, InputSize auto, {AUTO_TARGET} FPS target",
+                     sequence, "interval", "MEDIANFLOW", 4, overrides=AUTO),
+                spec(f"auto: adaptive MEDIANFLOW, InputSize auto, {AUTO_TARGET} FPS target",
+                     sequence, "adaptive", overrides=AUTO),
                 spec("peer ByteTrack (again)", sequence)]
     return configs
 
 
 def heavy_configs(sequence: str) -> list[dict[str, Any]]:
-    # adaptive gets the input rate as its throughput budget (Tracker.Adaptive.TargetFps)
+    # adaptive gets the input rate as its throughput budget (Tracker.TargetFps)
     return [spec(f"heavy {name}", sequence, name, realtime=True,
                  overrides={"Source.Fps": REALTIME_FPS,
                             "Network.InputSize": HEAVY_INPUT_SIZE, **extra})
             for name, extra in (("buffer", {}),
-                                ("adaptive", {"Tracker.Adaptive.TargetFps": REALTIME_FPS}))]
+                                ("adaptive", {"Tracker.TargetFps": REALTIME_FPS}))]
 
 
 def overlap_configs(sequence: str) -> list[dict[str, Any]]:
@@ -304,14 +315,34 @@ def goals(by_seq: dict[str, list[dict[str, Any]]], peers: dict[str, float]) -> l
             ratio = get["every_frame"]["fps"] / peer_fps
             out.append(f"- {seq}, every_frame ≥ 1.15× peer: **{'met' if ratio >= 1.15 else 'not met'}**"
                        f" ({ratio:.3f}×)")
-        fixed = [r for r in rows if r["label"].startswith("interval")]
-        adaptive = [r for r in rows if r["label"].startswith("adaptive")]
-        for a in adaptive:
-            dominated = [f["label"] for f in fixed if f["fps"] >= a["fps"] and f["mota"] >= a["mota"]]
-            beaten = [f["label"] for f in fixed if a["fps"] > f["fps"] and a["mota"] >= f["mota"]]
-            out.append(f"- {seq}, {a['label']} ({a['fps']:.1f} FPS, MOTA {100 * a['mota']:.1f}): "
-                       f"{'on the Pareto front of the fixed intervals' if not dominated else 'dominated by ' + ', '.join(dominated)}; "
-                       f"faster at ≥ MOTA than {len(beaten)} of {len(fixed)} fixed intervals")
+        peer_idf1 = sum(r["idf1"] for r in rows if r["kind"] == "peer") / \
+            sum(1 for r in rows if r["kind"] == "peer")
+        for tracker in ("MOSSE", "MEDIANFLOW", "KCF"):
+            fixed = [r for r in rows if r["label"] in
+                     {f"interval {n} {tracker}" for n in (2, 4, 8)}]
+            adaptive = [r for r in rows if r["label"].startswith("adaptive")
+                        and tracker in r["label"]]
+            if not fixed or not adaptive:
+                continue
+            beaten = {f["label"] for a in adaptive for f in fixed
+                      if a["fps"] > f["fps"] and a["mota"] >= f["mota"]
+                      and a["idf1"] >= f["idf1"]}
+            best = ", ".join(f"{a['label']} {a['fps']:.1f} FPS / {100 * a['mota']:.1f} / "
+                             f"{100 * a['idf1']:.1f}" for a in adaptive)
+            out.append(f"- {seq}, adaptive {tracker} faster at ≥ MOTA and IDF1 than interval "
+                       f"2, 4 and 8 {tracker}: **{'met' if len(beaten) == len(fixed) else 'not met'}**"
+                       f" (beats {len(beaten)} of {len(fixed)}: {', '.join(sorted(beaten)) or '-'};"
+                       f" {best})")
+        if seq == "PETS09-S2L1":
+            cheap = [r for r in rows if r["label"] in
+                     ("adaptive MOSSE", "adaptive NONE (motion only)")]
+            ok = [r["label"] for r in cheap if r["fps"] >= 3 * peer_fps
+                  and r["mota"] >= peer_mota and r["idf1"] >= peer_idf1]
+            out.append(f"- {seq}, adaptive MOSSE or motion model ≥ 3× peer FPS at ≥ its MOTA and "
+                       f"IDF1: **{'met' if ok else 'not met'}** ("
+                       + "; ".join(f"{r['label']} {r['fps'] / peer_fps:.2f}×, "
+                                   f"{100 * r['mota']:.1f} / {100 * r['idf1']:.1f}" for r in cheap)
+                       + f"; peer {100 * peer_mota:.1f} / {100 * peer_idf1:.1f})")
         del peer
     pets = by_seq.get("PETS09-S2L1")
     if pets:
@@ -328,7 +359,7 @@ def plot(by_seq: dict[str, list[dict[str, Any]]], peers: dict[str, float], path:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(by_seq), figsize=(7 * len(by_seq), 5.5), squeeze=False)
-    markers = {"MOSSE": "s", "MEDIANFLOW": "o", "KCF": "^"}
+    markers = {"MOSSE": "s", "MEDIANFLOW": "o", "KCF": "^", "NONE": "v"}
     for ax, (seq, rows) in zip(axes[0], by_seq.items()):
         for r in rows:
             x, y = r["fps"], 100 * r["mota"]
@@ -337,8 +368,9 @@ def plot(by_seq: dict[str, list[dict[str, Any]]], peers: dict[str, float], path:
                 ax.annotate("peer ByteTrack", (x, y), textcoords="offset points", xytext=(6, -12),
                             color="crimson", fontsize=8)
                 continue
-            tracker = next((t for t in markers if t in r["label"]), "MEDIANFLOW")
-            color = ("tab:green" if r["label"].startswith("adaptive") else
+            tracker = next((t for t in markers if t in r["label"]), "NONE")
+            color = ("tab:orange" if r["label"].startswith("auto") else
+                     "tab:green" if r["label"].startswith("adaptive") else
                      "tab:purple" if r["label"].startswith("buffer") else
                      "black" if r["label"] == "every_frame" else "tab:blue")
             ax.scatter([x], [y], marker=markers[tracker] if r["label"] != "every_frame" else "D",
