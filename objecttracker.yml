@@ -42,6 +42,8 @@ Tracker:
     MaxInterval: 6     # longest run of frames without a detection
     OverlapIou: 0.05   # tracks touch at this IoU: detect as they meet and as they part
     MotionLimit: 1.0   # detect before a track has moved this many box widths
+    UncertaintyLimit: 0.5  # detect before the motion model's position uncertainty is this
+                           # many box widths
     ConfirmInterval: 2 # frames a new track waits for the detection that confirms it
     BorderThreshold: 10.0  # grey-level change in the border band (new objects enter)
     BorderFraction: 0.1    # border band width, fraction of the frame side

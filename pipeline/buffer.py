@@ -518,8 +518,8 @@ class DelayedRealTimeBuffer:
         if not self._policy.plans:
             return
         with self._cond:
-            rounded = tuple(type(t)(*(round(float(v), 2) for v in t[:6]), int(t[6]),
-                                    bool(t[7])) for t in tracks)
+            rounded = tuple(type(t)(*(round(float(v), 2) for v in t[:8]), int(t[8]),
+                                    bool(t[9])) for t in tracks)
             decision = self._decide(slot, KEY_FRAME, tracks=rounded,
                                     frame_size=(int(frame_size[0]), int(frame_size[1])))
             if slot.index == self._last_key_index and decision.next_in is not None:

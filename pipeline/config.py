@@ -157,6 +157,9 @@ SCHEMA: tuple[Key, ...] = (
     Key("Tracker.Adaptive.MotionLimit", (int, float), 1.0,
         "adaptive: detect before a track has moved this many box widths since its "
         "detection", **_range(0, 100, open_low=True)),
+    Key("Tracker.Adaptive.UncertaintyLimit", (int, float), 0.5,
+        "adaptive: detect before the motion model's uncertainty of a track's position "
+        "reaches this many box widths", **_range(0, 100, open_low=True)),
     Key("Tracker.Adaptive.ConfirmInterval", (int,), 2,
         "adaptive: frames a new (tentative) track waits for the detection that confirms it",
         **_range(1, MAX_GAP, integer=True)),

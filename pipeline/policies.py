@@ -78,7 +78,7 @@ class Observation:
 
     def as_record(self) -> dict[str, Any]:
         """The observation as a frame-file mapping (``None`` and ``False`` left out;
-        tracks as lists ``[x, y, w, h, vx, vy, hits, confirmed]``)."""
+        tracks as lists in the order of :class:`TrackMotion`'s fields)."""
         record = {k: v for k, v in asdict(self).items() if v is not None and v is not False}
         if self.tracks is not None:
             record["tracks"] = [list(t) for t in self.tracks]
@@ -201,6 +201,10 @@ class AdaptivePolicy(SchedulingPolicy):
       leave (``border``; one already at the edge triggers nothing more);
     * a track has moved ``motion_limit`` box widths from where it was detected, where
       extrapolating and visual trackers drift most (``motion``);
+    * the motion model's uncertainty of a track's position (the Kalman filter's
+      position and velocity standard deviations, grown over the frames ahead) reaches
+      ``uncertainty_limit`` box widths: a young track whose speed is not known yet, or
+      one the detector placed inconsistently (``uncertain``);
     * else ``max_interval`` frames on (``max_interval``; ``empty`` without tracks).
 
     The gap is never shorter than the throughput budget allows: with a target
@@ -222,7 +226,7 @@ class AdaptivePolicy(SchedulingPolicy):
     def __init__(self, max_interval: int = 6, border_threshold: float = 10.0,
                  border_fraction: float = 0.1, target_fps: float | None = None, *,
                  overlap_iou: float = 0.05, motion_limit: float = 1.0,
-                 confirm_interval: int = 2) -> None:
+                 confirm_interval: int = 2, uncertainty_limit: float = 0.5) -> None:
         if max_interval < 1 or confirm_interval < 1:
             raise ValueError("max_interval and confirm_interval must be at least 1")
         self.max_interval = max_interval
@@ -232,6 +236,7 @@ class AdaptivePolicy(SchedulingPolicy):
         self.overlap_iou = overlap_iou
         self.motion_limit = motion_limit
         self.confirm_interval = confirm_interval
+        self.uncertainty_limit = uncertainty_limit
 
     def min_interval(self, obs: Observation) -> int:
         """The shortest detection interval the throughput budget allows (1 without one)."""
@@ -280,6 +285,9 @@ class AdaptivePolicy(SchedulingPolicy):
         boxes = np.array([t[:4] for t in tracks], np.float64)
         velocity = np.array([(t.vx, t.vy, 0.0, 0.0) for t in tracks], np.float64)
         confirmed = np.array([t.confirmed for t in tracks])
+        position_std = np.array([t.position_std for t in tracks], np.float64)
+        velocity_std = np.array([t.velocity_std for t in tracks], np.float64)
+        widths = np.maximum(boxes[:, 2], 1.0)
         pairs = np.triu(np.ones((len(tracks), len(tracks)), bool), 1)
         in_contact = (iou_matrix(boxes, boxes) >= self.overlap_iou) & pairs
         now_out = self._at_edge(boxes, frame_size) if frame_size is not None else None
@@ -297,8 +305,11 @@ class AdaptivePolicy(SchedulingPolicy):
                     and (self._at_edge(future, frame_size) & ~now_out).any():
                 return ahead, "border"
             if (np.hypot(velocity[:, 0], velocity[:, 1]) * ahead
-                    >= self.motion_limit * np.maximum(boxes[:, 2], 1.0)).any():
+                    >= self.motion_limit * widths).any():
                 return ahead, "motion"
+            if (np.hypot(position_std, velocity_std * ahead)
+                    >= self.uncertainty_limit * widths).any():
+                return ahead, "uncertain"
         return self.max_interval, "max_interval"
 
     @staticmethod
@@ -417,7 +428,8 @@ def make_policy(config: Mapping[str, Any], *, live: bool,
             target_fps=config["Tracker.TargetFps"],
             overlap_iou=config["Tracker.Adaptive.OverlapIou"],
             motion_limit=config["Tracker.Adaptive.MotionLimit"],
-            confirm_interval=config["Tracker.Adaptive.ConfirmInterval"])
+            confirm_interval=config["Tracker.Adaptive.ConfirmInterval"],
+            uncertainty_limit=config["Tracker.Adaptive.UncertaintyLimit"])
     elif scheduler == "every_frame":
         policy = IntervalPolicy(1, "every_frame")
     else:

@@ -63,6 +63,14 @@ class BoxKalman:
         return float(self._kf.statePost[4, 0]), float(self._kf.statePost[5, 0])
 
     @property
+    def spread(self) -> tuple[float, float]:
+        """The standard deviations of the centre's position (px) and of its velocity
+        (px per frame), the larger of x and y: how far off the next predictions may be."""
+        cov = self._kf.errorCovPost
+        return (float(max(cov[0, 0], cov[1, 1])) ** 0.5,
+                float(max(cov[4, 4], cov[5, 5])) ** 0.5)
+
+    @property
     def box(self) -> Box:
         cx, cy, w, h = (float(v) for v in self._kf.statePost[:4, 0])
         return (cx - w / 2.0, cy - h / 2.0, w, h)

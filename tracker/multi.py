@@ -79,6 +79,8 @@ class TrackMotion(NamedTuple):
     h: float
     vx: float  # centre motion, pixels per frame (the Kalman filter's estimate)
     vy: float
+    position_std: float  # the filter's uncertainty of the centre, px
+    velocity_std: float  # and of its motion, px per frame
     hits: int  # detections that placed it
     confirmed: bool  # shown (False: tentative, waiting for Tracker.MinHits)
 
@@ -192,7 +194,7 @@ class MultiObjectTracker:
 
     def motion(self) -> list[TrackMotion]:
         """Every track that is not lost, tentative ones included, with its velocity."""
-        return [TrackMotion(*t.box, *t.kalman.velocity, t.hits,
+        return [TrackMotion(*t.box, *t.kalman.velocity, *t.kalman.spread, t.hits,
                             t.state is TrackState.CONFIRMED)
                 for t in self._tracks if t.state is not TrackState.LOST]
 
