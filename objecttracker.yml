@@ -37,6 +37,8 @@ Tracker:
   Type: MEDIANFLOW     # KCF CSRT MOSSE MEDIANFLOW MIL TLD BOOSTING | CORRELATION (dlib) | NONE
   PsrThreshold: 7.0    # dlib: peak-to-side-lobe ratio under which a track fails
   Scheduler: interval  # buffer (thesis: detect when the network is free) | interval | every_frame | adaptive
+                       # (interval 4 stays the default: adaptive and InputSize auto measure
+                       # below it on PETS09-S2L1 and TUD-Campus, docs/performance.md#adaptive-and-auto)
   Interval: 4          # detect on every N-th frame with the interval scheduler
   Adaptive:            # Scheduler: adaptive (detect when the tracks need it, reasons in frame files)
     MaxInterval: 6     # longest run of frames without a detection
