@@ -491,7 +491,8 @@ class DelayedRealTimeBuffer:
             self._cond.notify_all()
 
     def report_tracking(self, seconds: float, regime: str, alarm: str | None = None) -> None:
-        """The tracker's cost for one frame, its regime, and an alarm (``track_lost``).
+        """The tracker's cost for one frame, its regime, and an alarm (``track_lost``,
+        ``track_weak``).
 
         A policy that acts on ``tracker_alarm`` re-decides the next frame the tracker
         will take; if that does not answer the alarm, it stays pending for later
@@ -518,8 +519,8 @@ class DelayedRealTimeBuffer:
         if not self._policy.plans:
             return
         with self._cond:
-            rounded = tuple(type(t)(*(round(float(v), 2) for v in t[:8]), int(t[8]),
-                                    bool(t[9])) for t in tracks)
+            rounded = tuple(type(t)(*(round(float(v), 2) for v in t[:9]), int(t[9]),
+                                    bool(t[10])) for t in tracks)
             decision = self._decide(slot, KEY_FRAME, tracks=rounded,
                                     frame_size=(int(frame_size[0]), int(frame_size[1])))
             if slot.index == self._last_key_index and decision.next_in is not None:

@@ -15,8 +15,9 @@ Decisions are asked for on *events*:
 * ``arrival``: a frame with an image enters the buffer;
 * ``network_free``: the network posted its detections and is free (the thesis'
   ``buffer`` policy claims the newest frame the tracker has not reached);
-* ``tracker_alarm``: the tracker lost a track (``adaptive`` re-decides the next frame
-  the tracker will take);
+* ``tracker_alarm``: a visual tracker lost its track (``track_lost``) or follows it with
+  falling confidence (``track_weak``); ``adaptive`` re-decides the next frame the
+  tracker will take;
 * ``key_frame``: the tracker has folded a key frame's detections into its tracks; a
   *planning* policy (``adaptive``) answers with the gap to the next key frame
   (:attr:`Decision.next_in`), from where the tracks are and where they are heading
@@ -68,7 +69,7 @@ class Observation:
     track_ms: float | None  # running mean of tracking one frame
     paused: bool = False  # GUI: Run continuous is off
     requested: bool = False  # GUI: Run now
-    alarm: str | None = None  # the tracker's report (track_lost) not yet answered
+    alarm: str | None = None  # the tracker's report (track_lost, track_weak) not yet answered
     # adaptive: mean grey-level change in the border band since the last key frame
     border_change: float | None = None
     planned: int | None = None  # adaptive: the gap to the next key frame, as planned
@@ -201,10 +202,12 @@ class AdaptivePolicy(SchedulingPolicy):
       leave (``border``; one already at the edge triggers nothing more);
     * a track has moved ``motion_limit`` box widths from where it was detected, where
       extrapolating and visual trackers drift most (``motion``);
-    * the motion model's uncertainty of a track's position (the Kalman filter's
-      position and velocity standard deviations, grown over the frames ahead) reaches
-      ``uncertainty_limit`` box widths: a young track whose speed is not known yet, or
-      one the detector placed inconsistently (``uncertain``);
+    * the motion model's uncertainty of a track's position reaches
+      ``uncertainty_limit`` box widths: the Kalman filter's position and velocity
+      standard deviations grown over the frames ahead, plus what the track's
+      acceleration (its velocity's change between its last two detections) puts off a
+      constant-velocity path (``uncertain``: a young track whose speed is not known
+      yet, one the detector placed inconsistently, one speeding up or turning);
     * else ``max_interval`` frames on (``max_interval``; ``empty`` without tracks).
 
     The gap is never shorter than the throughput budget allows: with a target
@@ -214,8 +217,10 @@ class AdaptivePolicy(SchedulingPolicy):
 
     **On arrival**, in this order: the first frame; the budget; change in the border
     band since the last key frame, where new objects enter (``border_change``); a track
-    the tracker lost (``track_lost``); the plan's frame (the plan's reason); else
-    ``planned`` (``no_plan`` for a frame that had to be decided before the plan).  Every input is in the observation, so a run replays exactly.
+    the tracker lost or follows weakly (``track_lost``, ``track_weak``); the plan's
+    frame (the plan's reason); else ``planned`` (``no_plan`` for a frame that had to be
+    decided before the plan).  Every input is in the observation, so a run replays
+    exactly.
     """
 
     name = "adaptive"
@@ -287,6 +292,7 @@ class AdaptivePolicy(SchedulingPolicy):
         confirmed = np.array([t.confirmed for t in tracks])
         position_std = np.array([t.position_std for t in tracks], np.float64)
         velocity_std = np.array([t.velocity_std for t in tracks], np.float64)
+        acceleration = np.array([t.acceleration for t in tracks], np.float64)
         widths = np.maximum(boxes[:, 2], 1.0)
         pairs = np.triu(np.ones((len(tracks), len(tracks)), bool), 1)
         in_contact = (iou_matrix(boxes, boxes) >= self.overlap_iou) & pairs
@@ -307,8 +313,9 @@ class AdaptivePolicy(SchedulingPolicy):
             if (np.hypot(velocity[:, 0], velocity[:, 1]) * ahead
                     >= self.motion_limit * widths).any():
                 return ahead, "motion"
-            if (np.hypot(position_std, velocity_std * ahead)
-                    >= self.uncertainty_limit * widths).any():
+            drift = np.sqrt(position_std ** 2 + (velocity_std * ahead) ** 2
+                            + (0.5 * acceleration * ahead ** 2) ** 2)
+            if (drift >= self.uncertainty_limit * widths).any():
                 return ahead, "uncertain"
         return self.max_interval, "max_interval"
 

@@ -390,9 +390,9 @@ class Pipeline:
                 self._tracker.busy_seconds += now - began
                 if controller is not None:
                     regime = controller.record(now, now - began)
-                self.buffer.report_tracking(
-                    now - work_started, regime.value,
-                    "track_lost" if mot.lost_in_last_frame else None)
+                alarm = "track_lost" if mot.lost_in_last_frame \
+                    else "track_weak" if mot.weak_in_last_frame else None
+                self.buffer.report_tracking(now - work_started, regime.value, alarm)
             ready = [result] if bridge is None else bridge.push(
                 result, mot.detected if result.source == "network" else None, now)
             for out in ready:

@@ -29,8 +29,10 @@ BACKGROUND = RNG.integers(60, 200, (240, 320, 3), dtype=np.uint8)
 
 
 def track(x: float, y: float, vx: float = 0.0, vy: float = 0.0, *, w: float = 40.0,
-          h: float = 80.0, confirmed: bool = True, velocity_std: float = 0.2) -> TrackMotion:
-    return TrackMotion(x, y, w, h, vx, vy, 2.0, velocity_std, 5 if confirmed else 1, confirmed)
+          h: float = 80.0, confirmed: bool = True, velocity_std: float = 0.2,
+          acceleration: float = 0.0) -> TrackMotion:
+    return TrackMotion(x, y, w, h, vx, vy, 2.0, velocity_std, acceleration,
+                       5 if confirmed else 1, confirmed)
 
 
 def plan(policy: AdaptivePolicy, *tracks: TrackMotion, **values) -> Decision:
@@ -84,6 +86,8 @@ def test_a_track_whose_motion_is_uncertain_is_detected_before_it_may_have_gone_a
     # Speed known to 4 px a frame: 20 px (half of its 40 px width) off after 5 frames.
     assert plan(policy, track(300, 200, velocity_std=4.0)) == Decision(False, "uncertain", 5)
     assert plan(policy, track(300, 200, velocity_std=0.5)).reason == "max_interval"
+    # Speeding up by 1.5 px a frame each frame: 0.75 k² reaches 20 px 6 frames on.
+    assert plan(policy, track(300, 200, acceleration=1.5)) == Decision(False, "uncertain", 6)
 
 
 def test_a_new_track_is_confirmed_by_a_detection_soon():
@@ -244,7 +248,7 @@ def test_pipeline_plans_from_real_tracks_and_the_run_replays(tmp_path, tud_campu
     assert any(p["tracks"] for p in plans) and {p["reason"] for p in plans} - {"max_interval"}
     logged = yaml.safe_load((tmp_path / "frames" / f"{keys[1]:06d}.yml").read_text())
     plan_record = next(d for d in logged["schedule"]["decisions"] if d["event"] == KEY_FRAME)
-    assert plan_record["frame_size"] == [640, 480] and len(plan_record["tracks"][0]) == 10
+    assert plan_record["frame_size"] == [640, 480] and len(plan_record["tracks"][0]) == 11
     report = replay_run(tmp_path)
     assert report.mismatches == [] and report.decisions >= 71 + len(keys)
 

@@ -619,3 +619,29 @@ def test_two_workers_same_boxes_as_one(kind: str) -> None:
         runs.append(out)
     assert len(runs[0][-1]) == 5
     assert runs[0] == runs[1]
+
+
+class FadingVisual(StubVisual):
+    """Follows its seed box with a confidence falling 0.9, 0.7, 0.55, then loses it."""
+
+    CONFIDENCES = (0.9, 0.7, 0.55)
+
+    def _step(self, frame: np.ndarray) -> tuple[bool, Box | None, float]:
+        self.steps += 1
+        if self.steps > len(self.CONFIDENCES):
+            return False, None, 0.0
+        return True, self.box, self.CONFIDENCES[self.steps - 1]
+
+
+def test_a_visual_tracker_losing_confidence_is_reported_weak_before_lost() -> None:
+    mot = MultiObjectTracker("opencv", "MEDIANFLOW",
+                             visual_factory=lambda *a, **k: FadingVisual(None))
+    frame = Scene([]).frame(0)
+    mot.update(frame, [det((100.0, 100.0, 48.0, 96.0))])
+    reports = []
+    for _ in range(4):
+        mot.track(frame)
+        reports.append((mot.weak_in_last_frame, mot.lost_in_last_frame))
+    assert reports == [(0, 0), (0, 0), (1, 0), (0, 1)]  # weak under 0.6, then lost
+    mot.update(frame, [det((100.0, 100.0, 48.0, 96.0))])
+    assert (mot.weak_in_last_frame, mot.lost_in_last_frame) == (0, 0)

@@ -78,7 +78,7 @@ def test_observation_survives_its_frame_file_record():
                       plan_reason="occlusion")
     assert Observation.from_record({**obs.as_record(), "detect": True, "reason": "x"}) == obs
     plan = observation(event=KEY_FRAME, frame_size=(640, 480),
-                       tracks=(TrackMotion(10.5, 20.0, 30.0, 60.0, 1.25, -0.5, 3.0, 0.75, 3, True),))
+                       tracks=(TrackMotion(10.5, 20.0, 30.0, 60.0, 1.25, -0.5, 3.0, 0.75, 0.1, 3, True),))
     record = yaml.safe_load(yaml.safe_dump({**plan.as_record(), "next_in": 3}))
     assert Observation.from_record(record) == plan
 

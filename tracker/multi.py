@@ -61,6 +61,10 @@ from objecttracker.tracker.single import TrackerUpdate, VisualTracker, create_vi
 VisualFactory = Callable[..., VisualTracker]  # (lib, kind, *, psr_threshold) -> tracker
 MOTION_ONLY = "NONE"
 _VISUAL_NOISE = 2.0  # a visual tracker's box counts as a measurement 2x noisier than a detection
+#: A visual tracker still following its target with a confidence under this is about
+#: to lose it (dlib: a peak-to-side-lobe ratio under 1.5x its threshold; OpenCV's
+#: trackers report only 1 or 0).
+WEAK_CONFIDENCE = 0.6
 
 
 class TrackState(str, Enum):
@@ -81,6 +85,7 @@ class TrackMotion(NamedTuple):
     vy: float
     position_std: float  # the filter's uncertainty of the centre, px
     velocity_std: float  # and of its motion, px per frame
+    acceleration: float  # change of its velocity between its last two detections, px/frame²
     hits: int  # detections that placed it
     confirmed: bool  # shown (False: tentative, waiting for Tracker.MinHits)
 
@@ -99,6 +104,10 @@ class _Track:
     # Frames since a detection or a successful visual-tracker update placed it: the
     # track is removed once this exceeds max_age.
     frames_unseen: int = 0
+    # The velocity a detection last left it with, and the change per frame from the one
+    # before (the constant-velocity model's blind spot).
+    detected_velocity: tuple[float, float] | None = None
+    acceleration: float = 0.0
     visual: VisualTracker | None = field(default=None, repr=False)
     # (frame, box) the visual tracker starts from, once a frame without detections
     # needs it: with a detection on every frame no visual tracker is ever built.
@@ -152,6 +161,7 @@ class MultiObjectTracker:
         self._ids = itertools.count(1)
         self._first_detections = True
         self.lost_in_last_frame = 0  # shown tracks whose visual tracker failed last frame
+        self.weak_in_last_frame = 0  # shown tracks followed with confidence under WEAK
         self._pool = ThreadPoolExecutor(workers, thread_name_prefix="visual") \
             if workers > 1 else None
 
@@ -172,7 +182,7 @@ class MultiObjectTracker:
         self._tracks = []
         self._ids = itertools.count(1)
         self._first_detections = True
-        self.lost_in_last_frame = 0
+        self.lost_in_last_frame = self.weak_in_last_frame = 0
 
     @property
     def followed_visually(self) -> int:
@@ -194,8 +204,8 @@ class MultiObjectTracker:
 
     def motion(self) -> list[TrackMotion]:
         """Every track that is not lost, tentative ones included, with its velocity."""
-        return [TrackMotion(*t.box, *t.kalman.velocity, *t.kalman.spread, t.hits,
-                            t.state is TrackState.CONFIRMED)
+        return [TrackMotion(*t.box, *t.kalman.velocity, *t.kalman.spread, t.acceleration,
+                            t.hits, t.state is TrackState.CONFIRMED)
                 for t in self._tracks if t.state is not TrackState.LOST]
 
     # -- detection frames ------------------------------------------------------------
@@ -246,7 +256,7 @@ class MultiObjectTracker:
             kept.append(self._start(frame, high[j], confirm_new))
         self._tracks = kept
         self._first_detections = False
-        self.lost_in_last_frame = 0
+        self.lost_in_last_frame = self.weak_in_last_frame = 0
         return self.tracks
 
     def _start(self, frame: np.ndarray, det: Detection, confirm: bool = False) -> _Track:
@@ -260,6 +270,12 @@ class MultiObjectTracker:
     def _refresh(self, track: _Track, frame: np.ndarray, det: Detection,
                  confirm: bool = False) -> None:
         track.kalman.correct(det.box)
+        velocity = track.kalman.velocity
+        if track.detected_velocity is not None:
+            change = np.hypot(velocity[0] - track.detected_velocity[0],
+                              velocity[1] - track.detected_velocity[1])
+            track.acceleration = float(change) / max(track.frames_since_detection, 1)
+        track.detected_velocity = velocity
         track.box, track.score = det.box, det.score
         track.class_id, track.label = det.class_id, det.label
         track.frames_since_detection = track.frames_unseen = 0
@@ -306,6 +322,9 @@ class MultiObjectTracker:
         self.lost_in_last_frame = sum(
             1 for t, r in zip(followed, updates)
             if t.state is TrackState.CONFIRMED and (r is None or not r.ok))
+        self.weak_in_last_frame = sum(
+            1 for t, r in zip(followed, updates) if t.state is TrackState.CONFIRMED
+            and r is not None and r.ok and r.confidence < WEAK_CONFIDENCE)
         for track, result in zip(followed, updates):
             if result is not None and result.ok:
                 track.kalman.correct(result.box, _VISUAL_NOISE)
