@@ -36,7 +36,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from objecttracker.core.types import Detection
-from objecttracker.pipeline.policies import (ARRIVAL, KEY_FRAME, NETWORK_FREE, RUN_NOW,
+from objecttracker.pipeline.policies import (ALARMS, ARRIVAL, KEY_FRAME, NETWORK_FREE, RUN_NOW,
                                              TRACKER_ALARM, Decision, IntervalPolicy,
                                              Observation,
                                              SchedulingPolicy)
@@ -126,7 +126,10 @@ class DelayedRealTimeBuffer:
         self._dropped_on_arrival = 0
         self._pending: deque[FrameSlot] = deque()  # key frames waiting for the network
         self._detecting: FrameSlot | None = None
+        # The last key frame that *anchors* the schedule (its plan, the frames since it);
+        # a key frame an alarm asked for is detected without moving it.
         self._last_key_index: int | None = None
+        self._taken_key: int | None = None  # the last key frame the tracker took
         self._key_thumb: np.ndarray | None = None
         self._alarm: str | None = None  # a tracker alarm no key frame has answered yet
         # A planning policy's plan: (key frame it was made for, gap, reason), and the
@@ -312,8 +315,12 @@ class DelayedRealTimeBuffer:
                 return
 
     def _observe(self, slot: FrameSlot, event: str, requested: bool = False,
-                 alarm: str | None = None, **extra: Any) -> Observation:
-        since = None if self._last_key_index is None else slot.index - self._last_key_index
+                 alarm: str | None = None, since_from: int | None = None,
+                 **extra: Any) -> Observation:
+        """``since_from``: the key frame to count ``since_key`` from (default: the
+        anchor)."""
+        since_from = self._last_key_index if since_from is None else since_from
+        since = None if since_from is None else slot.index - since_from
         border = None
         if self._policy.needs_change and slot.thumb is not None and self._key_thumb is not None:
             border = round(self._policy.measure_change(slot.thumb, self._key_thumb), 3)
@@ -337,14 +344,16 @@ class DelayedRealTimeBuffer:
             return decision
         if decision.detect and not slot.key:
             slot.requested = obs.requested  # Run now: its new tracks are shown at once
-            self._mark_key(slot)
+            if obs.since_key is not None and obs.since_key > 0:
+                slot.gap = obs.since_key
+            # An alarm's key frame is an extra detection: the plan and the frames
+            # decided from it stand, whenever the alarm came (batch runs repeat).
+            self._mark_key(slot, anchor=decision.reason not in ALARMS)
         return decision
 
-    def _mark_key(self, slot: FrameSlot) -> None:
+    def _mark_key(self, slot: FrameSlot, anchor: bool = True) -> None:
         slot.key = True
-        if self._last_key_index is not None and slot.index > self._last_key_index:
-            slot.gap = slot.index - self._last_key_index
-        if self._last_key_index is None or slot.index >= self._last_key_index:
+        if anchor and (self._last_key_index is None or slot.index >= self._last_key_index):
             self._last_key_index = slot.index
             if slot.thumb is not None:
                 self._key_thumb = slot.thumb
@@ -464,9 +473,12 @@ class DelayedRealTimeBuffer:
                     if head.undecided:  # no plan came (none can now): decide it
                         self._settle(through=head)
                         self._decide(head, ARRIVAL)
+                        self._cond.notify_all()  # a key frame now: wake the network
                         continue
                     if not head.key or head.detection_done:
                         self._slots.popleft()
+                        if head.key:
+                            self._taken_key = head.index
                         self._awaiting = None
                         self._tracking = (head.index, time.monotonic())
                         return head, waited_for_input, len(self._slots)
@@ -505,7 +517,9 @@ class DelayedRealTimeBuffer:
                 return
             following = self._slots[0] if self._slots else None
             if isinstance(following, FrameSlot) and not following.key:
-                self._decide(following, TRACKER_ALARM, alarm=alarm)
+                # Counted from the key frame the tracker last took, not from a planned
+                # one ahead of it, so the answer does not depend on how far the camera is.
+                self._decide(following, TRACKER_ALARM, alarm=alarm, since_from=self._taken_key)
             if not (isinstance(following, FrameSlot) and following.key):
                 self._alarm = alarm  # unanswered: pending for the next observations
             self._cond.notify_all()

@@ -45,6 +45,10 @@ from objecttracker.tracker.multi import TrackMotion
 
 ARRIVAL, NETWORK_FREE, TRACKER_ALARM, RUN_NOW = "arrival", "network_free", "tracker_alarm", "run_now"
 KEY_FRAME = "key_frame"
+#: The tracker's alarms (``Observation.alarm``): a visual tracker lost its track, or
+#: follows it with falling confidence.
+TRACK_LOST, TRACK_WEAK = "track_lost", "track_weak"
+ALARMS = (TRACK_LOST, TRACK_WEAK)
 THUMBNAIL_SIZE = (64, 48)  # width, height of the adaptive policy's change thumbnails
 #: Pixels from the frame's edge at which a box counts as reaching it (adaptive plan).
 EDGE_PX = 1.0

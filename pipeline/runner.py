@@ -24,12 +24,14 @@ from objecttracker.camera.sources import FrameSource, SourceReadError, open_sour
 from objecttracker.core.errors import ConfigError, UserError
 from objecttracker.core.types import FrameResult, RunSummary
 from objecttracker.network.base import Detector, sanitize_detections
+from objecttracker.network.common import NetworkDetector
 from objecttracker.network.ladder import AUTO_SIZE, SizeLadder, default_ladder
 from objecttracker.network.registry import create_detector
 from objecttracker.pipeline.buffer import (COST_SMOOTHING, NOTHING_YET, DelayedRealTimeBuffer,
                                            FrameSlot, StageStalled)
 from objecttracker.pipeline.config import Config
-from objecttracker.pipeline.policies import choose_input_size, make_policy, thumbnail
+from objecttracker.pipeline.policies import (TRACK_LOST, TRACK_WEAK, choose_input_size,
+                                             make_policy, thumbnail)
 from objecttracker.pipeline.regime import Regime, RegimeController
 from objecttracker.pipeline.signals import SIGNAL_POLL, Interrupted, StopSignals
 from objecttracker.tracker.lookahead import LookaheadBridge
@@ -109,14 +111,19 @@ def build_detector(config: Config) -> Detector:
     if config["Network.InputSize"] != AUTO_SIZE:
         return build_at(config["Network.InputSize"])
     own = build_at(None)
-    own_side = getattr(own, "input_size", None)
+    own_side = own.input_size if isinstance(own, NetworkDetector) else None
     if own_side is None:  # a detections file: nothing to resize
         return own
     sizes = tuple(config["Network.InputSizes"] or default_ladder(own_side))
+    try:
+        ladder = SizeLadder.build(sizes, own_side,
+                                  lambda side: own if side == own_side else build_at(side))
+    except BaseException:
+        own.close()  # not a rung yet when a smaller side failed to build
+        raise
     if own_side not in sizes:
         own.close()
-    return SizeLadder.build(sizes, own_side,
-                            lambda side: own if side == own_side else build_at(side))
+    return ladder
 
 
 def probe_detector(detector: Detector, size: tuple[int, int] | None, model: str) -> None:
@@ -234,8 +241,12 @@ class Pipeline:
         self.buffer = DelayedRealTimeBuffer(config["Source.BufferSize"], self.policy,
                                             live=self.live, read_slack=self.frame_period)
         # Input side -> running mean cost (ms), owned by the network thread once it runs.
-        self._size_costs: dict[int, float] = self._calibrate_sizes() \
-            if self.detector.input_sizes else {}
+        try:
+            self._size_costs: dict[int, float] = self._calibrate_sizes() \
+                if self.detector.input_sizes else {}
+        except BaseException:
+            self.close()
+            raise
         self.max_frames: int | None = config["Source.MaxFrames"]
         self._camera = _Counters()
         self._network = _Counters()
@@ -305,9 +316,10 @@ class Pipeline:
         return costs
 
     def _detection_budget(self, slot: FrameSlot) -> float | None:
-        """What one detection may cost, in ms: over the frames since the previous key
-        frame (``gap``), each frame's period less its tracking; a live run also keeps
-        it within ``Live.MaxLatency``.  The period is the source's in a live run, else
+        """What one detection may cost, in ms: one detection and ``gap - 1`` tracked
+        frames (``gap``: the frames since the previous key frame) fit ``gap`` frame
+        periods, the adaptive budget's model; a live run also keeps it within
+        ``Live.MaxLatency``.  The period is the source's in a live run, else
         ``1 / Tracker.TargetFps``; neither: no budget."""
         target = self.config["Tracker.TargetFps"]
         if self.live and self.frame_period:
@@ -316,7 +328,8 @@ class Pipeline:
             period = 1000.0 / target
         else:
             return None
-        budget = (slot.gap or 1) * (period - (self.buffer.track_ms or 0.0))
+        gap = slot.gap or 1
+        budget = gap * period - (gap - 1) * (self.buffer.track_ms or 0.0)
         if self.live:
             budget = min(budget, float(self.config["Live.MaxLatency"]))
         return round(budget, 3)
@@ -328,10 +341,10 @@ class Pipeline:
             return None
         budget = self._detection_budget(slot)
         own = self.detector.own_side or sizes[0]
-        side, reason = choose_input_size(sizes, self._size_costs, budget, own)
+        costs = {k: round(v, 3) for k, v in self._size_costs.items()}  # as recorded
+        side, reason = choose_input_size(sizes, costs, budget, own)
         slot.network = {"input_size": side, "reason": reason, "budget_ms": budget,
-                        "sizes": list(sizes), "own_side": own,
-                        "costs": {k: round(v, 3) for k, v in self._size_costs.items()}}
+                        "sizes": list(sizes), "own_side": own, "costs": costs}
         return side
 
     def _network_body(self) -> None:
@@ -390,8 +403,8 @@ class Pipeline:
                 self._tracker.busy_seconds += now - began
                 if controller is not None:
                     regime = controller.record(now, now - began)
-                alarm = "track_lost" if mot.lost_in_last_frame \
-                    else "track_weak" if mot.weak_in_last_frame else None
+                alarm = TRACK_LOST if mot.lost_in_last_frame \
+                    else TRACK_WEAK if mot.weak_in_last_frame else None
                 self.buffer.report_tracking(now - work_started, regime.value, alarm)
             ready = [result] if bridge is None else bridge.push(
                 result, mot.detected if result.source == "network" else None, now)

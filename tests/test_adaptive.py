@@ -135,11 +135,13 @@ def scene(block_x: int | None = None) -> np.ndarray:
 
 
 def scheduled(policy: AdaptivePolicy, frames: list[np.ndarray], tracks: list[TrackMotion],
-              *, ahead: bool) -> list[tuple[int, bool, str]]:
+              *, ahead: bool, lost_after: frozenset[int] = frozenset()
+              ) -> list[tuple[int, bool, str]]:
     """Run ``frames`` through a buffer with a network thread (no detections) and this
-    thread as the tracker, which reports ``tracks`` after every key frame.  ``ahead``:
-    the camera puts every frame before the tracker starts (else one frame at a time,
-    after the tracker has taken the previous one).  Returns every decision on arrival."""
+    thread as the tracker, which reports ``tracks`` after every key frame, and a lost
+    track after tracking each frame of ``lost_after``.  ``ahead``: the camera puts
+    every frame before the tracker starts (else one frame at a time, after the tracker
+    has taken the previous one).  Returns every decision on arrival or alarm."""
     buffer = DelayedRealTimeBuffer(len(frames) + 1, policy)
 
     def network() -> None:
@@ -165,8 +167,10 @@ def scheduled(policy: AdaptivePolicy, frames: list[np.ndarray], tracks: list[Tra
         if slot.key:
             buffer.report_key_frame(slot, tracks, FRAME)
         decided += [(d["frame"], d["detect"], d["reason"]) for d in slot.decisions
-                    if d["event"] == ARRIVAL]
+                    if d["event"] in (ARRIVAL, TRACKER_ALARM)]
         buffer.release(slot)
+        buffer.report_tracking(0.001, "normal",
+                               "track_lost" if slot.index in lost_after else None)
         if pending:
             put_next()
     worker.join(5)
@@ -182,6 +186,16 @@ def test_decisions_follow_the_plans_whatever_the_timing(ahead):
     assert keys == [1, 5, 9, 13, 17]
     assert [frame for frame, _, _ in decided] == list(range(1, 21))  # each once, in order
     assert {reason for _, detect, reason in decided if detect} == {"first_frame", "occlusion"}
+
+
+def test_an_alarm_adds_a_detection_without_moving_the_plan_whatever_the_timing():
+    policy = AdaptivePolicy(max_interval=8, border_threshold=255)
+    converging = [track(100, 100, vx=3), track(160, 100, vx=-3)]  # plans 4 frames on
+    runs = [scheduled(policy, [scene()] * 20, converging, ahead=ahead,
+                      lost_after=frozenset({2})) for ahead in (True, False)]
+    keys = [sorted({frame for frame, detect, _ in run if detect}) for run in runs]
+    assert keys[0] == keys[1] == [1, 3, 5, 9, 13, 17]  # 3: the alarm; 5: frame 1's plan
+    assert (3, True, "track_lost") in runs[0] and (3, True, "track_lost") in runs[1]
 
 
 def test_a_static_scene_without_tracks_is_detected_every_longest_gap():
