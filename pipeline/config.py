@@ -275,12 +275,22 @@ def _nest(flat: Mapping[str, Any]) -> dict[str, Any]:
     return tree
 
 
+#: Keys earlier versions read, and what became of them (said instead of "unknown key").
+RETIRED: dict[str, str] = {
+    "Tracker.Adaptive.TargetFps": "renamed 'Tracker.TargetFps'",
+    "Tracker.Adaptive.ChangeThreshold": "removed: the adaptive scheduler plans from the "
+                                        "tracks (docs/architecture.md)",
+}
+
+
 def validate_value(name: str, value: Any, origin: str) -> Any:
     """Check ``value`` for key ``name``; return it (ints accepted where floats are)."""
     key = KEYS.get(name)
     if key is None:
         close = [k for k in KEYS if k.lower() == name.lower()]
         hint = f" (did you mean '{close[0]}'?)" if close else ""
+        if name in RETIRED:
+            hint = f" ({RETIRED[name]})"
         raise ConfigError(f"{origin}: unknown key '{name}'{hint}")
     if value is None:
         if key.nullable:

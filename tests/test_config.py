@@ -140,6 +140,13 @@ def test_unknown_section(tmp_path: Path) -> None:
     assert "Camera.Path" in message
 
 
+def test_a_retired_key_says_what_became_of_it(tmp_path: Path) -> None:
+    message = load_error(tmp_path, "Tracker:\n  Adaptive:\n    TargetFps: 20\n")
+    assert "Tracker.Adaptive.TargetFps" in message and "renamed 'Tracker.TargetFps'" in message
+    message = load_error(tmp_path, "Tracker:\n  Adaptive:\n    ChangeThreshold: 6\n")
+    assert "removed" in message
+
+
 def test_wrong_case_key_suggests_the_right_one(tmp_path: Path) -> None:
     message = load_error(tmp_path, "tracker:\n  interval: 3\n")
     assert "tracker.interval" in message and "Tracker.Interval" in message
