@@ -100,6 +100,12 @@ class StageStalled(RuntimeError):
     """The watchdog saw a stage stuck on one frame; the message names it, in one line."""
 
 
+def running_mean(mean: float | None, value: float) -> float:
+    """``mean`` moved :data:`COST_SMOOTHING` of the way to ``value`` (``value`` itself
+    for the first measurement): the pipeline's measured costs."""
+    return value if mean is None else mean + COST_SMOOTHING * (value - mean)
+
+
 def _ms(seconds: float | None) -> float | None:
     return None if seconds is None else round(seconds * 1000.0, 3)
 
@@ -399,7 +405,7 @@ class DelayedRealTimeBuffer:
             if self._detecting is slot:
                 self._detecting = None
             if error is None:
-                self._detect_seconds = self._smooth(self._detect_seconds, seconds)
+                self._detect_seconds = running_mean(self._detect_seconds, seconds)
             if NETWORK_FREE in self._policy.events and not self._pending:
                 newest = next((s for s in self._untracked()
                                if self._last_key_index is None
@@ -413,10 +419,6 @@ class DelayedRealTimeBuffer:
         """The running mean of tracking one frame, in ms (``None`` before the first)."""
         with self._cond:
             return _ms(self._track_seconds)
-
-    @staticmethod
-    def _smooth(mean: float | None, value: float) -> float:
-        return value if mean is None else mean + COST_SMOOTHING * (value - mean)
 
     # -- commands (GUI) --------------------------------------------------------------
     def request_detection(self) -> None:
@@ -511,7 +513,7 @@ class DelayedRealTimeBuffer:
         observations until a key frame is scheduled.
         """
         with self._cond:
-            self._track_seconds = self._smooth(self._track_seconds, seconds)
+            self._track_seconds = running_mean(self._track_seconds, seconds)
             self._regime = regime
             if alarm is None or TRACKER_ALARM not in self._policy.events:
                 return

@@ -27,8 +27,8 @@ from objecttracker.network.base import Detector, sanitize_detections
 from objecttracker.network.common import NetworkDetector
 from objecttracker.network.ladder import AUTO_SIZE, SizeLadder, default_ladder
 from objecttracker.network.registry import create_detector
-from objecttracker.pipeline.buffer import (COST_SMOOTHING, NOTHING_YET, DelayedRealTimeBuffer,
-                                           FrameSlot, StageStalled)
+from objecttracker.pipeline.buffer import (NOTHING_YET, DelayedRealTimeBuffer, FrameSlot,
+                                           StageStalled, running_mean)
 from objecttracker.pipeline.config import Config
 from objecttracker.pipeline.policies import (TRACK_LOST, TRACK_WEAK, choose_input_size,
                                              make_policy, thumbnail)
@@ -361,10 +361,8 @@ class Pipeline:
                 detections, error = None, f"{type(exc).__name__}: {exc}"
             seconds = time.perf_counter() - started
             if side is not None and error is None:
-                mean = self._size_costs.get(side)
-                cost = seconds * 1000.0
-                self._size_costs[side] = cost if mean is None \
-                    else mean + COST_SMOOTHING * (cost - mean)
+                self._size_costs[side] = running_mean(self._size_costs.get(side),
+                                                      seconds * 1000.0)
             self._network.frames += 1
             self._network.busy_seconds += seconds
             self.buffer.post_detections(slot, detections, error, seconds)
