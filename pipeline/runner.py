@@ -393,8 +393,8 @@ class Pipeline:
             result = self._process(mot, slot, regime, backlog)
             size = None if slot.image is None else (slot.image.shape[1], slot.image.shape[0])
             self.buffer.release(slot)
-            if slot.key and size is not None:  # a planning policy plans from the tracks
-                self.buffer.report_key_frame(slot, mot.motion(), size)
+            if slot.key and size is not None and self.policy.plans:
+                self.buffer.report_key_frame(slot, mot.motion(), size)  # plan from the tracks
             now = time.monotonic()
             if result.source != "dropped":  # only real work measures the capacity
                 self._tracker.frames += 1
