@@ -10,7 +10,7 @@ from PyQt5.QtCore import QRect, QSize, Qt
 from PyQt5.QtGui import QColor, QImage, QPalette, QPixmap
 from PyQt5.QtWidgets import QFrame, QLabel, QSizePolicy, QVBoxLayout, QWidget
 
-from objecttracker.gui.render import Size, fit
+from objecttracker.gui.render import fit
 
 BACKGROUND = QColor(24, 24, 24)
 #: A picture up to this fraction smaller than its canvas is shown as it is: the views
@@ -117,10 +117,6 @@ class FrameView(QFrame):
         self.last_index: int | None = None
         self.source: object = None  # what was last rendered (to skip re-rendering it)
         self.shown_at = float("-inf")  # time.monotonic() of the last redraw
-
-    def target_size(self, frame_size: Size) -> Size:
-        """The size to render a frame of ``frame_size`` at, to fill the canvas."""
-        return fit(frame_size, (self.canvas.width(), self.canvas.height()))
 
     def show_image(self, image: QImage, index: int | None) -> None:
         self.canvas.set_image(image)
