@@ -296,11 +296,7 @@ class MainWindow(QMainWindow):
         self.model_label.setWordWrap(True)
         self.model_button = QPushButton("Model…")
         self.model_button.clicked.connect(self.open_model)
-        self.backend_combo = QComboBox()
-        for name in BACKENDS:
-            self.backend_combo.addItem(name, name)
-        self.backend_combo.activated.connect(
-            lambda _: self._setting("Network.Backend", self.backend_combo.currentData()))
+        self.backend_combo = self._choice_setting("Network.Backend", BACKENDS)
         self.classes_edit = QLineEdit()
         self.classes_edit.setPlaceholderText("all classes")
         self.classes_edit.editingFinished.connect(self._classes_edited)
@@ -310,11 +306,7 @@ class MainWindow(QMainWindow):
         self.confidence_spin.setDecimals(2)
         self.confidence_spin.editingFinished.connect(
             lambda: self._setting("Network.Confidence", round(self.confidence_spin.value(), 2)))
-        self.scheduler_combo = QComboBox()
-        for name in SCHEDULERS:
-            self.scheduler_combo.addItem(name, name)
-        self.scheduler_combo.activated.connect(
-            lambda _: self._setting("Tracker.Scheduler", self.scheduler_combo.currentData()))
+        self.scheduler_combo = self._choice_setting("Tracker.Scheduler", SCHEDULERS)
         self.interval_spin = QSpinBox()
         self.interval_spin.setRange(1, 1000)
         self.interval_spin.editingFinished.connect(
@@ -550,6 +542,14 @@ class MainWindow(QMainWindow):
     def seek(self, frame: int) -> bool:
         """Restart the run at source frame ``frame`` (files and image folders)."""
         return self.restart({}, start_frame=frame)
+
+    def _choice_setting(self, name: str, choices: Sequence[str]) -> QComboBox:
+        """A list of ``choices`` for setting ``name``; picking one restarts the run."""
+        combo = QComboBox()
+        for choice in choices:
+            combo.addItem(choice, choice)
+        combo.activated.connect(lambda _: self._setting(name, combo.currentData()))
+        return combo
 
     def _setting(self, name: str, value: Any) -> None:
         if self.config[name] != value:
