@@ -37,9 +37,9 @@ import numpy as np
 
 from objecttracker.core.types import Detection
 from objecttracker.pipeline.policies import (ALARMS, ARRIVAL, KEY_FRAME, NETWORK_FREE, RUN_NOW,
-                                             TRACKER_ALARM, Decision, IntervalPolicy,
-                                             Observation,
+                                             TRACKER_ALARM, Decision, IntervalPolicy, Observation,
                                              SchedulingPolicy)
+from objecttracker.tracker.multi import TrackMotion
 
 COST_SMOOTHING = 0.2  # weight of a new cost measurement in the running means
 NOTHING_YET = object()  # next_result: no result within ``wait_at_most``
@@ -526,7 +526,7 @@ class DelayedRealTimeBuffer:
                 self._alarm = alarm  # unanswered: pending for the next observations
             self._cond.notify_all()
 
-    def report_key_frame(self, slot: FrameSlot, tracks: list[Any],
+    def report_key_frame(self, slot: FrameSlot, tracks: list[TrackMotion],
                          frame_size: tuple[int, int]) -> None:
         """The tracker has folded key frame ``slot`` (detections, or a failed detection)
         into ``tracks`` (:class:`~objecttracker.tracker.multi.TrackMotion`): a planning
@@ -535,8 +535,9 @@ class DelayedRealTimeBuffer:
         if not self._policy.plans:
             return
         with self._cond:
-            rounded = tuple(type(t)(*(round(float(v), 2) for v in t[:9]), int(t[9]),
-                                    bool(t[10])) for t in tracks)
+            # Rounded as the frame files keep them, so a replay decides on the same values.
+            rounded = tuple(TrackMotion(*(round(float(v), 2) for v in t[:-2]), int(t.hits),
+                                        bool(t.confirmed)) for t in tracks)
             decision = self._decide(slot, KEY_FRAME, tracks=rounded,
                                     frame_size=(int(frame_size[0]), int(frame_size[1])))
             if slot.index == self._last_key_index and decision.next_in is not None:

@@ -30,8 +30,8 @@ from objecttracker.network.registry import create_detector
 from objecttracker.pipeline.buffer import (NOTHING_YET, DelayedRealTimeBuffer, FrameSlot,
                                            StageStalled, running_mean)
 from objecttracker.pipeline.config import Config
-from objecttracker.pipeline.policies import (TRACK_LOST, TRACK_WEAK, choose_input_size,
-                                             make_policy, thumbnail)
+from objecttracker.pipeline.policies import (TRACK_LOST, TRACK_WEAK, choose_input_size, make_policy,
+                                             thumbnail)
 from objecttracker.pipeline.regime import Regime, RegimeController
 from objecttracker.pipeline.signals import SIGNAL_POLL, Interrupted, StopSignals
 from objecttracker.tracker.lookahead import LookaheadBridge
