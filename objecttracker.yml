@@ -26,7 +26,8 @@ Network:
   OpencvTarget: cpu    # Backend opencv: cpu | opencl | opencl_fp16 | cuda | cuda_fp16 | ...
   Dataset: COCO        # label set of the model
   Classes: [person]    # classes to keep; [] = all
-  Confidence: 0.3      # minimum detection score
+  Confidence: auto     # minimum detection score; auto = the model's calibrated value
+                       # (network/profiles.yml: YOLOX-nano 0.3), a number always wins
   Nms: 0.45            # NMS IoU threshold
   InputSize: null      # network input side; null = the model's own size; auto = per
                        # detection, the largest of InputSizes that fits the frame budget
@@ -53,11 +54,15 @@ Tracker:
                        # live runs use the source's rate; null = none
   Lookahead: true      # wait for the next detection and interpolate between the two
                        # (more accurate bridging, up to one interval more delay)
+  RecoveryFrames: 8    # with Lookahead: results wait this many frames more, so a track
+                       # missed that long and found again is filled in over the gap
+  Appearance: 1.0      # weight of the colour-histogram cue in association; 0 = IoU alone
   IouThreshold: 0.2    # a detection overlapping a track this much keeps its ID
   LowIouThreshold: 0.5 # the same for low-score detections (second matching pass)
   IouBuffer: 0.5       # boxes grown by this fraction per side, for what plain IoU
                        # leaves unmatched (buffered IoU)
-  HighScore: 0.65      # detections >= this match first and start tracks
+  HighScore: auto      # detections >= this match first and start tracks; auto = the
+                       # model's calibrated value (YOLOX-nano 0.65)
   MinHits: 2           # detections before a new track is shown
   MaxAge: 30           # frames a lost track is kept (predicted, recoverable) before removal
   ScoreDecay: 0.95     # per-frame decay of a bridged track's score

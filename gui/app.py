@@ -37,6 +37,7 @@ from objecttracker.gui.worker import OpenedRun, PipelineWorker, Snapshot, Status
 from objecttracker.logger.folder import RECORDING, SNAPSHOTS
 from objecttracker.network.backends import BACKENDS
 from objecttracker.network.base import Detector
+from objecttracker.network.profiles import resolved_thresholds
 from objecttracker.pipeline.config import KEYS, SCHEDULERS, Config
 from objecttracker.pipeline.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGINT,
                                           EXIT_SIGTERM)
@@ -418,7 +419,7 @@ class MainWindow(QMainWindow):
             max(0, self.scheduler_combo.findData(config["Tracker.Scheduler"])))
         self.interval_spin.setValue(int(config["Tracker.Interval"]))
         self.interval_spin.setEnabled(config["Tracker.Scheduler"] == "interval")
-        self.confidence_spin.setValue(float(config["Network.Confidence"]))
+        self.confidence_spin.setValue(resolved_thresholds(config)[0])  # auto: the model's
         self.classes_edit.setText(", ".join(config["Network.Classes"]))
         self.model_label.setText(os.path.basename(config["Network.Model"]))
         output = config["Logger.Path"] if config["Logger.Status"] else None

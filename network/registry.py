@@ -197,3 +197,9 @@ def _create_decoder(
     except BaseException:
         engine.close()
         raise
+
+
+def architecture_name(detector: Detector) -> str | None:
+    """The name ``detector``'s class is registered under (what ``auto`` picked)."""
+    _load_builtins()
+    return next((name for name, cls in _REGISTRY.items() if type(detector) is cls), None)

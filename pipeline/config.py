@@ -61,6 +61,10 @@ def _fraction(value: float) -> bool:
     return 0.0 < value <= 1.0
 
 
+def _fraction_or_auto(value: float | str) -> bool:
+    return value == "auto" or (not isinstance(value, str) and _fraction(value))
+
+
 def _range(low: float, high: float, *, open_low: bool = False,
            integer: bool = False) -> dict[str, Any]:
     """``check`` and ``expect`` of a key bounded to ``[low, high]`` (``(low, high]``)."""
@@ -113,8 +117,9 @@ SCHEMA: tuple[Key, ...] = (
     Key("Network.Classes", (list,), ["person"],
         "class names to keep (empty list: every class)",
         lambda v: all(isinstance(x, str) for x in v), "a list of class names"),
-    Key("Network.Confidence", (int, float), 0.3, "minimum detection score",
-        _fraction, "a number in (0, 1]"),
+    Key("Network.Confidence", (int, float, str), "auto",
+        "minimum detection score; auto: the model's calibrated value "
+        "(network/profiles.yml, else 0.3)", _fraction_or_auto, "a number in (0, 1], or auto"),
     Key("Network.Nms", (int, float), 0.45, "IoU threshold of non-maximum suppression",
         _fraction, "a number in (0, 1]"),
     Key("Network.InputSize", (int, str), None,
@@ -174,6 +179,15 @@ SCHEMA: tuple[Key, ...] = (
     Key("Tracker.Lookahead", (bool,), True,
         "hold the frames between two detections until the second one and interpolate "
         "the tracks detected at both ends (adds up to one detection interval of delay)"),
+    Key("Tracker.RecoveryFrames", (int,), 8,
+        "with Tracker.Lookahead: results also wait this many frames after a detection, "
+        "so a track the detector misses for up to that long and finds again is filled "
+        "in over the gap, and a new track is shown from its first detection (live runs "
+        "wait only as long as Live.MaxLatency allows)", **_range(0, MAX_GAP, integer=True)),
+    Key("Tracker.Appearance", (int, float), 1.0,
+        "weight of the appearance cue (colour histograms of each box's halves) against "
+        "overlap in association; 0 = overlap alone", lambda v: 0 <= v <= 10,
+        "a number in [0, 10]"),
     Key("Tracker.IouThreshold", (int, float), 0.2,
         "minimum IoU for a detection to continue an existing track's ID", _fraction,
         "a number in (0, 1]"),
@@ -184,10 +198,11 @@ SCHEMA: tuple[Key, ...] = (
         "association compares boxes grown by this fraction of their size on each side "
         "(buffered IoU), for detections frames apart", lambda v: 0 <= v <= 2,
         "a number in [0, 2]"),
-    Key("Tracker.HighScore", (int, float), 0.65,
+    Key("Tracker.HighScore", (int, float, str), "auto",
         "detections scoring at least this are matched first and may start tracks; lower "
-        "ones (down to Network.Confidence) only continue confirmed tracks", _fraction,
-        "a number in (0, 1]"),
+        "ones (down to Network.Confidence) only continue confirmed tracks; auto: the "
+        "model's calibrated value (network/profiles.yml, else 0.65)", _fraction_or_auto,
+        "a number in (0, 1], or auto"),
     Key("Tracker.MinHits", (int,), 2,
         "detections that confirm a new track before it is shown (the first key frame's "
         "and a Run now detection's are shown at once)", **_range(1, 1000, integer=True)),

@@ -34,6 +34,7 @@ from objecttracker.pipeline.policies import (TRACK_LOST, TRACK_WEAK, choose_inpu
                                              thumbnail)
 from objecttracker.pipeline.regime import Regime, RegimeController
 from objecttracker.pipeline.signals import SIGNAL_POLL, Interrupted, StopSignals
+from objecttracker.network.profiles import resolved_thresholds
 from objecttracker.tracker.lookahead import LookaheadBridge
 from objecttracker.tracker.multi import MOTION_ONLY, MultiObjectTracker, VisualFactory
 from objecttracker.tracker.single import validate_tracker
@@ -59,9 +60,11 @@ def longest_gap(config: Config) -> int:
 
 
 def lookahead_horizon(config: Config) -> int:
-    """Most results the look-ahead holds: the longest gap, capped at ``Source.BufferSize``
-    so that the frames it holds stay within the documented memory bound."""
-    return min(longest_gap(config), config["Source.BufferSize"])
+    """Most results the look-ahead holds: the longest gap and ``Tracker.RecoveryFrames``,
+    capped at ``Source.BufferSize`` so that the frames it holds stay within the
+    documented memory bound."""
+    return min(longest_gap(config) + config["Tracker.RecoveryFrames"],
+               config["Source.BufferSize"])
 
 
 def usable_cores() -> int:
@@ -100,7 +103,7 @@ def build_detector(config: Config) -> Detector:
     def build_at(side: int | None) -> Detector:
         return create_detector(
             config["Network.Architecture"], config["Network.Model"],
-            confidence=config["Network.Confidence"], nms=config["Network.Nms"],
+            confidence=resolved_thresholds(config)[0], nms=config["Network.Nms"],
             input_size=side, classes=config["Network.Classes"],
             dataset=config["Network.Dataset"], backend=config["Network.Backend"],
             threads=inference_threads(config), spin_wait=spin_wait(config),
@@ -149,9 +152,11 @@ def build_tracker(config: Config, lib: str, kind: str,
     return MultiObjectTracker(
         lib, kind, visual_factory=visual_factory, iou_threshold=config["Tracker.IouThreshold"],
         low_iou_threshold=config["Tracker.LowIouThreshold"],
-        iou_buffer=config["Tracker.IouBuffer"], high_score=config["Tracker.HighScore"], min_hits=config["Tracker.MinHits"],
+        iou_buffer=config["Tracker.IouBuffer"], high_score=resolved_thresholds(config)[1],
+        min_hits=config["Tracker.MinHits"],
         max_age=config["Tracker.MaxAge"], psr_threshold=config["Tracker.PsrThreshold"],
-        score_decay=config["Tracker.ScoreDecay"], workers=config["Tracker.Workers"])
+        score_decay=config["Tracker.ScoreDecay"], workers=config["Tracker.Workers"],
+        appearance_weight=config["Tracker.Appearance"])
 
 
 class _Stage(threading.Thread):
@@ -382,6 +387,7 @@ class Pipeline:
             config["Tracker.Regime.FastFps"], config["Tracker.Regime.SlowCount"],
             config["Tracker.Regime.SamplePeriod"]) if self.regime_enabled else None
         bridge = self._lookahead_bridge()
+        frame_size: tuple[int, int] | None = None
         while True:
             asked = time.monotonic()
             slot, waited, backlog = self.buffer.next_frame()
@@ -389,9 +395,15 @@ class Pipeline:
                 break
             began = asked + waited
             regime = controller.regime if controller else Regime.NORMAL
+            size = None if slot.image is None else (slot.image.shape[1], slot.image.shape[0])
+            if bridge is not None and size is not None and size != frame_size:
+                # Boxes of frames of another size cannot be interpolated into these.
+                for out in bridge.flush(forget=True):
+                    if not self._emit(out):
+                        return
+                frame_size = size
             work_started = time.monotonic()
             result = self._process(mot, slot, regime, backlog)
-            size = None if slot.image is None else (slot.image.shape[1], slot.image.shape[0])
             self.buffer.release(slot)
             if slot.key and size is not None and self.policy.plans:
                 self.buffer.report_key_frame(slot, mot.motion(), size)  # plan from the tracks
@@ -422,7 +434,7 @@ class Pipeline:
         return LookaheadBridge(
             config["Tracker.MaxAge"], lookahead_horizon(config),
             max_wait=config["Live.MaxLatency"] / 1000.0 if self.live else None,
-            frame_period=self.frame_period)
+            frame_period=self.frame_period, recovery=config["Tracker.RecoveryFrames"])
 
     def _emit(self, result: FrameResult) -> bool:
         """Hand one result to the consumers; ``False`` once the run is aborted."""

@@ -11,10 +11,11 @@ import pytest
 from objecttracker.evaluation.accuracy_table import evaluate
 from tests.conftest import shared_path
 
-# (interval, look-ahead) -> (MOTA floor, IDF1 floor) with the default Tracker.IouBuffer
-# 0.5; measured 65.5/64.9 (every frame), 66.0/79.3 (interval 4), 71.0/83.2 (interval 4
-# with Tracker.Lookahead, the default)
-FLOORS = {(1, False): (0.635, 0.629), (4, False): (0.640, 0.773), (4, True): (0.690, 0.812)}
+# (interval, look-ahead) -> (MOTA floor, IDF1 floor) with the shipped defaults (YOLOX-nano's
+# calibrated thresholds 0.5 / 0.65, the appearance cue, RecoveryFrames 8); measured
+# 67.4/77.5 (every frame), 64.9/78.6 (interval 4), 73.5/84.7 (interval 4 with
+# Tracker.Lookahead, the default)
+FLOORS = {(1, False): (0.654, 0.755), (4, False): (0.629, 0.766), (4, True): (0.715, 0.827)}
 
 
 @pytest.mark.parametrize("interval, lookahead", sorted(FLOORS))

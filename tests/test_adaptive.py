@@ -294,7 +294,8 @@ def test_input_size_auto_records_replayable_choices(tmp_path, tud_campus, yolox_
 
 
 def test_changing_the_input_side_between_detections_keeps_identities(tud_campus, yolox_model):
-    config = make_config(tud_campus, yolox_model, **{"Network.InputSize": "auto"})
+    config = make_config(tud_campus, yolox_model, **{"Network.InputSize": "auto",
+                                                     "Network.Confidence": 0.3})
     ladder = build_detector(config)
     frames = [cv2.imread(str(p)) for p in sorted((tud_campus / "img1").glob("*.jpg"))[:40]]
     try:

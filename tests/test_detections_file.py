@@ -184,6 +184,7 @@ def test_pipeline_end_to_end_on_public_detections() -> None:
         "Network.Confidence": 0.5,
         "Network.Nms": 1.0,
         "Tracker.Scheduler": "every_frame",
+        "Tracker.RecoveryFrames": 0,  # every shown box is then a detection's
         "Logger.Status": False,
         "GUI.Enabled": False,
     })

@@ -169,3 +169,51 @@ def test_pipeline_with_lookahead_on_real_frames(tud_campus, yolox_model) -> None
     plain, _ = run_collect(Pipeline(config.with_overrides({"Tracker.Lookahead": False})))
     assert any(not np.allclose(o.box, by_index[r.index].get(o.id, -1))
                for r in plain if r.source == "tracker" for o in r.objects)
+
+
+def test_recovery_fills_a_track_missed_on_detection_frames_and_found_again() -> None:
+    """Every frame a detection frame: track 1 is missed on frames 2 and 3 and found on 4;
+    with ``recovery`` 3 the results of 2 and 3 are still held and get the interpolation,
+    and they leave in frame order."""
+    bridge = LookaheadBridge(max_age=30, max_held=8, recovery=3)
+    out: list[Result] = []
+    for index, x in ((1, 0.0), (2, None), (3, None), (4, 30.0), (5, 40.0)):
+        found = [obj(1, (x, 0, 10, 20))] if x is not None else []
+        result = Result(index, "network", list(found))
+        out += bridge.push(result, found)
+    out += bridge.flush()
+    assert [r.index for r in out] == [1, 2, 3, 4, 5]
+    assert [boxes(r)[1][0] for r in out] == [0.0, 10.0, 20.0, 30.0, 40.0]
+
+
+def test_without_recovery_a_gap_between_detection_frames_stays_empty() -> None:
+    bridge = LookaheadBridge(max_age=30, max_held=8)
+    released = []
+    for index, x in ((1, 0.0), (2, None), (3, 20.0)):
+        found = [obj(1, (x, 0, 10, 20))] if x is not None else []
+        released += bridge.push(Result(index, "network", list(found)), found)
+    assert [r.index for r in released] == [1, 2, 3]
+    assert boxes(released[1]) == {}
+
+
+def test_recovery_shows_a_new_track_from_its_first_detection() -> None:
+    """A tentative track (detected on frame 1, not shown) confirmed on frame 2 is added
+    to frame 1 while frame 1 is still held."""
+    bridge = LookaheadBridge(max_age=30, max_held=8, recovery=2)
+    first = Result(1, "network", [])
+    assert bridge.push(first, [obj(7, (5, 5, 10, 20), 0.7)]) == []
+    second = Result(2, "network", [obj(7, (6, 5, 10, 20))])
+    bridge.push(second, second.objects)
+    released = bridge.flush()
+    assert [r.index for r in released] == [1, 2]
+    assert boxes(released[0]) == {7: (5, 5, 10, 20)}
+
+
+def test_recovery_never_holds_more_than_max_held() -> None:
+    bridge = LookaheadBridge(max_age=30, max_held=2, recovery=10)
+    released = []
+    for index in range(1, 7):
+        found = [obj(1, (index, 0, 10, 20))]
+        released += bridge.push(Result(index, "network", list(found)), found)
+    assert [r.index for r in released] == [1, 2, 3, 4]
+    assert [r.index for r in bridge.flush()] == [5, 6]

@@ -57,9 +57,12 @@ class LookaheadBridge:
     """
 
     def __init__(self, max_age: int, max_held: int, max_wait: float | None = None,
-                 frame_period: float = 0.0) -> None:
+                 frame_period: float = 0.0, recovery: int = 0) -> None:
         self.max_age = max_age  # a detection frame forgets anchors older than this
         self.max_held = max_held
+        # Results of the last `recovery` frames stay held after a detection frame too:
+        # a track the detector missed there and finds again is filled in over the gap.
+        self.recovery = recovery
         self.max_wait = max_wait  # seconds a result may wait since its capture (live)
         self.frame_period = frame_period  # seconds until the next frame can release it
         self._held: list[BridgedResult] = []
@@ -75,7 +78,7 @@ class LookaheadBridge:
         seconds) is needed with ``max_wait``.
         """
         if detected is None:
-            if not self._anchors:  # nothing to correct towards yet
+            if not self._anchors and not self._held:  # nothing to correct towards yet
                 return [result]
             self._held.append(result)
             overflow = max(len(self._held) - self.max_held, self._overdue(now))
@@ -88,11 +91,15 @@ class LookaheadBridge:
             anchor = self._anchors.get(later.id)
             if anchor is not None and later.id in shown:
                 self._fill(anchor, result.index, later)
-        released, self._held = self._held + [result], []
+        self._held.append(result)
         for obj in detected:
             self._anchors[obj.id] = _Anchor(result.index, obj)
         self._anchors = {k: a for k, a in self._anchors.items()
                          if result.index - a.frame <= self.max_age}
+        keep = sum(1 for held in self._held if held.index > result.index - self.recovery)
+        keep = min(keep, self.max_held, len(self._held) - self._overdue(now))
+        cut = len(self._held) - max(keep, 0)
+        released, self._held = self._held[:cut], self._held[cut:]
         return released
 
     def _overdue(self, now: float | None) -> int:
@@ -102,16 +109,24 @@ class LookaheadBridge:
         limit = now + self.frame_period - self.max_wait
         return sum(1 for held in self._held if held.captured_at <= limit)
 
-    def flush(self) -> list[BridgedResult]:
-        """The results still held (end of stream): their bridged boxes stand."""
+    def flush(self, forget: bool = False) -> list[BridgedResult]:
+        """The results still held (end of stream): their bridged boxes stand.
+        ``forget``: also forget every track's last detection (the frame size changed)."""
         released, self._held = self._held, []
+        if forget:
+            self._anchors = {}
         return released
 
     def _fill(self, anchor: _Anchor, frame: int, later: TrackedObject) -> None:
-        """Interpolate one track over the held frames between its two detections."""
+        """Interpolate one track over the held frames between its two detections, and
+        show it at the first one if it was not shown there (a new track confirmed now)."""
         span = frame - anchor.frame
         for held in self._held:
-            if held.source == "dropped" or not anchor.frame < held.index < frame:
+            if held.source == "dropped" or not anchor.frame <= held.index < frame:
+                continue
+            if held.index == anchor.frame:
+                if all(o.id != later.id for o in held.objects):
+                    held.objects = sorted(held.objects + [anchor.obj], key=lambda o: o.id)
                 continue
             box = interpolate(anchor.obj.box, later.box, (held.index - anchor.frame) / span)
             objects = [o for o in held.objects if o.id != later.id]

@@ -54,6 +54,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from objecttracker.core.types import Box, Detection, TrackedObject
+from objecttracker.tracker import appearance
 from objecttracker.tracker.geometry import buffered, iou_matrix
 from objecttracker.tracker.kalman import BoxKalman
 from objecttracker.tracker.single import TrackerUpdate, VisualTracker, create_visual_tracker
@@ -65,6 +66,9 @@ _VISUAL_NOISE = 2.0  # a visual tracker's box counts as a measurement 2x noisier
 #: to lose it (dlib: a peak-to-side-lobe ratio under 1.5x its threshold; OpenCV's
 #: trackers report only 1 or 0).
 WEAK_CONFIDENCE = 0.6
+#: A track's appearance is this much its past and the rest its latest lone detection.
+APPEARANCE_MEMORY = 0.9
+ISOLATION_IOU = 0.1  # a detection overlapping another this much does not update looks
 
 
 class TrackState(str, Enum):
@@ -108,6 +112,8 @@ class _Track:
     # before (the constant-velocity model's blind spot).
     detected_velocity: tuple[float, float] | None = None
     acceleration: float = 0.0
+    descriptor: np.ndarray | None = field(default=None, repr=False)  # appearance cue
+    observed: Box = (0.0, 0.0, 0.0, 0.0)  # the box a detection last placed it at
     visual: VisualTracker | None = field(default=None, repr=False)
     # (frame, box) the visual tracker starts from, once a frame without detections
     # needs it: with a detection on every frame no visual tracker is ever built.
@@ -119,7 +125,8 @@ class _Track:
 
 
 def match(tracks: list[Box], detections: list[Box], min_iou: float,
-          buffer: float = 0.0) -> tuple[list[tuple[int, int]], list[int], list[int]]:
+          buffer: float = 0.0, similar: np.ndarray | None = None, weight: float = 0.0,
+          min_similarity: float = 0.0) -> tuple[list[tuple[int, int]], list[int], list[int]]:
     """Optimal one-to-one assignment on IoU, pairs below ``min_iou`` refused.
 
     ``buffer`` > 0 compares the boxes grown by that fraction of their size on each
@@ -130,8 +137,14 @@ def match(tracks: list[Box], detections: list[Box], min_iou: float,
         return [], list(range(len(tracks))), list(range(len(detections)))
     overlap = iou_matrix(buffered(np.array(tracks), buffer),
                          buffered(np.array(detections), buffer))
-    rows, cols = linear_sum_assignment(overlap, maximize=True)
-    pairs = [(int(r), int(c)) for r, c in zip(rows, cols) if overlap[r, c] >= min_iou]
+    allowed = overlap >= min_iou
+    score = overlap
+    if similar is not None:
+        allowed &= similar >= min_similarity
+        score = overlap - weight * (1.0 - similar)
+    score = np.where(allowed, score, -1e6)
+    rows, cols = linear_sum_assignment(score, maximize=True)
+    pairs = [(int(r), int(c)) for r, c in zip(rows, cols) if allowed[r, c]]
     matched_t = {r for r, _ in pairs}
     matched_d = {c for _, c in pairs}
     return (pairs, [i for i in range(len(tracks)) if i not in matched_t],
@@ -146,7 +159,9 @@ class MultiObjectTracker:
                  low_iou_threshold: float = 0.5, iou_buffer: float = 0.0,
                  high_score: float = 0.6, min_hits: int = 2, max_age: int = 30,
                  psr_threshold: float = 7.0, score_decay: float = 0.95,
-                 workers: int = 1) -> None:
+                 workers: int = 1, appearance_weight: float = 0.0,
+                 min_similarity: float = 0.0, recover: bool = False,
+                 recover_similarity: float = 0.0) -> None:
         self.lib, self.kind = lib, kind
         self._visual_factory = visual_factory or create_visual_tracker
         self.iou_threshold = iou_threshold
@@ -157,6 +172,10 @@ class MultiObjectTracker:
         self.max_age = max_age
         self.psr_threshold = psr_threshold
         self.score_decay = score_decay
+        self.appearance_weight = appearance_weight
+        self.min_similarity = min_similarity
+        self.recover = recover
+        self.recover_similarity = recover_similarity
         self._tracks: list[_Track] = []
         self._ids = itertools.count(1)
         self._first_detections = True
@@ -223,24 +242,60 @@ class MultiObjectTracker:
             track.frames_unseen += 1
         high = [d for d in detections if d.score >= self.high_score]
         low = [d for d in detections if d.score < self.high_score]
+        cue = self._appearance(frame, high + low)
+        looks = {id(d): cue[i] for i, d in enumerate(high + low)} if cue is not None else {}
+        blank = np.zeros(appearance.DESCRIPTOR_SIZE, np.float32)
 
-        pairs, left, new = match([t.box for t in self._tracks], [d.box for d in high],
-                                 self.iou_threshold)
+        def similar(tracks: list[_Track], dets: list[Detection]) -> np.ndarray | None:
+            if cue is None or not tracks or not dets:
+                return None
+            known = np.array([t.descriptor if t.descriptor is not None else blank
+                              for t in tracks])
+            sim = appearance.similarity(known, np.array([looks[id(d)] for d in dets]))
+            sim[[t.descriptor is None for t in tracks]] = 1.0  # nothing to compare yet
+            return sim
+
+        def assign(tracks: list[_Track], dets: list[Detection], min_iou: float,
+                   buffer: float = 0.0, observed: bool = False, min_similarity: float = -1.0
+                   ) -> tuple[list[tuple[int, int]], list[int], list[int]]:
+            return match([t.observed if observed else t.box for t in tracks],
+                         [d.box for d in dets], min_iou, buffer,
+                         similar(tracks, dets), self.appearance_weight,
+                         max(self.min_similarity, min_similarity))
+
+        pairs, left, new = assign(self._tracks, high, self.iou_threshold)
         matched = [(self._tracks[t], high[d]) for t, d in pairs]
         remaining = [self._tracks[i] for i in left]
         if self.iou_buffer > 0 and remaining and new:
             # What plain IoU left apart, buffered IoU may still pair (C-BIoU's cascade).
             far = [high[j] for j in new]
-            pairs_far, left_far, new_far = match([t.box for t in remaining],
-                                                 [d.box for d in far],
-                                                 self.iou_threshold, self.iou_buffer)
+            pairs_far, left_far, new_far = assign(remaining, far, self.iou_threshold,
+                                                  self.iou_buffer)
             matched += [(remaining[t], far[d]) for t, d in pairs_far]
             new = [new[j] for j in new_far]
             remaining = [remaining[i] for i in left_far]
+        if self.recover and remaining and new:
+            # OC-SORT's recovery: a track the detector missed for a while is searched for
+            # where it was last seen, not where its drifting prediction went.
+            far = [high[j] for j in new]
+            gone = [t for t in remaining if t.frames_since_detection > 1]
+            pairs_far, _, new_far = assign(gone, far, self.iou_threshold, self.iou_buffer,
+                                           observed=True, min_similarity=self.recover_similarity)
+            matched += [(gone[t], far[d]) for t, d in pairs_far]
+            new = [new[j] for j in new_far]
+            taken = {id(gone[t]) for t, _ in pairs_far}
+            remaining = [t for t in remaining if id(t) not in taken]
         candidates = [t for t in remaining if t.state is TrackState.CONFIRMED]
-        pairs_low, _, _ = match([t.box for t in candidates], [d.box for d in low],
-                                self.low_iou_threshold)
+        pairs_low, _, _ = assign(candidates, low, self.low_iou_threshold)
         matched += [(candidates[t], low[d]) for t, d in pairs_low]
+        if cue is not None:
+            alone = {id(d) for d, single in zip(high + low, _isolated([d.box for d in high + low]))
+                     if single}
+            for track, det in matched:
+                if id(det) in alone:
+                    look = looks[id(det)]
+                    track.descriptor = look if track.descriptor is None else \
+                        APPEARANCE_MEMORY * track.descriptor + (1 - APPEARANCE_MEMORY) * look
 
         refreshed = {id(t) for t, _ in matched}
         for track, det in matched:
@@ -253,15 +308,16 @@ class MultiObjectTracker:
                 track.state, track.visual, track.seed = TrackState.LOST, None, None
             kept.append(track)
         for j in new:
-            kept.append(self._start(frame, high[j], confirm_new))
+            kept.append(self._start(frame, high[j], confirm_new, looks.get(id(high[j]))))
         self._tracks = kept
         self._first_detections = False
         self.lost_in_last_frame = self.weak_in_last_frame = 0
         return self.tracks
 
-    def _start(self, frame: np.ndarray, det: Detection, confirm: bool = False) -> _Track:
+    def _start(self, frame: np.ndarray, det: Detection, confirm: bool = False,
+               look: np.ndarray | None = None) -> _Track:
         track = _Track(next(self._ids), det.box, det.score, det.class_id, det.label,
-                       BoxKalman(det.box))
+                       BoxKalman(det.box), descriptor=look, observed=det.box)
         if confirm or self._first_detections or self.min_hits <= 1:
             track.state = TrackState.CONFIRMED
         track.seed = (frame, det.box)
@@ -276,13 +332,18 @@ class MultiObjectTracker:
                               velocity[1] - track.detected_velocity[1])
             track.acceleration = float(change) / max(track.frames_since_detection, 1)
         track.detected_velocity = velocity
-        track.box, track.score = det.box, det.score
+        track.box, track.score, track.observed = det.box, det.score, det.box
         track.class_id, track.label = det.class_id, det.label
         track.frames_since_detection = track.frames_unseen = 0
         track.hits += 1
         if confirm or track.state is TrackState.LOST or track.hits >= self.min_hits:
             track.state = TrackState.CONFIRMED
         track.visual, track.seed = None, (frame, det.box)
+
+    def _appearance(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray | None:
+        if self.appearance_weight <= 0 and self.min_similarity <= 0 or not detections:
+            return None
+        return appearance.describe(frame, [d.box for d in detections])
 
     def _new_visual(self, frame: np.ndarray, box: Box) -> VisualTracker | None:
         if self.kind == MOTION_ONLY:
@@ -333,6 +394,15 @@ class MultiObjectTracker:
             else:  # the visual tracker lost it: the motion model bridges to the next detection
                 track.visual = None
         return self.tracks
+
+
+def _isolated(boxes: list[Box]) -> list[bool]:
+    """Which boxes overlap no other (their pixels are one object's: a true look)."""
+    if len(boxes) < 2:
+        return [True] * len(boxes)
+    overlap = iou_matrix(np.array(boxes), np.array(boxes))
+    np.fill_diagonal(overlap, 0.0)
+    return list(overlap.max(axis=1) < ISOLATION_IOU)
 
 
 def _safe_update(visual: VisualTracker, frame: np.ndarray) -> TrackerUpdate | None:
