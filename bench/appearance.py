@@ -54,7 +54,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         compared = time.perf_counter()
         best_describe = min(best_describe, described - started)
         best_compare = min(best_compare, compared - described)
-    print(f"| boxes | describe ms/box | compare ms/box | total ms/box |\n| ---: | ---: | ---: | ---: |")
+    print("| boxes | describe ms/box | compare ms/box | total ms/box |\n| ---: | ---: | ---: | ---: |")
     print(f"| {count} | {1000 * best_describe / count:.3f} | {1000 * best_compare / count:.3f} "
           f"| {1000 * (best_describe + best_compare) / count:.3f} |")
     return 0

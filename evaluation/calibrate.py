@@ -118,8 +118,9 @@ def calibrate(config: Config, sequences: list[MotSequence], confidences: Sequenc
 
 def write_profile(model: Path, architecture: str, best: Trial, command: str) -> None:
     """Store ``best`` for this model file and as ``architecture``'s default."""
-    table: dict[str, Any] = yaml.safe_load(PROFILES_FILE.read_text(encoding="utf-8")) or {}
-    header = PROFILES_FILE.read_text(encoding="utf-8").split("\n\n", 1)[0]
+    text = PROFILES_FILE.read_text(encoding="utf-8")
+    table: dict[str, Any] = yaml.safe_load(text) or {}
+    header = text.split("\n\n", 1)[0]
     digest = file_sha256(model)
     entry = {"name": model.name, "sha256": digest, "architecture": architecture,
              "confidence": best.confidence, "high_score": best.high_score,

@@ -12,7 +12,10 @@ On a frame with detections (ByteTrack's two passes):
    assignment (``scipy.optimize.linear_sum_assignment``) on IoU with each track's
    current box, gated at ``iou_threshold``; with ``iou_buffer`` > 0 both boxes are
    first grown by that fraction of their size on each side (buffered IoU), so a
-   track still matches a detection several frames on;
+   track still matches a detection several frames on; with ``appearance_weight`` > 0
+   each pair's IoU is lowered by that weight × (1 − the colour similarity of detection
+   and track, :mod:`objecttracker.tracker.appearance`), in every pass, so that where
+   two people cross each keeps the detection that looks like it;
 2. the lower-scoring detections are assigned to the confirmed tracks left over,
    gated at ``low_iou_threshold``;
 3. a matched track takes the detection's box, score and class, corrects its Kalman
@@ -113,7 +116,6 @@ class _Track:
     detected_velocity: tuple[float, float] | None = None
     acceleration: float = 0.0
     descriptor: np.ndarray | None = field(default=None, repr=False)  # appearance cue
-    observed: Box = (0.0, 0.0, 0.0, 0.0)  # the box a detection last placed it at
     visual: VisualTracker | None = field(default=None, repr=False)
     # (frame, box) the visual tracker starts from, once a frame without detections
     # needs it: with a detection on every frame no visual tracker is ever built.
@@ -125,8 +127,8 @@ class _Track:
 
 
 def match(tracks: list[Box], detections: list[Box], min_iou: float,
-          buffer: float = 0.0, similar: np.ndarray | None = None, weight: float = 0.0,
-          min_similarity: float = 0.0) -> tuple[list[tuple[int, int]], list[int], list[int]]:
+          buffer: float = 0.0, similar: np.ndarray | None = None,
+          weight: float = 0.0) -> tuple[list[tuple[int, int]], list[int], list[int]]:
     """Optimal one-to-one assignment on IoU, pairs below ``min_iou`` refused.
 
     ``buffer`` > 0 compares the boxes grown by that fraction of their size on each
@@ -138,11 +140,8 @@ def match(tracks: list[Box], detections: list[Box], min_iou: float,
     overlap = iou_matrix(buffered(np.array(tracks), buffer),
                          buffered(np.array(detections), buffer))
     allowed = overlap >= min_iou
-    score = overlap
-    if similar is not None:
-        allowed &= similar >= min_similarity
-        score = overlap - weight * (1.0 - similar)
-    score = np.where(allowed, score, -1e6)
+    score = overlap if similar is None else overlap - weight * (1.0 - similar)
+    score = np.where(allowed, score, -1e6)  # refused pairs take no part in the optimum
     rows, cols = linear_sum_assignment(score, maximize=True)
     pairs = [(int(r), int(c)) for r, c in zip(rows, cols) if allowed[r, c]]
     matched_t = {r for r, _ in pairs}
@@ -159,9 +158,7 @@ class MultiObjectTracker:
                  low_iou_threshold: float = 0.5, iou_buffer: float = 0.0,
                  high_score: float = 0.6, min_hits: int = 2, max_age: int = 30,
                  psr_threshold: float = 7.0, score_decay: float = 0.95,
-                 workers: int = 1, appearance_weight: float = 0.0,
-                 min_similarity: float = 0.0, recover: bool = False,
-                 recover_similarity: float = 0.0) -> None:
+                 workers: int = 1, appearance_weight: float = 0.0) -> None:
         self.lib, self.kind = lib, kind
         self._visual_factory = visual_factory or create_visual_tracker
         self.iou_threshold = iou_threshold
@@ -173,9 +170,6 @@ class MultiObjectTracker:
         self.psr_threshold = psr_threshold
         self.score_decay = score_decay
         self.appearance_weight = appearance_weight
-        self.min_similarity = min_similarity
-        self.recover = recover
-        self.recover_similarity = recover_similarity
         self._tracks: list[_Track] = []
         self._ids = itertools.count(1)
         self._first_detections = True
@@ -256,12 +250,9 @@ class MultiObjectTracker:
             return sim
 
         def assign(tracks: list[_Track], dets: list[Detection], min_iou: float,
-                   buffer: float = 0.0, observed: bool = False, min_similarity: float = -1.0
-                   ) -> tuple[list[tuple[int, int]], list[int], list[int]]:
-            return match([t.observed if observed else t.box for t in tracks],
-                         [d.box for d in dets], min_iou, buffer,
-                         similar(tracks, dets), self.appearance_weight,
-                         max(self.min_similarity, min_similarity))
+                   buffer: float = 0.0) -> tuple[list[tuple[int, int]], list[int], list[int]]:
+            return match([t.box for t in tracks], [d.box for d in dets], min_iou, buffer,
+                         similar(tracks, dets), self.appearance_weight)
 
         pairs, left, new = assign(self._tracks, high, self.iou_threshold)
         matched = [(self._tracks[t], high[d]) for t, d in pairs]
@@ -274,17 +265,6 @@ class MultiObjectTracker:
             matched += [(remaining[t], far[d]) for t, d in pairs_far]
             new = [new[j] for j in new_far]
             remaining = [remaining[i] for i in left_far]
-        if self.recover and remaining and new:
-            # OC-SORT's recovery: a track the detector missed for a while is searched for
-            # where it was last seen, not where its drifting prediction went.
-            far = [high[j] for j in new]
-            gone = [t for t in remaining if t.frames_since_detection > 1]
-            pairs_far, _, new_far = assign(gone, far, self.iou_threshold, self.iou_buffer,
-                                           observed=True, min_similarity=self.recover_similarity)
-            matched += [(gone[t], far[d]) for t, d in pairs_far]
-            new = [new[j] for j in new_far]
-            taken = {id(gone[t]) for t, _ in pairs_far}
-            remaining = [t for t in remaining if id(t) not in taken]
         candidates = [t for t in remaining if t.state is TrackState.CONFIRMED]
         pairs_low, _, _ = assign(candidates, low, self.low_iou_threshold)
         matched += [(candidates[t], low[d]) for t, d in pairs_low]
@@ -317,7 +297,7 @@ class MultiObjectTracker:
     def _start(self, frame: np.ndarray, det: Detection, confirm: bool = False,
                look: np.ndarray | None = None) -> _Track:
         track = _Track(next(self._ids), det.box, det.score, det.class_id, det.label,
-                       BoxKalman(det.box), descriptor=look, observed=det.box)
+                       BoxKalman(det.box), descriptor=look)
         if confirm or self._first_detections or self.min_hits <= 1:
             track.state = TrackState.CONFIRMED
         track.seed = (frame, det.box)
@@ -332,7 +312,7 @@ class MultiObjectTracker:
                               velocity[1] - track.detected_velocity[1])
             track.acceleration = float(change) / max(track.frames_since_detection, 1)
         track.detected_velocity = velocity
-        track.box, track.score, track.observed = det.box, det.score, det.box
+        track.box, track.score = det.box, det.score
         track.class_id, track.label = det.class_id, det.label
         track.frames_since_detection = track.frames_unseen = 0
         track.hits += 1
@@ -341,7 +321,7 @@ class MultiObjectTracker:
         track.visual, track.seed = None, (frame, det.box)
 
     def _appearance(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray | None:
-        if self.appearance_weight <= 0 and self.min_similarity <= 0 or not detections:
+        if self.appearance_weight <= 0 or not detections:
             return None
         return appearance.describe(frame, [d.box for d in detections])
 
