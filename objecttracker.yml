@@ -15,7 +15,9 @@ Network:
   Architecture: auto   # auto (from the model's output shapes) | yolox | nanodet | fastestdet
                        # | yolov5 | yolov8 | detections-file
   Model: asset:yolox_nano.onnx
-  Backend: onnxruntime # onnxruntime | opencv (OpenCV DNN) | openvino (OpenVINO CPU, float32)
+  Backend: onnxruntime # onnxruntime | opencv (OpenCV DNN) | openvino (OpenVINO CPU); onnxruntime
+                       # is as fast as OpenVINO here (docs/detectors.md#backends)
+  Precision: f32       # f32 | bf16 (Backend openvino, on CPUs with bfloat16 units)
   Threads: 0           # inference threads (onnxruntime, openvino); 0 = auto (every core for
                        # every_frame, else one core fewer: the others need one)
   SpinWait: auto       # onnxruntime threads busy-wait between runs: auto (every_frame

@@ -1,7 +1,7 @@
 """Detector zoo benchmark: latency and person AP@0.5 per model × variant × backend × input size.
 
     python -m bench.detectors [--runs 30] [--warmup 5] [--models yolox nanodet fastestdet]
-                              [--backends onnxruntime opencv] [--sizes 320 416 640]
+                              [--backends onnxruntime opencv openvino:bf16] [--sizes 320 416 640]
                               [--pets-step 5] [--no-int8] [--threads 0]
 
 For each shared COCO model (``../shared/models``) and, unless ``--no-int8``, its int8
@@ -51,7 +51,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from bench.common import DEFAULT_SOURCE, EXIT_BAD_INPUT, EXIT_OK, REPO_ROOT, SHARED, BenchError
+from bench.common import DEFAULT_SOURCE, EXIT_BAD_INPUT, EXIT_OK, SHARED, BenchError
 
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 
@@ -110,7 +110,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--runs", type=int, default=30, help="timed runs per row (>= 1)")
     parser.add_argument("--warmup", type=int, default=5, help="untimed runs first")
     parser.add_argument("--models", nargs="+", choices=sorted(MODELS), default=list(MODELS))
-    parser.add_argument("--backends", nargs="+", default=["onnxruntime", "opencv"])
+    parser.add_argument("--backends", nargs="+", default=["onnxruntime", "opencv"],
+                        help="backends to run, a precision after a colon (openvino:bf16; "
+                             "default f32)")
     parser.add_argument("--sizes", nargs="+", type=int, default=None,
                         help="input sides to try for every model (default: YOLOX 320 416 "
                              "640, NanoDet 320, FastestDet 352)")
@@ -234,15 +236,16 @@ def bench_model(model: Model, args: argparse.Namespace, data: dict[str, Any],
         if isinstance(file, str):
             rows.append(Row(model.file, variant, "—", "—", notes=[file]))
             continue
-        for backend in args.backends:
+        for spec in args.backends:
+            backend, _, precision = spec.partition(":")
             seen: set[int] = set()
             for size in sizes:
-                row = Row(model.file, variant, backend, str(size))
+                row = Row(model.file, variant, spec, str(size))
                 try:
                     detector = create_detector(
                         model.arch, file, confidence=WHOLE_CURVE_FLOOR, nms=NMS,
                         input_size=size, classes=["person"], dataset="COCO",
-                        backend=backend, threads=args.threads)
+                        backend=backend, threads=args.threads, precision=precision or "f32")
                 except Exception as exc:  # noqa: BLE001 - UserError or a backend's own
                     row.notes.append(f"not run: {_short(exc)}")
                     rows.append(row)

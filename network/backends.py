@@ -37,6 +37,9 @@ log = logging.getLogger(__name__)
 
 #: ``Network.Backend`` values.
 BACKENDS: tuple[str, ...] = ("onnxruntime", "opencv", "openvino")
+#: ``Network.Precision``: the arithmetic inference runs in. Only OpenVINO takes other
+#: than float32 (bfloat16 where the CPU has bf16 units, else it runs float32).
+PRECISIONS: tuple[str, ...] = ("f32", "bf16")
 
 #: ``Network.OpencvBackend`` names -> ``cv2.dnn`` constant names.
 OPENCV_BACKENDS: dict[str, str] = {
@@ -281,8 +284,13 @@ class OnnxRuntimeBackend(InferenceBackend):
 
 
 class OpenVINOBackend(InferenceBackend):
-    """OpenVINO's CPU plugin in float32, with the latency hint (one frame at a time, as
-    the network stage runs) and ``threads`` inference threads (0: OpenVINO's choice).
+    """OpenVINO's CPU plugin with the latency hint (one frame at a time, as the network
+    stage runs), ``threads`` inference threads (0: OpenVINO's choice) and ``precision``
+    ``f32`` (default) or ``bf16``.
+
+    float32 by default, although OpenVINO itself picks bfloat16 on CPUs with bf16 units:
+    bfloat16's detections differ from the other backends' (scores by up to ~1 %), so it
+    is the user's choice. On a CPU without bf16 units ``bf16`` runs float32.
 
     The model is reshaped to its one input size (``Network.InputSize``, the model's own,
     or ``fallback_size`` for a dynamic input) before it is compiled, so it runs static.
@@ -295,6 +303,7 @@ class OpenVINOBackend(InferenceBackend):
         model: Path,
         *,
         threads: int = 0,
+        precision: str = "f32",
         input_size: int | None = None,
         fallback_size: int = DEFAULT_INPUT_SIZE,
     ) -> None:
@@ -314,10 +323,8 @@ class OpenVINOBackend(InferenceBackend):
             raise UserError(f"model {model} has input shape {declared_input}, expected 1x3xHxW")
         side = (int(input_size),) * 2 if input_size else (
             (dims[2], dims[3]) if None not in dims[2:] else (fallback_size,) * 2)
-        # f32: on CPUs with bf16 units OpenVINO would default to bfloat16, whose
-        # detections differ from the other backends' (scores by up to ~1 %).
         config: dict[str, object] = {"PERFORMANCE_HINT": "LATENCY",
-                                     "INFERENCE_PRECISION_HINT": "f32"}
+                                     "INFERENCE_PRECISION_HINT": precision}
         if threads:
             config["INFERENCE_NUM_THREADS"] = int(threads)
         try:
@@ -327,6 +334,9 @@ class OpenVINOBackend(InferenceBackend):
             raise UserError(f"model {model} cannot run at input {side[0]}x{side[1]} on "
                             f"OpenVINO: {short_reason(exc)}") from None
         self._request = self._compiled.create_infer_request()
+        #: what the plugin runs in (``bf16`` falls back to ``f32`` without bf16 units)
+        self.precision = "bf16" if "bfloat16" in str(
+            self._compiled.get_property("INFERENCE_PRECISION_HINT")) else "f32"
         self.output_names = [o.get_any_name() for o in self._compiled.outputs]
         self._settle_shapes(declared_input, [list(o.get_partial_shape().to_shape())
                                              for o in self._compiled.outputs],
@@ -340,7 +350,7 @@ class OpenVINOBackend(InferenceBackend):
                 for i in range(len(self.output_names))]
 
     def describe(self) -> str:
-        return "openvino (CPU)"
+        return f"openvino (CPU, {self.precision})"
 
     def close(self) -> None:
         """Drop the compiled model and its request (freed when collected)."""
@@ -501,6 +511,7 @@ def open_backend(
     providers: Sequence[str] = (CPU_PROVIDER,),
     threads: int = 0,
     spin_wait: bool = True,
+    precision: str = "f32",
     opencv_backend: str = "default",
     opencv_target: str = "cpu",
     input_size: int | None = None,
@@ -510,12 +521,17 @@ def open_backend(
     ``openvino``).
 
     ``providers``/``threads``/``spin_wait`` apply to onnxruntime (``threads`` also to
-    OpenVINO), ``opencv_backend``/``opencv_target`` to OpenCV. ``input_size`` (``Network.InputSize``) runs the model at that square
+    OpenVINO), ``precision`` (:data:`PRECISIONS`) to OpenVINO (the others run only
+    ``f32``), ``opencv_backend``/``opencv_target`` to OpenCV. ``input_size`` (``Network.InputSize``) runs the model at that square
     side; ``fallback_size`` is the side for a dynamic-input model when no
     ``input_size`` is given. Raises :class:`UserError` for anything the user can fix.
     """
     path = Path(model)
     key = name.strip().lower()
+    if precision not in PRECISIONS:
+        raise UserError(f"unknown precision '{precision}'; valid: {', '.join(PRECISIONS)}")
+    if precision != "f32" and key != "openvino":
+        raise UserError(f"precision {precision} needs backend openvino ({name} runs f32)")
     if key == "onnxruntime":
         return OnnxRuntimeBackend(path, providers=providers, threads=threads,
                                   spin_wait=spin_wait, input_size=input_size,
@@ -524,6 +540,6 @@ def open_backend(
         return OpenCVBackend(path, backend=opencv_backend, target=opencv_target,
                              input_size=input_size, fallback_size=fallback_size)
     if key == "openvino":
-        return OpenVINOBackend(path, threads=threads, input_size=input_size,
-                               fallback_size=fallback_size)
+        return OpenVINOBackend(path, threads=threads, precision=precision,
+                               input_size=input_size, fallback_size=fallback_size)
     raise UserError(f"unknown inference backend '{name}'; valid: {', '.join(BACKENDS)}")

@@ -91,6 +91,7 @@ def create_detector(
     threads: int = 0,
     spin_wait: bool = True,
     providers: Sequence[str] = ("CPUExecutionProvider",),
+    precision: str = "f32",
     opencv_backend: str = "default",
     opencv_target: str = "cpu",
 ) -> Detector:
@@ -100,8 +101,8 @@ def create_detector(
     NMS, ``input_size`` the network side to run at (``None``: the model's own, or the
     architecture's default for a dynamic-input model), ``classes`` the class names to
     keep (empty: all) from ``dataset``'s label list. ``backend`` is ``onnxruntime``
-    (with ``providers``, ``threads`` and ``spin_wait``) or ``opencv`` (with ``opencv_backend`` and
-    ``opencv_target``). Raises :class:`UserError` for anything the user can fix.
+    (with ``providers``, ``threads`` and ``spin_wait``), ``opencv`` (with ``opencv_backend`` and
+    ``opencv_target``) or ``openvino`` (with ``threads`` and ``precision``). Raises :class:`UserError` for anything the user can fix.
     """
     from objecttracker.network.common import NetworkDetector
 
@@ -156,7 +157,7 @@ def create_detector(
         cls, path, backend, labels=labels,
         class_filter=class_filter, confidence=confidence, nms=nms, input_size=input_size,
         dataset=dataset, threads=threads, spin_wait=spin_wait, providers=providers,
-        opencv_backend=opencv_backend, opencv_target=opencv_target)
+        precision=precision, opencv_backend=opencv_backend, opencv_target=opencv_target)
 
 
 def _create_decoder(
@@ -173,6 +174,7 @@ def _create_decoder(
     threads: int,
     spin_wait: bool,
     providers: Sequence[str],
+    precision: str,
     opencv_backend: str,
     opencv_target: str,
 ) -> Detector:
@@ -184,7 +186,7 @@ def _create_decoder(
     fallback = getattr(cls, "default_input_size", DEFAULT_INPUT_SIZE)
     engine = open_backend(
         path, backend, providers=providers, threads=threads, spin_wait=spin_wait,
-        opencv_backend=opencv_backend,
+        precision=precision, opencv_backend=opencv_backend,
         opencv_target=opencv_target, input_size=input_size, fallback_size=fallback)
     try:
         match = resolve_layout(layout, engine.output_shapes, len(labels),

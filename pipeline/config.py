@@ -24,7 +24,7 @@ import yaml
 from objecttracker.camera.sources import MAX_FPS, MIN_FPS
 from objecttracker.core.assets import ASSET_PREFIX, resolve_asset
 from objecttracker.core.errors import ConfigError
-from objecttracker.network.backends import BACKENDS, OPENCV_BACKENDS, OPENCV_TARGETS
+from objecttracker.network.backends import BACKENDS, OPENCV_BACKENDS, OPENCV_TARGETS, PRECISIONS
 
 TRACKER_LIBS = ("opencv", "dlib")
 MAX_BUFFER_SIZE = 256  # frames: 256 1080p frames are 1.6 GB
@@ -96,6 +96,10 @@ SCHEMA: tuple[Key, ...] = (
         "ONNX model file; asset:NAME is a file in the asset cache", path=True),
     Key("Network.Backend", (str,), "onnxruntime", "inference backend",
         lambda v: v in BACKENDS, f"one of {', '.join(BACKENDS)}"),
+    Key("Network.Precision", (str,), "f32",
+        "inference arithmetic: f32, or bf16 with Backend openvino (bfloat16 units of "
+        "recent x86 CPUs; scores move by up to ~1 %)",
+        lambda v: v in PRECISIONS, f"one of {', '.join(PRECISIONS)}"),
     Key("Network.Threads", (int,), 0,
         "onnxruntime inference threads; 0: auto (every core with the every_frame "
         "scheduler, one core fewer otherwise)", **_range(0, MAX_THREADS, integer=True)),

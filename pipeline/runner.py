@@ -107,7 +107,7 @@ def build_detector(config: Config) -> Detector:
             input_size=side, classes=config["Network.Classes"],
             dataset=config["Network.Dataset"], backend=config["Network.Backend"],
             threads=inference_threads(config), spin_wait=spin_wait(config),
-            providers=config["Network.Providers"],
+            providers=config["Network.Providers"], precision=config["Network.Precision"],
             opencv_backend=config["Network.OpencvBackend"],
             opencv_target=config["Network.OpencvTarget"])
 

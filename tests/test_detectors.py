@@ -135,14 +135,57 @@ def test_reference_person_boxes(detectors, arch: str, backend: str) -> None:
 @pytest.mark.parametrize("other", ["opencv", "openvino"])
 def test_backends_agree(detectors, arch: str, other: str) -> None:
     """OpenCV DNN and OpenVINO (float32) give onnxruntime's detections, to 0.1 %."""
-    frames = [image("bus.jpg"), image("zidane.jpg"),
-              cv2.imread(str(shared_path("data", "mot15", "TUD-Campus", "img1", "000001.jpg")))]
-    for frame in frames:
+    for frame in reference_frames():
         a = detectors[arch, "onnxruntime"].detect(frame)
         b = detectors[arch, other].detect(frame)
         assert [d.class_id for d in a] == [d.class_id for d in b]
         np.testing.assert_allclose([d.box for d in a], [d.box for d in b], rtol=1e-3, atol=1e-3)
         np.testing.assert_allclose([d.score for d in a], [d.score for d in b], rtol=1e-3)
+
+
+def reference_frames() -> list[np.ndarray]:
+    return [image("bus.jpg"), image("zidane.jpg"),
+            cv2.imread(str(shared_path("data", "mot15", "TUD-Campus", "img1", "000001.jpg")))]
+
+
+def bf16_units() -> bool:
+    import openvino as ov
+
+    return "BF16" in ov.Core().get_property("CPU", "OPTIMIZATION_CAPABILITIES")
+
+
+@pytest.mark.parametrize("arch", ["nanodet", "yolox"])
+def test_openvino_bf16_keeps_the_detections(detectors, arch: str) -> None:
+    """``Network.Precision: bf16`` finds every person float32 finds clearly (at least
+    0.05 over the threshold), in the same place (IoU >= 0.9; measured >= 0.95) with
+    about its score (within 0.03); near the threshold a detection may come or go.
+    Not FastestDet: under bf16 its 0.76 person on bus.jpg moves (IoU 0.6-0.8) or
+    drops to 0.58, depending on the run (docs/detectors.md#backends)."""
+    threshold = MODELS[arch][2]
+    bf16 = make(arch, model_path(arch), confidence=threshold, classes=["person"],
+                backend="openvino", precision="bf16")
+    try:
+        assert bf16.backend.describe() == \
+            f"openvino (CPU, {'bf16' if bf16_units() else 'f32'})"
+        for frame in reference_frames():
+            found = bf16.detect(frame)
+            for det in detectors[arch, "onnxruntime"].detect(frame):
+                if det.score < threshold + 0.05:
+                    continue
+                twin = max(found, key=lambda d: iou(xyxy(d), xyxy(det)))
+                assert iou(xyxy(twin), xyxy(det)) >= 0.9, (arch, det, twin)
+                assert abs(twin.score - det.score) <= 0.03, (arch, det, twin)
+    finally:
+        bf16.close()
+
+
+def test_precision_other_than_f32_needs_openvino() -> None:
+    with pytest.raises(UserError) as exc:
+        make("yolox", model_path("yolox"), precision="bf16")
+    assert one_line(exc) == "precision bf16 needs backend openvino (onnxruntime runs f32)"
+    with pytest.raises(UserError) as exc:
+        make("yolox", model_path("yolox"), backend="openvino", precision="f8")
+    assert one_line(exc) == "unknown precision 'f8'; valid: f32, bf16"
 
 
 @pytest.mark.parametrize("arch", sorted(MODELS))
