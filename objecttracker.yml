@@ -16,7 +16,7 @@ Network:
                        # | yolov5 | yolov8 | detections-file
   Model: asset:yolox_nano.onnx
   Backend: onnxruntime # onnxruntime | opencv (OpenCV DNN) | openvino (OpenVINO CPU); onnxruntime
-                       # is as fast as OpenVINO here (docs/detectors.md#backends)
+                       # runs the pipeline fastest on x86 (docs/detectors.md#backends)
   Precision: f32       # f32 | bf16 (Backend openvino, on CPUs with bfloat16 units)
   Threads: 0           # inference threads (onnxruntime, openvino); 0 = auto (every core for
                        # every_frame, else one core fewer: the others need one)

@@ -1,6 +1,7 @@
 """The peer pipeline: what a user would assemble from today's libraries, measured here.
 
     python -m bench.peer [--source PATH] [--gt GT.txt] [--score 0.6] [--max-frames N]
+                         [--output RESULTS.txt]
 
 OpenCV decode (:func:`objecttracker.camera.sources.open_source`, the same reader the pipeline uses)
 → YOLOX-nano on onnxruntime (the detector :func:`objecttracker.network.registry.create_detector`
@@ -14,7 +15,8 @@ threshold (0.6, the value at which the issue measured the peer at its best MOTA)
 
 Prints one JSON object: per-stage mean times (decode, detect, track, in ms), FPS,
 per-frame latency (frame decoded → its tracks ready) p50/p95, peak RSS of this process,
-and, with ``--gt``, MOTA and IDF1 (:func:`objecttracker.evaluation.metrics.clear_metrics`).
+and, with ``--gt``, MOTA and IDF1 (:func:`objecttracker.evaluation.metrics.clear_metrics`);
+``--output`` also writes its tracks as a MOTChallenge result file (the peer's output).
 ``roboflow trackers`` is a benchmark-only dependency (``requirements-bench.txt``).
 """
 
@@ -61,7 +63,7 @@ def truncated_gt(gt_path: str | Path, max_frames: int | None, folder: str) -> Pa
 
 def run_peer(source: str, model: str = str(DEFAULT_MODEL), *, gt: str | None = None,
              score: float = PEER_SCORE, max_frames: int | None = None,
-             threads: int = 0) -> dict[str, Any]:
+             threads: int = 0, output: str | Path | None = None) -> dict[str, Any]:
     """One run of the peer pipeline over ``source``; see the module docstring."""
     import numpy as np
     import supervision as sv
@@ -125,6 +127,8 @@ def run_peer(source: str, model: str = str(DEFAULT_MODEL), *, gt: str | None = N
         "latency_p50_ms": percentile(latencies, 50), "latency_p95_ms": percentile(latencies, 95),
         "delay_max_frames": 0, "delay_p95_frames": 0, "dropped": 0,
     }
+    if output is not None:
+        Path(output).write_text("".join(rows), encoding="utf-8")
     if gt:
         from objecttracker.evaluation.metrics import clear_metrics
 
@@ -147,10 +151,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-frames", type=int, default=None)
     parser.add_argument("--threads", type=int, default=0,
                         help="onnxruntime intra-op threads (0: its default)")
+    parser.add_argument("--output", default=None, metavar="RESULTS.txt",
+                        help="write the tracks as a MOTChallenge result file")
     args = parser.parse_args(argv)
     try:
         result = run_peer(args.source, args.model, gt=args.gt, score=args.score,
-                          max_frames=args.max_frames, threads=args.threads)
+                          max_frames=args.max_frames, threads=args.threads,
+                          output=args.output)
     except ImportError as exc:
         print(f"bench.peer: error: {exc} (pip install --no-deps -r requirements-bench.txt)",
               file=sys.stderr)
