@@ -18,8 +18,11 @@ Network:
   Backend: onnxruntime # onnxruntime | opencv (OpenCV DNN) | openvino (OpenVINO CPU); onnxruntime
                        # runs the pipeline fastest on x86 (docs/detectors.md#backends)
   Precision: f32       # f32 | bf16 (Backend openvino, on CPUs with bfloat16 units)
-  Threads: 0           # inference threads (onnxruntime, openvino); 0 = auto (every core for
-                       # every_frame, else one core fewer: the others need one)
+  Workers: 0           # network threads, each detecting its own frame; 0 = auto (one per
+                       # core, at most 4, in batch runs with every_frame; else 1)
+  Threads: 0           # inference threads per network thread (onnxruntime, openvino); 0 =
+                       # auto (cores / Workers; with one worker: every core for every_frame,
+                       # else one core fewer: the others need one)
   SpinWait: auto       # onnxruntime threads busy-wait between runs: auto (every_frame
                        # only) | true | false
   Providers: [CPUExecutionProvider]  # onnxruntime, by preference: CUDA, TensorRT, OpenVINO,

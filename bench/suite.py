@@ -17,7 +17,8 @@ For each sequence it runs, each in its own child process (``python -m bench.suit
   ``Tracker.TargetFps``, on interval 4 and on adaptive);
 
 and measures end-to-end FPS, per-stage mean time (decode: the camera thread's
-``read()``; detect: the network thread's busy time per detection; track: the tracker's
+``read()``; detect: a network thread's busy time per detection (every_frame runs one
+per core, so its detections overlap); track: the tracker's
 work per frame, without its waits), per-frame latency p50/p95 (capture → result,
 ``FrameResult.latency_ms``), output delay (frames read by the camera but not yet
 delivered when a result reaches the consumer), peak RSS and MOTA/IDF1
@@ -26,7 +27,8 @@ delivered when a result reaches the consumer), peak RSS and MOTA/IDF1
 Then, on the first sequence: the heavy-detector regime (``--realtime`` at
 ``Source.Fps`` 30, YOLOX-nano at ``Network.InputSize`` 960, ~5-7× the cost of its own
 416) with the buffer and the adaptive scheduler, and the overlap settings (``Network.Threads`` = every core with and
-without spin-waiting, and one core fewer, on every_frame and interval 4 MOSSE;
+without spin-waiting, and one core fewer, on every_frame with one network thread and on
+interval 4 MOSSE;
 ``Tracker.Workers`` 1/2 on interval 4 MEDIANFLOW).
 
 Prints a Markdown report on stdout (progress on stderr) and writes the speed–accuracy
@@ -129,18 +131,20 @@ def heavy_configs(sequence: str) -> list[dict[str, Any]]:
 
 def overlap_configs(sequence: str) -> list[dict[str, Any]]:
     """onnxruntime threads and spin-waiting against the other stages, on the two kinds
-    of load: the detector back to back (every_frame) and a detection every 4th frame;
-    then the tracker pool."""
+    of load: the detector back to back (every_frame, on one network thread: the
+    default runs one per core) and a detection every 4th frame; then the tracker pool."""
     from objecttracker.pipeline.runner import usable_cores
 
     cores = usable_cores()
-    threads = [(f"threads {cores}, spin", {"Network.Threads": cores, "Network.SpinWait": True}),
-               (f"threads {cores}, no spin", {"Network.Threads": cores,
-                                               "Network.SpinWait": False})]
+    one = {"Network.Workers": 1}
+    threads = [(f"threads {cores}, spin", {**one, "Network.Threads": cores,
+                                           "Network.SpinWait": True}),
+               (f"threads {cores}, no spin", {**one, "Network.Threads": cores,
+                                              "Network.SpinWait": False})]
     if cores > 1:
-        threads.append((f"threads {cores - 1}", {"Network.Threads": cores - 1}))
-    configs = [spec(f"every_frame, {name}", sequence, "every_frame", overrides=extra)
-               for name, extra in threads]
+        threads.append((f"threads {cores - 1}", {**one, "Network.Threads": cores - 1}))
+    configs = [spec(f"every_frame, 1 network thread, {name}", sequence, "every_frame",
+                    overrides=extra) for name, extra in threads]
     configs += [spec(f"interval 4 MOSSE, {name}", sequence, "interval", "MOSSE", 4,
                      overrides=extra) for name, extra in threads]
     configs += [spec(f"interval 4 MEDIANFLOW, workers {workers}", sequence, "interval",
@@ -174,7 +178,7 @@ def run_pipeline_config(cfg: dict[str, Any], model: str) -> dict[str, Any]:
     from objecttracker.camera.sources import open_source
     from objecttracker.logger.writers import mot_rows
     from objecttracker.pipeline.config import load_config
-    from objecttracker.pipeline.runner import Pipeline, build_detector
+    from objecttracker.pipeline.runner import Pipeline
 
     source_path, gt = sequence_paths(cfg["sequence"])
     values: dict[str, Any] = {"Source.Path": source_path, "Network.Model": model,
@@ -184,9 +188,7 @@ def run_pipeline_config(cfg: dict[str, Any], model: str) -> dict[str, Any]:
     values.update(cfg["overrides"])
     config = load_config(None).with_overrides(values, origin=PROG)
     source = TimedSource(open_source(config["Source.Path"], fps=config["Source.Fps"]))
-    detector = build_detector(config)
-    pipeline = Pipeline(config, realtime=bool(cfg.get("realtime")), detector=detector,
-                     source=source)
+    pipeline = Pipeline(config, realtime=bool(cfg.get("realtime")), source=source)
     latencies: list[float] = []
     delays: list[int] = []
     rows: list[str] = []

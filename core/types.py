@@ -93,7 +93,8 @@ class FrameResult:
 class RunSummary(TypedDict, total=False):
     """What a run reports at its end (``summary.yml``, ``Pipeline.run``'s return value).
 
-    Rates are frames per busy second of a stage; ``fps_pipeline`` is frames out per wall
+    Rates are frames per busy second of a stage (``fps_network``: of one network
+    thread, with ``network_workers`` of them); ``fps_pipeline`` is frames out per wall
     second.  ``end_reason``: ``end_of_stream``, ``interrupted``, ``max_frames``, a stall or
     source error, or ``incomplete`` (the marker a run leaves until it finishes).
     """
@@ -102,6 +103,7 @@ class RunSummary(TypedDict, total=False):
     frames_out: int
     frames_dropped: int
     detections_run: int
+    network_workers: int
     detection_errors: int
     first_detection_error: str | None
     fps_network: float

@@ -1,8 +1,9 @@
 """The delayed-real-time frame buffer: the one place where the pipeline's threads meet.
 
 Thesis Figure 4.2, made safe.  The Camera thread appends frames; the Network thread
-detects on *key frames*; the Tracker thread takes every frame in order, waiting at each
-key frame for its detections, and carries the objects through the frames in between.
+detects on *key frames* (one or more Network threads, ``Network.Workers``, each on its
+own key frame); the Tracker thread takes every frame in order, waiting at each key frame
+for its detections, and carries the objects through the frames in between.
 While the network works on one key frame, the camera keeps filling the buffer, so the
 output runs behind the input and every input frame leaves the buffer exactly once
 (processed or marked dropped).
@@ -119,9 +120,12 @@ class DelayedRealTimeBuffer:
     """
 
     def __init__(self, capacity: int, policy: SchedulingPolicy | None = None, *,
-                 live: bool = False, read_slack: float = 0.0) -> None:
+                 live: bool = False, read_slack: float = 0.0, network_workers: int = 1) -> None:
         if capacity < 2:
             raise ValueError("capacity must be at least 2")
+        if network_workers < 1:
+            raise ValueError("network_workers must be at least 1")
+        self._network_workers = network_workers
         self._capacity = capacity
         self._policy = policy if policy is not None else IntervalPolicy(1, "every_frame")
         self._live = live
@@ -131,7 +135,8 @@ class DelayedRealTimeBuffer:
         self._held = 0  # frames with an image not yet released by the tracker
         self._dropped_on_arrival = 0
         self._pending: deque[FrameSlot] = deque()  # key frames waiting for the network
-        self._detecting: FrameSlot | None = None
+        # Key frames a network thread is detecting, with when it started (the watchdog).
+        self._detecting: dict[int, tuple[FrameSlot, float]] = {}
         # The last key frame that *anchors* the schedule (its plan, the frames since it);
         # a key frame an alarm asked for is detected without moving it.
         self._last_key_index: int | None = None
@@ -160,7 +165,6 @@ class DelayedRealTimeBuffer:
         self._results_closed = False
         # What each stage is working on, for the watchdog: (frame, since).
         self._reading: tuple[int, float] | None = None
-        self._detecting_since = 0.0
         self._tracking: tuple[int, float] | None = None
         self._awaiting: tuple[FrameSlot, float] | None = None  # tracker at a key frame
 
@@ -333,7 +337,7 @@ class DelayedRealTimeBuffer:
         plan = self._current_plan() if self._policy.plans else None
         return Observation(
             frame=slot.index, event=event, since_key=since,
-            network_busy=self._detecting is not None or bool(self._pending),
+            network_busy=len(self._detecting) >= self._network_workers or bool(self._pending),
             backlog=len(self._slots), regime=self._regime,
             detect_ms=_ms(self._detect_seconds), track_ms=_ms(self._track_seconds),
             paused=self._paused, requested=requested or self._requested,
@@ -380,9 +384,9 @@ class DelayedRealTimeBuffer:
                 if self._aborted is not None:
                     return None
                 if self._pending:
-                    self._detecting = self._pending.popleft()
-                    self._detecting_since = time.monotonic()
-                    return self._detecting
+                    slot = self._pending.popleft()
+                    self._detecting[slot.index] = (slot, time.monotonic())
+                    return slot
                 if self._ended and not self._slots:
                     # Only once the tracker has taken every frame: until then a tracker
                     # alarm or Run now may still make one of them a key frame.
@@ -402,8 +406,7 @@ class DelayedRealTimeBuffer:
             slot.detection_error = error
             slot.detection_seconds = seconds
             slot.detection_done = True
-            if self._detecting is slot:
-                self._detecting = None
+            self._detecting.pop(slot.index, None)
             if error is None:
                 self._detect_seconds = running_mean(self._detect_seconds, seconds)
             if NETWORK_FREE in self._policy.events and not self._pending:
@@ -600,11 +603,11 @@ class DelayedRealTimeBuffer:
     def _stall(self, now: float, limit: float) -> tuple[str | None, float]:
         """The stuck stage's one-line report, or ``None`` and when to look again."""
         watched: list[tuple[float, float, str]] = []  # (since, allowed seconds, what)
-        if self._detecting is not None:
+        for slot, since in self._detecting.values():
             waiter = " (the tracker waits for it)" if self._slots and \
-                self._slots[0] is self._detecting else ""
-            watched.append((self._detecting_since, limit, "the network stage has been "
-                            f"detecting frame {self._detecting.index} for {{age:.1f}} s{waiter}"))
+                self._slots[0] is slot else ""
+            watched.append((since, limit, "the network stage has been "
+                            f"detecting frame {slot.index} for {{age:.1f}} s{waiter}"))
         if self._tracking is not None:
             frame, since = self._tracking
             watched.append((since, limit, f"the tracker stage has been tracking frame {frame} "
@@ -613,7 +616,7 @@ class DelayedRealTimeBuffer:
             frame, since = self._reading
             watched.append((since, limit + self._read_slack, "the camera stage has been "
                             f"waiting {{age:.1f}} s for frame {frame} from the source"))
-        if self._awaiting is not None and self._awaiting[0] is not self._detecting \
+        if self._awaiting is not None and self._awaiting[0].index not in self._detecting \
                 and all(job is not self._awaiting[0] for job in self._pending):
             slot, since = self._awaiting  # a key frame no stage will ever detect: a bug
             watched.append((since, limit, f"the tracker has waited {{age:.1f}} s for the "

@@ -30,6 +30,7 @@ TRACKER_LIBS = ("opencv", "dlib")
 MAX_BUFFER_SIZE = 256  # frames: 256 1080p frames are 1.6 GB
 SCHEDULERS = ("buffer", "interval", "every_frame", "adaptive")
 MAX_THREADS = 64  # Network.Threads, Tracker.Workers (300 threads made onnxruntime crash)
+MAX_WORKERS = 16  # Network.Workers: each holds a detector of its own
 MAX_COUNT = 2**31 - 1  # frame counts: fits every int32 of OpenCV and onnxruntime
 MAX_GAP = 1_000_000  # frames without a detection (Interval, MaxInterval, MaxAge)
 MAX_RATE = 10_000.0  # frames per second of a measured capacity (regime, budget)
@@ -100,6 +101,10 @@ SCHEMA: tuple[Key, ...] = (
         "inference arithmetic: f32, or bf16 with Backend openvino (bfloat16 units of "
         "recent x86 CPUs; scores move by up to ~1 %)",
         lambda v: v in PRECISIONS, f"one of {', '.join(PRECISIONS)}"),
+    Key("Network.Workers", (int,), 0,
+        "network threads, each detecting its own frame with its own detector; 0: auto "
+        "(one per core, at most 4, in a batch run with every_frame and one input side; "
+        "else 1)", **_range(0, MAX_WORKERS, integer=True)),
     Key("Network.Threads", (int,), 0,
         "onnxruntime inference threads; 0: auto (every core with the every_frame "
         "scheduler, one core fewer otherwise)", **_range(0, MAX_THREADS, integer=True)),

@@ -11,6 +11,7 @@ already made were delivered.
 
 from __future__ import annotations
 
+import functools
 import os
 import threading
 import time
@@ -40,6 +41,8 @@ from objecttracker.tracker.multi import MOTION_ONLY, MultiObjectTracker, VisualF
 from objecttracker.tracker.single import validate_tracker
 
 ResultSink = Callable[[FrameResult], None]
+#: ``Network.Workers: 0`` runs at most this many network threads.
+MAX_AUTO_WORKERS = 4
 #: Seconds the stages get to finish their frame after the run ends or is stopped, after
 #: a second stop signal, and after the watchdog fired; a stage still inside a library
 #: call then is abandoned (``abandoned_stages`` in the summary).
@@ -75,18 +78,42 @@ def usable_cores() -> int:
         return os.cpu_count() or 1
 
 
-def inference_threads(config: Config) -> int:
-    """``Network.Threads``, with 0 (auto) resolved.
+def network_workers(config: Config, *, live: bool) -> int:
+    """``Network.Workers``, with 0 (auto) resolved.
 
-    With ``every_frame`` the detector is the bottleneck, so it gets the backend's
-    default (every core); with a detection every few frames it gets one core fewer
-    than the process has, so the camera and the visual trackers keep one while it
-    runs (on 2 cores interval 4 MOSSE ran 1.2-1.4x faster than with both, see
-    docs/performance.md).
+    Auto runs one network thread per core (at most :data:`MAX_AUTO_WORKERS`) where
+    throughput is all that counts: a batch run with ``every_frame`` and one input
+    side. Each detects a different frame on one inference thread, which on 2 cores
+    gave 1.3-1.6x the frames per second of one detector on both cores
+    (docs/performance.md). Elsewhere one thread: a live run wants each frame's
+    detection soon, not more of them; sparse schedulers keep the network mostly idle;
+    ``InputSize: auto`` learns one set of costs.
+    """
+    workers = config["Network.Workers"]
+    if workers:
+        return workers
+    if live or config["Tracker.Scheduler"] != "every_frame" \
+            or config["Network.InputSize"] == AUTO_SIZE:
+        return 1
+    return max(1, min(usable_cores(), MAX_AUTO_WORKERS))
+
+
+def inference_threads(config: Config, workers: int = 1) -> int:
+    """``Network.Threads``, with 0 (auto) resolved, for each of ``workers`` network threads.
+
+    With ``every_frame`` the detector is the bottleneck, so one network thread gets the
+    backend's default (every core) and several share the cores; with a detection
+    every few frames it gets one core fewer than the process has, so the camera and
+    the visual trackers keep one while it runs (on 2 cores interval 4 MOSSE ran
+    1.2-1.4x faster than with both, see docs/performance.md).
     """
     threads = config["Network.Threads"]
-    if threads or config["Tracker.Scheduler"] == "every_frame":
+    if threads:
         return threads
+    if workers > 1:
+        return max(1, usable_cores() // workers)
+    if config["Tracker.Scheduler"] == "every_frame":
+        return 0
     return max(1, usable_cores() - 1)
 
 
@@ -97,16 +124,17 @@ def spin_wait(config: Config) -> bool:
     return config["Tracker.Scheduler"] == "every_frame" if value == "auto" else bool(value)
 
 
-def build_detector(config: Config) -> Detector:
-    """The detector the config asks for (errors are :class:`UserError`); with
-    ``Network.InputSize: auto``, a :class:`~objecttracker.network.ladder.SizeLadder`."""
+def build_detector(config: Config, workers: int = 1) -> Detector:
+    """The detector the config asks for (errors are :class:`UserError`), for one of
+    ``workers`` network threads; with ``Network.InputSize: auto``, a
+    :class:`~objecttracker.network.ladder.SizeLadder`."""
     def build_at(side: int | None) -> Detector:
         return create_detector(
             config["Network.Architecture"], config["Network.Model"],
             confidence=resolved_thresholds(config)[0], nms=config["Network.Nms"],
             input_size=side, classes=config["Network.Classes"],
             dataset=config["Network.Dataset"], backend=config["Network.Backend"],
-            threads=inference_threads(config), spin_wait=spin_wait(config),
+            threads=inference_threads(config, workers), spin_wait=spin_wait(config),
             providers=config["Network.Providers"], precision=config["Network.Precision"],
             opencv_backend=config["Network.OpencvBackend"],
             opencv_target=config["Network.OpencvTarget"])
@@ -187,11 +215,23 @@ class _Counters:
     busy_seconds: float = 0.0
 
 
+@dataclass
+class _NetworkWorker:
+    """What one network thread owns: its detector, its counters and, with
+    ``Network.InputSize: auto``, its running cost (ms) per input side."""
+
+    detector: Detector
+    counters: _Counters
+    size_costs: dict[int, float]
+
+
 class Pipeline:
     """One run of the tracking pipeline over one source.
 
     ``realtime`` replays a file at its frame rate as a live camera would deliver it.
-    ``detector`` replaces the configured one (tests wrap the real detector this way).
+    ``detector`` replaces the configured one (tests wrap the real detector this way);
+    it runs on one network thread, whatever ``Network.Workers`` says, as a detector
+    object is not safe to share between threads.
     ``keep_images``: results carry their frame (``FrameResult.image``) for display
     sinks; without it a frame's image is released as soon as the tracker is done.
     """
@@ -210,20 +250,24 @@ class Pipeline:
                 config["Tracker.Lib"], config["Tracker.Type"])
         self.source: FrameSource = source if source is not None else open_source(
             config["Source.Path"], fps=config["Source.Fps"])
-        try:
-            if detector is None:
-                detector = build_detector(config)
-                try:
-                    probe_detector(detector, self.source.info.size, config["Network.Model"])
-                except BaseException:
-                    detector.close()
-                    raise
-            self.detector = detector
-        except BaseException:
-            self.source.close()
-            raise
         info = self.source.info
         self.live = info.is_live or realtime
+        self._workers: list[_NetworkWorker] = []
+        try:
+            if detector is not None:
+                self._workers.append(_NetworkWorker(detector, _Counters(), {}))
+            else:
+                count = network_workers(config, live=self.live)
+                for _ in range(count):
+                    built = build_detector(config, count)
+                    self._workers.append(_NetworkWorker(built, _Counters(), {}))
+                probe_detector(self._workers[0].detector, info.size, config["Network.Model"])
+            self.detector = self._workers[0].detector
+        except BaseException:
+            for worker in self._workers:
+                worker.detector.close()
+            self.source.close()
+            raise
         self.pace_source = realtime and not info.is_live
         if config["Tracker.Regime.SlowFps"] >= config["Tracker.Regime.FastFps"]:
             self.close()
@@ -244,17 +288,17 @@ class Pipeline:
         # long on top of the watchdog, and the look-ahead releases a frame one period on.
         self.frame_period = 1.0 / info.fps if self.live and info.fps else 0.0
         self.buffer = DelayedRealTimeBuffer(config["Source.BufferSize"], self.policy,
-                                            live=self.live, read_slack=self.frame_period)
-        # Input side -> running mean cost (ms), owned by the network thread once it runs.
+                                            live=self.live, read_slack=self.frame_period,
+                                            network_workers=len(self._workers))
         try:
-            self._size_costs: dict[int, float] = self._calibrate_sizes() \
-                if self.detector.input_sizes else {}
+            for worker in self._workers:
+                if worker.detector.input_sizes:
+                    worker.size_costs.update(self._calibrate_sizes(worker.detector))
         except BaseException:
             self.close()
             raise
         self.max_frames: int | None = config["Source.MaxFrames"]
         self._camera = _Counters()
-        self._network = _Counters()
         self._tracker = _Counters()
         self._dropped = 0
         self._detection_errors = 0
@@ -307,16 +351,16 @@ class Pipeline:
         self.buffer.finish(reason)
 
     # -- input size (Network.InputSize: auto) ----------------------------------------
-    def _calibrate_sizes(self) -> dict[int, float]:
+    def _calibrate_sizes(self, detector: Detector) -> dict[int, float]:
         """Each input side's cost in ms (a blank frame of the source's size, the
         second of two runs), the running means' starting points."""
         width, height = self.source.info.size or (640, 480)
         blank = np.zeros((height, width, 3), np.uint8)
         costs = {}
-        for side in self.detector.input_sizes:
+        for side in detector.input_sizes:
             for _ in range(2):
                 started = time.perf_counter()
-                self.detector.detect_at(blank, 0, side)
+                detector.detect_at(blank, 0, side)
             costs[side] = round((time.perf_counter() - started) * 1000.0, 3)
         return costs
 
@@ -339,37 +383,39 @@ class Pipeline:
             budget = min(budget, float(self.config["Live.MaxLatency"]))
         return round(budget, 3)
 
-    def _choose_size(self, slot: FrameSlot) -> int | None:
+    def _choose_size(self, worker: _NetworkWorker, slot: FrameSlot) -> int | None:
         """The input side for ``slot``'s detection (recorded on it); ``None``: one size."""
-        sizes = self.detector.input_sizes
+        sizes = worker.detector.input_sizes
         if not sizes:
             return None
         budget = self._detection_budget(slot)
-        own = self.detector.own_side or sizes[0]
-        costs = {k: round(v, 3) for k, v in self._size_costs.items()}  # as recorded
+        own = worker.detector.own_side or sizes[0]
+        costs = {k: round(v, 3) for k, v in worker.size_costs.items()}  # as recorded
         side, reason = choose_input_size(sizes, costs, budget, own)
         slot.network = {"input_size": side, "reason": reason, "budget_ms": budget,
                         "sizes": list(sizes), "own_side": own, "costs": costs}
         return side
 
-    def _network_body(self) -> None:
+    def _network_body(self, worker: _NetworkWorker) -> None:
+        """One network thread: detect the key frames the buffer hands it, with its own
+        detector, until there are none."""
         while (slot := self.buffer.next_detection_job()) is not None:
             started = time.perf_counter()
             side = None
             try:
                 height, width = slot.image.shape[:2]
-                side = self._choose_size(slot)
+                side = self._choose_size(worker, slot)
                 detections = sanitize_detections(
-                    self.detector.detect_at(slot.image, slot.index, side), width, height)
+                    worker.detector.detect_at(slot.image, slot.index, side), width, height)
                 error = None
             except Exception as exc:  # noqa: BLE001 - one frame's failure, logged with it
                 detections, error = None, f"{type(exc).__name__}: {exc}"
             seconds = time.perf_counter() - started
             if side is not None and error is None:
-                self._size_costs[side] = running_mean(self._size_costs.get(side),
-                                                      seconds * 1000.0)
-            self._network.frames += 1
-            self._network.busy_seconds += seconds
+                worker.size_costs[side] = running_mean(worker.size_costs.get(side),
+                                                       seconds * 1000.0)
+            worker.counters.frames += 1
+            worker.counters.busy_seconds += seconds
             self.buffer.post_detections(slot, detections, error, seconds)
 
     def _tracker_body(self) -> None:
@@ -486,7 +532,9 @@ class Pipeline:
         sinks = sinks or []
         stages = [
             _Stage("camera", self.buffer, self._camera_body),
-            _Stage("network", self.buffer, self._network_body),
+            *(_Stage("network" if number == 1 else f"network-{number}", self.buffer,
+                     functools.partial(self._network_body, worker))
+              for number, worker in enumerate(self._workers, start=1)),
             _Stage("tracker", self.buffer, self._tracker_body, self.buffer.close_output),
         ]
         started = time.monotonic()
@@ -580,20 +628,24 @@ class Pipeline:
     def close(self) -> None:
         """Release the source and the detector (also for a pipeline that never ran)."""
         self.source.close()
-        self.detector.close()
+        for worker in self._workers:
+            worker.detector.close()
 
     def summary(self) -> RunSummary:
         """Counters and rates of the run so far, plus the effective configuration."""
         def rate(counter: _Counters) -> float:
             return round(counter.frames / counter.busy_seconds, 2) if counter.busy_seconds else 0.0
+        network = _Counters(sum(w.counters.frames for w in self._workers),
+                            sum(w.counters.busy_seconds for w in self._workers))
         return {
             "frames_in": self._camera.frames,
             "frames_out": self._frames_out,
             "frames_dropped": self._dropped,
-            "detections_run": self._network.frames,
+            "detections_run": network.frames,
+            "network_workers": len(self._workers),
             "detection_errors": self._detection_errors,
             "first_detection_error": self._first_detection_error,
-            "fps_network": rate(self._network),
+            "fps_network": rate(network),
             "fps_tracker": rate(self._tracker),
             "fps_pipeline": round(self._frames_out / self._wall, 2) if self._wall else 0.0,
             "wall_seconds": round(self._wall, 3),

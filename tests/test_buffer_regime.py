@@ -167,6 +167,40 @@ def test_buffer_scheduler_gives_the_network_the_newest_frame_when_it_is_free():
     assert indices == [(1, True), (2, False), (3, False), (4, False), (5, False)]
 
 
+def test_two_network_threads_detect_two_key_frames_at_once():
+    """With ``network_workers=2`` each thread takes its own key frame while the other is
+    still out; the tracker still gets the frames in order, each once its own detections
+    are in, whichever finishes first; the network counts as busy only with both out."""
+    buffer = DelayedRealTimeBuffer(capacity=20, policy=NetworkFreePolicy(), network_workers=2)
+    fill(buffer, 1, 1)
+    first = buffer.next_detection_job()
+    assert first.index == 1
+    fill(buffer, 2, 2)  # one thread busy: the network is not, so frame 2 is a key frame
+    second = buffer.next_detection_job()
+    assert second.index == 2
+    fill(buffer, 3, 4)  # both out: frames 3 and 4 wait for the network
+    assert not any(s.key for s in list(buffer._slots)[2:])
+    tracker = Stage(lambda: buffer.next_frame()[0])
+    tracker.start()
+    buffer.post_detections(second, [])  # frame 2 done first: the tracker still waits for 1
+    assert blocked_in(tracker, "next_frame")
+    buffer.post_detections(first, [])
+    assert tracker.passed.wait(POLLS / 1000) and tracker.value.index == 1
+    buffer.release(tracker.value)
+    slot, _, _ = buffer.next_frame()
+    assert slot.index == 2 and slot.detection_done
+
+
+def test_watchdog_names_each_network_thread_s_frame():
+    buffer = DelayedRealTimeBuffer(capacity=8, policy=IntervalPolicy(1), network_workers=2)
+    fill(buffer, 1, 2)
+    first, second = buffer.next_detection_job(), buffer.next_detection_job()
+    assert (first.index, second.index) == (1, 2)
+    buffer.post_detections(first, [])
+    stalled, _ = buffer._stall(now=1e9, limit=0.1)
+    assert stalled is not None and "detecting frame 2 for" in stalled
+
+
 def test_abort_wakes_every_waiting_stage():
     """Each stage is first seen blocked on the buffer's condition (network, tracker,
     consumer); one abort wakes them all with ``None``.  Catches a stage an abort

@@ -19,7 +19,7 @@ from tests.faults import Fault, faulty_visual_factory
 from objecttracker.tracker.single import VisualTracker, create_visual_tracker
 from objecttracker.pipeline.runner import Pipeline, build_detector, lookahead_horizon
 
-STAGE_NAMES = {"camera", "network", "tracker"}
+STAGE_NAMES = {"camera", "network", "network-2", "tracker"}
 TUD_FRAMES = 71
 
 
@@ -150,6 +150,45 @@ def test_batch_run_accounts_for_every_frame(tud_campus, yolox_model, scheduler, 
     if scheduler == "buffer":
         assert results[0].source == "network"  # the thesis: frame 1 goes to the network
     assert any(r.objects for r in results)
+
+
+def test_every_frame_on_two_network_threads_gives_one_thread_s_results(tud_campus, yolox_model):
+    """Two network threads detect frames side by side (both seen running), and the
+    output is the same, frame for frame, as with one: the tracker takes the detections
+    in frame order whichever thread finished first."""
+    base = make_config(tud_campus, yolox_model, **{"Tracker.Scheduler": "every_frame"})
+    runs = {}
+    for workers in (1, 2):
+        seen: set[str] = set()
+        results: list[FrameResult] = []
+
+        def sink(result: FrameResult) -> None:
+            results.append(result)
+            seen.update(t.name for t in threading.enumerate())
+
+        summary = Pipeline(base.with_overrides({"Network.Workers": workers})).run([sink])
+        assert_every_frame_once(results, summary, TUD_FRAMES)
+        assert summary["network_workers"] == workers
+        assert summary["detections_run"] == TUD_FRAMES
+        assert ("network-2" in seen) is (workers == 2)
+        runs[workers] = [(r.source, [(o.id, o.box) for o in r.objects]) for r in results]
+    assert runs[1] == runs[2]
+
+
+def test_auto_network_workers_only_where_throughput_is_all() -> None:
+    from objecttracker.pipeline.runner import (MAX_AUTO_WORKERS, inference_threads,
+                                               network_workers, usable_cores)
+
+    every = load_config(None).with_overrides({"Tracker.Scheduler": "every_frame"})
+    many = max(1, min(usable_cores(), MAX_AUTO_WORKERS))
+    assert network_workers(every, live=False) == many
+    assert inference_threads(every, many) == (max(1, usable_cores() // many) if many > 1 else 0)
+    assert network_workers(every, live=True) == 1  # live: each detection soon
+    assert network_workers(every.with_overrides({"Network.InputSize": "auto"}), live=False) == 1
+    for scheduler in ("interval", "adaptive", "buffer"):
+        sparse = every.with_overrides({"Tracker.Scheduler": scheduler})
+        assert network_workers(sparse, live=False) == 1
+    assert network_workers(every.with_overrides({"Network.Workers": 3}), live=True) == 3
 
 
 def test_interval_run_is_deterministic(tud_campus, yolox_model):
