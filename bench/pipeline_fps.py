@@ -2,6 +2,7 @@
 
     python -m bench.pipeline_fps [--source PATH] [--model PATH] [--tracker MEDIANFLOW]
                                  [--repeat N] [--max-frames N] [--write-frames]
+                                 [--set Section.Key=VALUE ...]
 
 Runs :class:`objecttracker.pipeline.runner.Pipeline` in this process (no GUI, no progress bar, the
 regime controller off as for any batch run over a file) for the schedulers
@@ -13,6 +14,8 @@ min-max of the pipeline FPS).  Progress goes to stderr, one line per run.
 By default ``Logger.Status`` is false, so the figures are those of the pipeline and not
 of the disk; ``--write-frames`` adds the per-frame YAML writer
 (:class:`objecttracker.logger.writers.RunWriter`) writing into a temporary folder.
+``--set`` changes any other setting of every run, e.g. ``--set Network.Backend=openvino
+--set Network.Precision=bf16`` to compare backends inside the pipeline.
 
 The repeats are interleaved (every configuration once, then again), so a slow spell
 of the machine spreads over all rows instead of spoiling one.  One short warm-up run,
@@ -99,6 +102,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--write-frames", action="store_true",
                         help="also write the per-frame YAML files and results.txt "
                              "(logger.writers.RunWriter) into a temporary folder")
+    parser.add_argument("--set", metavar="Section.Key=VALUE", action="append", default=[],
+                        dest="overrides",
+                        help="override a config key in every run (repeatable), e.g. "
+                             "Network.Backend=openvino")
     return parser
 
 
@@ -157,7 +164,7 @@ def peak_rss_mib() -> float:
 
 # -------------------------------------------------------------------------- running
 def base_config(args: argparse.Namespace):  # -> pipeline.config.Config
-    from objecttracker.pipeline.config import load_config
+    from objecttracker.pipeline.config import load_config, parse_override
     from objecttracker.tracker.single import TRACKER_TYPES
 
     kind = args.tracker.strip().upper()
@@ -172,6 +179,7 @@ def base_config(args: argparse.Namespace):  # -> pipeline.config.Config
     }
     if args.max_frames is not None:
         overrides["Source.MaxFrames"] = args.max_frames
+    overrides.update(parse_override(item) for item in args.overrides)
     return load_config(None).with_overrides(overrides, origin=PROG)
 
 

@@ -37,6 +37,7 @@ from typing import Any, Mapping
 import yaml
 
 from objecttracker.core.errors import UserError
+from objecttracker.logger.yamltext import block_yaml
 
 RESULTS, SUMMARY, FRAMES, LOCK = "results.txt", "summary.yml", "frames", ".objecttracker.lock"
 RESULTS_PART = RESULTS + ".part"
@@ -67,8 +68,11 @@ SAFE_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 
 
 def dump_yaml(record: Mapping[str, Any]) -> str:
-    """``record`` as safe YAML text, keys in their given order."""
-    return yaml.dump(dict(record), Dumper=SAFE_DUMPER, sort_keys=False)
+    """``record`` as safe YAML text, keys in their given order: PyYAML's text, written
+    directly for the plain values frame records hold (:mod:`objecttracker.logger.yamltext`,
+    about 5x faster than PyYAML with libyaml), by PyYAML for anything else."""
+    record = dict(record)
+    return block_yaml(record) or yaml.dump(record, Dumper=SAFE_DUMPER, sort_keys=False)
 
 
 def write_yaml(path: Path, record: Mapping[str, Any]) -> None:

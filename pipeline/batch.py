@@ -17,7 +17,9 @@ status, frames, detections, FPS, end reason and its one-line error.
 Runs go to a local process pool (``--workers``, default: the cores) or to Ray
 (:mod:`objecttracker.pipeline.executor`); each run's detector gets ``--threads`` inference threads
 (default: cores / workers on the pool, 1 on Ray; a single worker keeps
-``Network.Threads``' own auto choice) unless the config sets ``Network.Threads``.  The configuration is loaded and validated once, by the driver, and
+``Network.Threads``' own auto choice) unless the config sets ``Network.Threads``, and
+then one network thread (``Network.Workers`` 1) unless the config sets that: the pool
+already shares the cores out.  The configuration is loaded and validated once, by the driver, and
 travels with each job.  On a Ray cluster every node must see the model, the sources and
 ``DIR`` at the same paths (a shared file system), and the workers write the outputs;
 with ``--ship`` the workers need to see only the sources (streams, say): the model goes
@@ -68,7 +70,7 @@ SKIPPED, NOT_RUN = "skipped", "not run"
 OUTCOMES = ("succeeded", "skipped", "failed", "interrupted")
 STOP_STATUSES = tuple(status for _, status in STOP_SIGNALS.values())
 #: Settings a finished run may differ in and still count as the same run.
-RUN_INDEPENDENT = ("Network.Threads", "Logger.Path")
+RUN_INDEPENDENT = ("Network.Threads", "Network.Workers", "Logger.Path")
 REPORTS = ("batch.yml", "batch.csv")  # the batch's own files in DIR: no source's name
 
 
@@ -399,6 +401,8 @@ def run_batch(sources: Sequence[BatchSource], config: Config, output: Path, *,
     values = dict(config.flat())
     if not values["Network.Threads"] and (on_ray or workers > 1 or threads != cores):
         values["Network.Threads"] = threads  # one worker alone keeps the auto choice
+        if not values["Network.Workers"]:
+            values["Network.Workers"] = 1  # the pool shares the cores out already
     model = _read_model(values["Network.Model"]) if ship and todo else None
     jobs = [SourceJob(source, str(output / source.name), values, config.source, model, ship)
             for source in todo]

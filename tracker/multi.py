@@ -54,7 +54,6 @@ from enum import Enum
 from typing import Callable, NamedTuple
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from objecttracker.core.types import Box, Detection, TrackedObject
 from objecttracker.tracker import appearance
@@ -142,6 +141,10 @@ def match(tracks: list[Box], detections: list[Box], min_iou: float,
     allowed = overlap >= min_iou
     score = overlap if similar is None else overlap - weight * (1.0 - similar)
     score = np.where(allowed, score, -1e6)  # refused pairs take no part in the optimum
+    # Imported on first use, on the tracker thread: scipy.optimize takes ~0.4 s to
+    # import, half of a headless run's start-up, which then overlaps the first detection.
+    from scipy.optimize import linear_sum_assignment
+
     rows, cols = linear_sum_assignment(score, maximize=True)
     pairs = [(int(r), int(c)) for r, c in zip(rows, cols) if allowed[r, c]]
     matched_t = {r for r, _ in pairs}
