@@ -323,8 +323,12 @@ class OpenVINOBackend(InferenceBackend):
             raise UserError(f"model {model} has input shape {declared_input}, expected 1x3xHxW")
         side = (int(input_size),) * 2 if input_size else (
             (dims[2], dims[3]) if None not in dims[2:] else (fallback_size,) * 2)
+        # No core pinning: the plugin pins each compiled model's threads from the first
+        # core on, so two network workers, or the tracker thread beside one, share a
+        # core while the other idles (every_frame on 2 cores: 22.1 s pinned, 13.7 s not).
         config: dict[str, object] = {"PERFORMANCE_HINT": "LATENCY",
-                                     "INFERENCE_PRECISION_HINT": precision}
+                                     "INFERENCE_PRECISION_HINT": precision,
+                                     "ENABLE_CPU_PINNING": False}
         if threads:
             config["INFERENCE_NUM_THREADS"] = int(threads)
         try:

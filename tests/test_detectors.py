@@ -179,6 +179,15 @@ def test_openvino_bf16_keeps_the_detections(detectors, arch: str) -> None:
         bf16.close()
 
 
+def test_openvino_leaves_its_threads_unpinned(detectors) -> None:
+    """OpenVINO pins a compiled model's threads from the first core on by default, so
+    two network workers (or one beside the tracker thread) would share a core: every
+    OpenVINO detector runs unpinned (docs/detectors.md#backends has the cost)."""
+    for arch in MODELS:
+        compiled = detectors[arch, "openvino"].backend._compiled  # the plugin's own view
+        assert compiled.get_property("ENABLE_CPU_PINNING") is False, arch
+
+
 def test_precision_other_than_f32_needs_openvino() -> None:
     with pytest.raises(UserError) as exc:
         make("yolox", model_path("yolox"), precision="bf16")
