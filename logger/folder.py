@@ -63,14 +63,16 @@ def write_atomic(path: Path, data: str | bytes) -> None:
 
 
 #: PyYAML's libyaml emitter when the installed PyYAML has it (the same text as the
-#: pure-Python one, 4x faster: 0.27 against 1.1 ms per frame record), else the latter.
+#: pure-Python one, about 5x faster on frame records: ``python -m bench.writer``), else
+#: the latter.
 SAFE_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 
 
 def dump_yaml(record: Mapping[str, Any]) -> str:
     """``record`` as safe YAML text, keys in their given order: PyYAML's text, written
     directly for the plain values frame records hold (:mod:`objecttracker.logger.yamltext`,
-    about 5x faster than PyYAML with libyaml), by PyYAML for anything else."""
+    several times faster than PyYAML with libyaml: ``python -m bench.writer``), by PyYAML
+    for anything else."""
     record = dict(record)
     return block_yaml(record) or yaml.dump(record, Dumper=SAFE_DUMPER, sort_keys=False)
 

@@ -1,7 +1,7 @@
 """Block-style YAML text of a record, the text ``yaml.safe_dump(record, sort_keys=False)``
 writes, without PyYAML's pure-Python representer.
 
-A frame record goes out on every frame; PyYAML spends ~0.7 ms on one (its representer
+A frame record goes out on every frame; PyYAML spends ~0.35 ms on one (its representer
 and resolver walk every value in Python, even with the libyaml emitter), which on a
 2-core machine is CPU the detector and trackers need. :func:`block_yaml` writes the
 same text directly for the values frame records hold, and declines (``None``) for
