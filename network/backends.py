@@ -285,8 +285,8 @@ class OnnxRuntimeBackend(InferenceBackend):
 
 class OpenVINOBackend(InferenceBackend):
     """OpenVINO's CPU plugin with the latency hint (one frame at a time, as the network
-    stage runs), ``threads`` inference threads (0: OpenVINO's choice) and ``precision``
-    ``f32`` (default) or ``bf16``.
+    stage runs), threads not pinned to cores, ``threads`` inference threads (0:
+    OpenVINO's choice) and ``precision`` ``f32`` (default) or ``bf16``.
 
     float32 by default, although OpenVINO itself picks bfloat16 on CPUs with bf16 units:
     bfloat16's detections differ from the other backends' (scores by up to ~1 %), so it
