@@ -31,8 +31,9 @@ without spin-waiting, and one core fewer, on every_frame with one network thread
 interval 4 MOSSE;
 ``Tracker.Workers`` 1/2 on interval 4 MEDIANFLOW).
 
-Prints a Markdown report on stdout (progress on stderr) and writes the speed–accuracy
-plot.  ``--quick``: PETS09-S2L1 only, 100 frames, a few configurations (smoke check).
+Prints a Markdown report on stdout (progress on stderr) and, with ``--plot PATH``, the
+speed–accuracy plot (docs/img/speed_accuracy.png is the docs' figure: only a full run
+should write it).  ``--quick``: PETS09-S2L1 only, 100 frames, a few configurations (smoke check).
 Nothing asserts on timings.
 """
 
@@ -56,7 +57,6 @@ from bench.peer import peak_rss_mib, percentile, run_peer, truncated_gt  # noqa:
 from bench.pipeline_fps import core_count, cpu_model, load_average, versions  # noqa: E402
 
 MOT15 = SHARED / "data" / "mot15"
-DEFAULT_PLOT = REPO_ROOT / "docs" / "img" / "speed_accuracy.png"
 PROG = "bench.suite"
 HEAVY_INPUT_SIZE = 960  # YOLOX-nano's input for the heavy-detector regime (its own: 416)
 REALTIME_FPS = 30
@@ -399,7 +399,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--max-frames", type=int, default=None)
     parser.add_argument("--no-heavy", action="store_true")
     parser.add_argument("--no-overlap", action="store_true")
-    parser.add_argument("--plot", default=str(DEFAULT_PLOT))
+    parser.add_argument("--plot", metavar="PATH", help="write the speed-accuracy plot here")
     parser.add_argument("--repeat", type=int, default=1,
                         help="runs per configuration; the one with the median FPS is "
                              "reported (default 1)")
