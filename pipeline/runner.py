@@ -104,8 +104,9 @@ def inference_threads(config: Config, workers: int = 1) -> int:
     With ``every_frame`` the detector is the bottleneck, so one network thread gets the
     backend's default (every core) and several share the cores; with a detection
     every few frames it gets one core fewer than the process has, so the camera and
-    the visual trackers keep one while it runs (on 2 cores interval 4 MOSSE ran
-    1.2-1.4x faster than with both, see docs/performance.md).
+    the visual trackers keep one while it runs (on 2 cores interval 4 MOSSE ran about
+    1.25x faster than on both cores spinning, and within noise of both without
+    spinning: docs/performance.md, the suite's overlap table).
     """
     threads = config["Network.Threads"]
     if threads:
