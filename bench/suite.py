@@ -33,8 +33,8 @@ interval 4 MOSSE;
 
 Prints a Markdown report on stdout (progress on stderr) and, with ``--plot PATH``, the
 speed–accuracy plot (docs/img/speed_accuracy.png is the docs' figure: only a full run
-should write it).  ``--quick``: PETS09-S2L1 only, 100 frames, a few configurations (smoke check).
-Nothing asserts on timings.
+should write it).  ``--quick``: PETS09-S2L1 only, 100 frames, a few configurations
+(smoke check).  Nothing asserts on timings.
 """
 
 from __future__ import annotations

@@ -19,7 +19,8 @@ from typing import Any, Callable, Sequence
 
 import yaml
 
-from bench.common import DEFAULT_MODEL, SHARED, BenchError, positive_int
+from bench.common import (DEFAULT_MODEL, EXIT_BAD_INPUT, EXIT_OK, SHARED, BenchError,
+                          positive_int)
 
 PROG = "bench.writer"
 
@@ -65,7 +66,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         records = frame_records()
     except BenchError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     writers: dict[str, Callable[[dict[str, Any]], str]] = {"dump_yaml (direct)": dump_yaml}
     if hasattr(yaml, "CSafeDumper"):
         writers["PyYAML, libyaml emitter"] = lambda r: yaml.dump(
@@ -76,7 +77,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print("| writer | ms/record |\n|---|---:|")
     for name, write in writers.items():
         print(f"| {name} | {best_ms_per_record(write, records, args.repeat):.3f} |")
-    return 0
+    return EXIT_OK
 
 
 if __name__ == "__main__":
