@@ -37,6 +37,48 @@ from bench.common import DEFAULT_MODEL, DEFAULT_SOURCE
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 
 PEER_SCORE = 0.6
+#: The peers a benchmark compares against, by name: roboflow ``trackers`` classes.
+PEERS = ("SORT", "OC-SORT", "ByteTrack")
+
+
+def make_peer(name: str, frame_rate: float, score: float) -> Any:
+    """A fresh peer tracker at score threshold ``score`` (its activation and, where it
+    has one, high-confidence threshold; the library's defaults otherwise)."""
+    from trackers import ByteTrackTracker, OCSORTTracker, SORTTracker
+
+    if name == "SORT":
+        return SORTTracker(frame_rate=frame_rate, track_activation_threshold=score)
+    if name == "OC-SORT":
+        return OCSORTTracker(frame_rate=frame_rate, high_conf_det_threshold=score)
+    if name == "ByteTrack":
+        return ByteTrackTracker(frame_rate=frame_rate, track_activation_threshold=score,
+                                high_conf_det_threshold=score)
+    raise ValueError(f"unknown peer {name!r}: one of {', '.join(PEERS)}")
+
+
+def peer_rows(tracker: Any, frame: int, boxes: Any, scores: Any) -> list[str]:
+    """One frame's detections (``x, y, w, h`` boxes and scores) through a peer tracker;
+    its confirmed tracks as MOTChallenge result rows."""
+    import numpy as np
+    import supervision as sv
+
+    boxes = np.asarray(boxes, np.float32).reshape(-1, 4)
+    if len(boxes):
+        xyxy = np.concatenate([boxes[:, :2], boxes[:, :2] + boxes[:, 2:]], axis=1)
+        dets = sv.Detections(xyxy=xyxy, confidence=np.asarray(scores, np.float32),
+                             class_id=np.zeros(len(boxes), int))
+    else:
+        dets = sv.Detections.empty()
+    tracked = tracker.update(dets)
+    rows = []
+    confidences = tracked.confidence if tracked.confidence is not None else [1.0] * len(tracked)
+    for box, tid, conf in zip(tracked.xyxy, tracked.tracker_id, confidences):
+        if tid is None or int(tid) < 0:
+            continue
+        x0, y0, x1, y1 = (float(v) for v in box)
+        rows.append(f"{frame},{int(tid)},{x0:.2f},{y0:.2f},{x1 - x0:.2f},"
+                    f"{y1 - y0:.2f},{float(conf):.4f},-1,-1,-1\n")
+    return rows
 
 
 def peak_rss_mib() -> float:
@@ -65,10 +107,6 @@ def run_peer(source: str, model: str = str(DEFAULT_MODEL), *, gt: str | None = N
              score: float = PEER_SCORE, max_frames: int | None = None,
              threads: int = 0, output: str | Path | None = None) -> dict[str, Any]:
     """One run of the peer pipeline over ``source``; see the module docstring."""
-    import numpy as np
-    import supervision as sv
-    from trackers import ByteTrackTracker
-
     from objecttracker.camera.sources import open_source
     from objecttracker.network.registry import create_detector
 
@@ -76,8 +114,7 @@ def run_peer(source: str, model: str = str(DEFAULT_MODEL), *, gt: str | None = N
                                classes=["person"], dataset="COCO", threads=threads)
     frames = open_source(source)
     fps_in = frames.info.fps or 30.0
-    tracker = ByteTrackTracker(frame_rate=fps_in, track_activation_threshold=score,
-                               high_conf_det_threshold=score)
+    tracker = make_peer("ByteTrack", fps_in, score)
     decode = detect = track = 0.0
     latencies: list[float] = []
     rows: list[str] = []
@@ -93,23 +130,8 @@ def run_peer(source: str, model: str = str(DEFAULT_MODEL), *, gt: str | None = N
             count += 1
             found = detector.detect(frame, count)
             t2 = time.perf_counter()
-            if found:
-                xyxy = np.array([[d.box[0], d.box[1], d.box[0] + d.box[2], d.box[1] + d.box[3]]
-                                 for d in found], dtype=np.float32)
-                dets = sv.Detections(xyxy=xyxy,
-                                     confidence=np.array([d.score for d in found], np.float32),
-                                     class_id=np.array([d.class_id for d in found], int))
-            else:
-                dets = sv.Detections.empty()
-            tracked = tracker.update(dets)
-            for box, tid, conf in zip(tracked.xyxy, tracked.tracker_id,
-                                      tracked.confidence if tracked.confidence is not None
-                                      else [1.0] * len(tracked)):
-                if tid is None or int(tid) < 0:
-                    continue
-                x0, y0, x1, y1 = (float(v) for v in box)
-                rows.append(f"{count},{int(tid)},{x0:.2f},{y0:.2f},{x1 - x0:.2f},"
-                            f"{y1 - y0:.2f},{float(conf):.4f},-1,-1,-1\n")
+            rows += peer_rows(tracker, count, [d.box for d in found],
+                              [d.score for d in found])
             t3 = time.perf_counter()
             decode += t1 - t0
             detect += t2 - t1
