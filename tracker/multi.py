@@ -140,7 +140,10 @@ def match(tracks: list[Box], detections: list[Box], min_iou: float,
                          buffered(np.array(detections), buffer))
     allowed = overlap >= min_iou
     score = overlap if similar is None else overlap - weight * (1.0 - similar)
-    score = np.where(allowed, score, -1e6)  # refused pairs take no part in the optimum
+    # Every pair takes part in the optimum with its own score and the refused ones are
+    # dropped after it, as SORT does. Keeping refused pairs out of the optimum (a huge
+    # negative score) maximises the number of pairs first: it trades one good pair for
+    # two poor ones, and where people meet that is an identity switch.
     # Imported on first use, on the tracker thread: scipy.optimize takes ~0.4 s to
     # import, half of a headless run's start-up, which then overlaps the first detection.
     from scipy.optimize import linear_sum_assignment
