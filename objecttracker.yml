@@ -62,6 +62,8 @@ Tracker:
   RecoveryFrames: 8    # with Lookahead: results wait this many frames more, so a track
                        # missed that long and found again is filled in over the gap
   Appearance: 1.0      # weight of the colour-histogram cue in association; 0 = IoU alone
+  ReidSimilarity: 0.8  # a lost track takes back an unmatched detection where its motion
+                       # can have taken it that looks at least this similar; 0 = off
   IouThreshold: 0.2    # a detection overlapping a track this much keeps its ID
   LowIouThreshold: 0.5 # the same for low-score detections (second matching pass)
   IouBuffer: 0.5       # boxes grown by this fraction per side, for what plain IoU

@@ -197,6 +197,11 @@ SCHEMA: tuple[Key, ...] = (
         "weight of the appearance cue (colour histograms of each box's halves) against "
         "overlap in association; 0 = overlap alone", lambda v: 0 <= v <= 10,
         "a number in [0, 10]"),
+    Key("Tracker.ReidSimilarity", (int, float), 0.8,
+        "re-identification: a lost track takes a detection nothing else matched when it "
+        "is where the track's motion can have taken it and looks at least this similar "
+        "(colour, 0..1) to it, clearly more than to any other lost track there; "
+        "0 = off", lambda v: 0 <= v <= 1, "a number in [0, 1]"),
     Key("Tracker.IouThreshold", (int, float), 0.2,
         "minimum IoU for a detection to continue an existing track's ID", _fraction,
         "a number in (0, 1]"),

@@ -185,7 +185,8 @@ def build_tracker(config: Config, lib: str, kind: str,
         min_hits=config["Tracker.MinHits"],
         max_age=config["Tracker.MaxAge"], psr_threshold=config["Tracker.PsrThreshold"],
         score_decay=config["Tracker.ScoreDecay"], workers=config["Tracker.Workers"],
-        appearance_weight=config["Tracker.Appearance"])
+        appearance_weight=config["Tracker.Appearance"],
+        reid_similarity=config["Tracker.ReidSimilarity"])
 
 
 class _Stage(threading.Thread):

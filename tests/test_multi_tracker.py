@@ -403,6 +403,19 @@ def test_match_gates_and_is_optimal() -> None:
     assert sorted(pairs) == [(0, 1), (1, 0)] and left == [] and new == []
 
 
+def test_match_does_not_trade_a_good_pair_for_two_poor_ones() -> None:
+    # Track 0 sits on detection 0 (IoU .82) and touches detection 1 (IoU .25); track 1
+    # touches detection 0 (IoU .43) and not detection 1. Both crossed pairs pass the 0.2
+    # gate: forcing the most pairs would swap them (.25 + .43), where detection 0 is
+    # track 0 and detection 1 someone new.
+    tracks = [(0, 0, 10, 10), (5, 0, 10, 10)]
+    dets = [(1, 0, 10, 10), (-6, 0, 10, 10)]
+    assert iou(tracks[0], dets[1]) > 0.2 and iou(tracks[1], dets[0]) > 0.2
+    assert iou(tracks[1], dets[1]) == 0
+    pairs, left, new = match(tracks, dets, 0.2)
+    assert pairs == [(0, 0)] and left == [1] and new == [1]
+
+
 def test_match_with_buffer_pairs_boxes_apart() -> None:
     # 2 px apart: no plain overlap. Grown by half their size on each side they span
     # x -5..15 and 7..27 (and the same rows): IoU 8*20 / (2*400 - 160) = 0.25.

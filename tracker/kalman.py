@@ -71,6 +71,16 @@ class BoxKalman:
                 float(max(cov[4, 4], cov[5, 5])) ** 0.5)
 
     @property
+    def position(self) -> tuple[np.ndarray, np.ndarray]:
+        """The centre's estimate ``(cx, cy)`` and how far, in x and y, a detection of it
+        may lie from there (px): the standard deviations of the estimate and of a
+        measurement together, for gating a detection far from the prediction."""
+        state, cov = self._kf.statePost, self._kf.errorCovPost
+        measurement = (_POSITION_STD * self._height()) ** 2
+        return (np.array([state[0, 0], state[1, 0]], np.float64),
+                np.sqrt([cov[0, 0] + measurement, cov[1, 1] + measurement]))
+
+    @property
     def box(self) -> Box:
         cx, cy, w, h = (float(v) for v in self._kf.statePost[:4, 0])
         return (cx - w / 2.0, cy - h / 2.0, w, h)

@@ -10,19 +10,23 @@ On a frame with detections (ByteTrack's two passes):
 
 1. detections scoring at least ``high_score`` are assigned to all tracks by optimal
    assignment (``scipy.optimize.linear_sum_assignment``) on IoU with each track's
-   current box, gated at ``iou_threshold``; with ``iou_buffer`` > 0 both boxes are
+   current box, gated at ``iou_threshold`` (pairs under the gate are dropped after
+   the optimum, not kept out of it: see :func:`match`); with ``iou_buffer`` > 0 both boxes are
    first grown by that fraction of their size on each side (buffered IoU), so a
    track still matches a detection several frames on; with ``appearance_weight`` > 0
    each pair's IoU is lowered by that weight × (1 − the colour similarity of detection
    and track, :mod:`objecttracker.tracker.appearance`), in every pass, so that where
    two people cross each keeps the detection that looks like it;
-2. the lower-scoring detections are assigned to the confirmed tracks left over,
+2. with ``reid_similarity`` > 0, tracks the detector has lost for a while are
+   *re-identified*: given the high-score detections still unmatched where their motion
+   can have taken them and that look like them (:func:`reidentify`);
+3. the lower-scoring detections are assigned to the confirmed tracks left over,
    gated at ``low_iou_threshold``;
-3. a matched track takes the detection's box, score and class, corrects its Kalman
+4. a matched track takes the detection's box, score and class, corrects its Kalman
    filter and re-initialises its visual tracker there;
-4. an unmatched high-score detection starts a *tentative* track; a tentative track
+5. an unmatched high-score detection starts a *tentative* track; a tentative track
    missed once is removed;
-5. an unmatched confirmed track becomes *lost*: it keeps predicting (not shown) and
+6. an unmatched confirmed track becomes *lost*: it keeps predicting (not shown) and
    is recovered, with its ID, by a later detection.
 
 A tentative track is confirmed after ``min_hits`` detections (at once on the first
@@ -71,6 +75,16 @@ WEAK_CONFIDENCE = 0.6
 #: A track's appearance is this much its past and the rest its latest lone detection.
 APPEARANCE_MEMORY = 0.9
 ISOLATION_IOU = 0.1  # a detection overlapping another this much does not update looks
+#: Re-identification gates (:func:`reidentify`): Mahalanobis distance of the centre
+#: (chi-square 95 % for two degrees of freedom is 2.45), distance from the last detected
+#: centre in heights, and the largest change of height (ratio).
+REID_GATE = 2.45
+REID_STILL = 0.5
+REID_SIZE = 1.3
+#: A re-identification needs the track to resemble the detection by this much more than
+#: any other lost track does.
+REID_MARGIN = 0.05
+REID_EDGE = 0.02  # of the frame's longer side: a box this close to an edge is leaving
 
 
 class TrackState(str, Enum):
@@ -115,6 +129,7 @@ class _Track:
     detected_velocity: tuple[float, float] | None = None
     acceleration: float = 0.0
     descriptor: np.ndarray | None = field(default=None, repr=False)  # appearance cue
+    observed: Box = (0.0, 0.0, 0.0, 0.0)  # the box a detection last placed it at
     visual: VisualTracker | None = field(default=None, repr=False)
     # (frame, box) the visual tracker starts from, once a frame without detections
     # needs it: with a detection on every frame no visual tracker is ever built.
@@ -164,7 +179,8 @@ class MultiObjectTracker:
                  low_iou_threshold: float = 0.5, iou_buffer: float = 0.0,
                  high_score: float = 0.6, min_hits: int = 2, max_age: int = 30,
                  psr_threshold: float = 7.0, score_decay: float = 0.95,
-                 workers: int = 1, appearance_weight: float = 0.0) -> None:
+                 workers: int = 1, appearance_weight: float = 0.0,
+                 reid_similarity: float = 0.0) -> None:
         self.lib, self.kind = lib, kind
         self._visual_factory = visual_factory or create_visual_tracker
         self.iou_threshold = iou_threshold
@@ -176,6 +192,7 @@ class MultiObjectTracker:
         self.psr_threshold = psr_threshold
         self.score_decay = score_decay
         self.appearance_weight = appearance_weight
+        self.reid_similarity = reid_similarity
         self._tracks: list[_Track] = []
         self._ids = itertools.count(1)
         self._first_detections = True
@@ -271,6 +288,14 @@ class MultiObjectTracker:
             matched += [(remaining[t], far[d]) for t, d in pairs_far]
             new = [new[j] for j in new_far]
             remaining = [remaining[i] for i in left_far]
+        if self.reid_similarity > 0 and cue is not None and remaining and new:
+            unplaced = [high[j] for j in new]
+            found = reidentify(remaining, unplaced, [looks[id(d)] for d in unplaced],
+                               self.reid_similarity, frame.shape[1], frame.shape[0])
+            matched += [(remaining[t], unplaced[d]) for t, d in found]
+            taken_t, taken_d = {t for t, _ in found}, {d for _, d in found}
+            remaining = [t for i, t in enumerate(remaining) if i not in taken_t]
+            new = [j for k, j in enumerate(new) if k not in taken_d]
         candidates = [t for t in remaining if t.state is TrackState.CONFIRMED]
         pairs_low, _, _ = assign(candidates, low, self.low_iou_threshold)
         matched += [(candidates[t], low[d]) for t, d in pairs_low]
@@ -303,7 +328,7 @@ class MultiObjectTracker:
     def _start(self, frame: np.ndarray, det: Detection, confirm: bool = False,
                look: np.ndarray | None = None) -> _Track:
         track = _Track(next(self._ids), det.box, det.score, det.class_id, det.label,
-                       BoxKalman(det.box), descriptor=look)
+                       BoxKalman(det.box), descriptor=look, observed=det.box)
         if confirm or self._first_detections or self.min_hits <= 1:
             track.state = TrackState.CONFIRMED
         track.seed = (frame, det.box)
@@ -318,7 +343,7 @@ class MultiObjectTracker:
                               velocity[1] - track.detected_velocity[1])
             track.acceleration = float(change) / max(track.frames_since_detection, 1)
         track.detected_velocity = velocity
-        track.box, track.score = det.box, det.score
+        track.box, track.score, track.observed = det.box, det.score, det.box
         track.class_id, track.label = det.class_id, det.label
         track.frames_since_detection = track.frames_unseen = 0
         track.hits += 1
@@ -327,7 +352,7 @@ class MultiObjectTracker:
         track.visual, track.seed = None, (frame, det.box)
 
     def _appearance(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray | None:
-        if self.appearance_weight <= 0 or not detections:
+        if self.appearance_weight <= 0 and self.reid_similarity <= 0 or not detections:
             return None
         return appearance.describe(frame, [d.box for d in detections])
 
@@ -380,6 +405,67 @@ class MultiObjectTracker:
             else:  # the visual tracker lost it: the motion model bridges to the next detection
                 track.visual = None
         return self.tracks
+
+
+def reidentify(tracks: list[_Track], detections: list[Detection], looks: list[np.ndarray],
+               min_similarity: float, width: int, height: int) -> list[tuple[int, int]]:
+    """Re-identification: tracks the detector lost, given back to detections that
+    nothing else took; ``(track, detection)`` index pairs.
+
+    A track the detector lost (hidden behind others, missed) keeps predicting for up to
+    ``max_age`` frames, but after a few frames its predicted box no longer overlaps
+    where the person reappears.  A pair is allowed when
+
+    * the detection's centre lies where the track can be: within :data:`REID_GATE`
+      standard deviations of the Kalman filter's position, whose uncertainty grows with
+      every frame it predicted, or within :data:`REID_STILL` of its height from where
+      it was last detected (OC-SORT's lesson: a hidden person may have stopped);
+    * its height is within a factor :data:`REID_SIZE` of the last detected one;
+    * it looks the same: colour similarity at least ``min_similarity``, and at least
+      :data:`REID_MARGIN` more than to any other track that could be there, so that of
+      two similar people passing close neither takes the other's ID.
+
+    A track last detected at the frame's edge (within :data:`REID_EDGE` of its side)
+    has left the view rather than been hidden: whoever enters there next is someone
+    else.  The allowed pairs are then assigned by similarity.
+    """
+    margin = REID_EDGE * max(width, height)
+    candidates = [i for i, t in enumerate(tracks)
+                  if t.frames_since_detection > 1 and t.descriptor is not None
+                  and not _at_edge(t.observed, width, height, margin)]
+    if not candidates or not detections:
+        return []
+    boxes = np.array([d.box for d in detections], np.float64)
+    centres = boxes[:, :2] + boxes[:, 2:] / 2.0
+    near = np.zeros((len(candidates), len(detections)), bool)
+    for row, index in enumerate(candidates):
+        track = tracks[index]
+        mean, spread = track.kalman.position
+        x, y, w, h = track.observed
+        moved = np.linalg.norm((centres - mean) / spread, axis=1) <= REID_GATE
+        still = np.hypot(*(centres - (x + w / 2.0, y + h / 2.0)).T) <= REID_STILL * h
+        ratio = boxes[:, 3] / max(h, 1.0)
+        near[row] = (moved | still) & (ratio >= 1.0 / REID_SIZE) & (ratio <= REID_SIZE)
+    if not near.any():
+        return []
+    sim = appearance.similarity(np.array([tracks[i].descriptor for i in candidates]),
+                                np.array(looks))
+    plausible = np.where(near, sim, -1.0)
+    ordered = np.sort(plausible, axis=0)
+    runner_up = ordered[-2] if len(candidates) > 1 else np.full(len(detections), -1.0)
+    allowed = near & (sim >= min_similarity) & (sim >= ordered[-1]) \
+        & (sim - runner_up >= REID_MARGIN)
+    if not allowed.any():
+        return []
+    from scipy.optimize import linear_sum_assignment
+
+    rows, cols = linear_sum_assignment(np.where(allowed, sim, 0.0), maximize=True)
+    return [(candidates[r], int(c)) for r, c in zip(rows, cols) if allowed[r, c]]
+
+
+def _at_edge(box: Box, width: int, height: int, margin: float) -> bool:
+    x, y, w, h = box
+    return x <= margin or y <= margin or x + w >= width - margin or y + h >= height - margin
 
 
 def _isolated(boxes: list[Box]) -> list[bool]:
