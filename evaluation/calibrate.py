@@ -9,10 +9,16 @@ The detector runs once over every sequence at the lowest confidence of the grid;
 (confidence, high score) pair then replays those detections through the every-frame
 pipeline (``Network.Architecture: detections-file``: the same tracker, look-ahead and
 output as a run on the model) and is scored against the GT with the devkit's rules.
-The pair with the best mean of MOTA and IDF1 over the sequences wins (ties: the
-earlier pair of the grid).  ``--write`` stores it in ``network/profiles.yml`` for this
-model file (by sha256) and as its architecture's default, with the figures and the
-date.  Prints the ranking as Markdown; progress on stderr.
+
+The thresholds are *fitted on one sequence* (``--fit``, default the first of
+``--seqs``) and *reported on the others* (held out): the pair with the best mean of
+MOTA and IDF1 on the fitting sequence wins (ties: the earlier pair of the grid), and
+its held-out score is the worst over the other sequences of that mean.  A pair is
+refused when its held-out score is below that of the generic thresholds
+(:data:`objecttracker.network.profiles.GENERIC`): then nothing is written and the exit
+status is 1.  ``--write`` stores the pair in ``network/profiles.yml`` for this model
+file (by sha256) and as its architecture's default, with both figures and the date.
+Prints the ranking as Markdown; progress on stderr.
 """
 
 from __future__ import annotations
@@ -32,7 +38,7 @@ from objecttracker.evaluation.datasets import Sequence as MotSequence
 from objecttracker.evaluation.datasets import find_sequences
 from objecttracker.evaluation.metrics import clear_metrics
 from objecttracker.evaluation.mot import markdown, run_sequence
-from objecttracker.network.profiles import PROFILES_FILE, file_sha256
+from objecttracker.network.profiles import GENERIC, PROFILES_FILE, file_sha256
 from objecttracker.pipeline.config import Config, load_config
 
 PROG = "objecttracker.evaluation.calibrate"
@@ -50,10 +56,39 @@ class Trial:
     high_score: float
     scores: dict[str, tuple[float, float]]
 
+    def objective(self, names: Sequence[str]) -> float:
+        """The worst over ``names`` of each sequence's mean of MOTA and IDF1."""
+        return min((self.scores[n][0] + self.scores[n][1]) / 2.0 for n in names)
+
+
+@dataclass(frozen=True)
+class Fit:
+    """The trials ranked on the fitting sequence, and what they give on the others."""
+
+    trials: list[Trial]  # best first on ``fit``
+    fit: str
+    held_out: list[str]
+
     @property
-    def objective(self) -> float:
-        """The mean of MOTA and IDF1 over the sequences."""
-        return sum(m + i for m, i in self.scores.values()) / (2 * len(self.scores))
+    def best(self) -> Trial:
+        return self.trials[0]
+
+    @property
+    def generic(self) -> Trial | None:
+        return next((t for t in self.trials if (t.confidence, t.high_score)
+                     == (GENERIC.confidence, GENERIC.high_score)), None)
+
+    def refused(self) -> str | None:
+        """Why the best pair must not be written (``None``: it may)."""
+        generic = self.generic
+        if not self.held_out or generic is None:
+            return None
+        best, base = self.best.objective(self.held_out), generic.objective(self.held_out)
+        if best < base:
+            return (f"held out on {', '.join(self.held_out)} the fitted thresholds score "
+                    f"{best:.1f}, the generic ones ({GENERIC.confidence:g} / "
+                    f"{GENERIC.high_score:g}) {base:.1f}")
+        return None
 
 
 def dump_detections(seq: MotSequence, config: Config, confidence: float, path: Path) -> None:
@@ -97,8 +132,12 @@ def replay(seq: MotSequence, config: Config, detections: Path, confidence: float
 
 
 def calibrate(config: Config, sequences: list[MotSequence], confidences: Sequence[float],
-              high_scores: Sequence[float]) -> list[Trial]:
-    """Every pair of the grid (high score >= confidence), best first."""
+              high_scores: Sequence[float], fit: str | None = None) -> Fit:
+    """Every pair of the grid (high score >= confidence, the generic pair always in it),
+    ranked on the sequence ``fit`` (default: the first), held out on the others."""
+    fit = fit or sequences[0].name
+    if fit not in {s.name for s in sequences}:
+        raise UserError(f"--fit {fit}: not one of the sequences ({', '.join(s.name for s in sequences)})")
     trials: list[Trial] = []
     with tempfile.TemporaryDirectory(prefix="objecttracker-calibrate-") as folder:
         dumps = {}
@@ -107,17 +146,23 @@ def calibrate(config: Config, sequences: list[MotSequence], confidences: Sequenc
             dumps[seq.name] = Path(folder) / f"{seq.name}.txt"
             dump_detections(seq, config, min(confidences), dumps[seq.name])
         pairs = [(c, h) for c in confidences for h in high_scores if h >= c]
+        generic = (GENERIC.confidence, GENERIC.high_score)
+        pairs += [generic] if generic not in pairs and GENERIC.confidence >= min(confidences) \
+            else []
         for number, (conf, high) in enumerate(pairs, start=1):
             print(f"{PROG}: {number}/{len(pairs)} confidence {conf} high score {high}",
                   file=sys.stderr, flush=True)
             trials.append(Trial(conf, high, {
                 seq.name: replay(seq, config, dumps[seq.name], conf, high)
                 for seq in sequences}))
-    return sorted(trials, key=lambda t: -t.objective)
+    return Fit(sorted(trials, key=lambda t: -t.objective([fit])), fit,
+               [s.name for s in sequences if s.name != fit])
 
 
-def write_profile(model: Path, architecture: str, best: Trial, command: str) -> None:
-    """Store ``best`` for this model file and as ``architecture``'s default."""
+def write_profile(model: Path, architecture: str, fitted: Fit, command: str) -> None:
+    """Store the best pair of ``fitted`` for this model file and as ``architecture``'s
+    default, with its scores on the fitting and on the held-out sequences."""
+    best = fitted.best
     text = PROFILES_FILE.read_text(encoding="utf-8")
     table: dict[str, Any] = yaml.safe_load(text) or {}
     header = text.split("\n\n", 1)[0]
@@ -125,8 +170,11 @@ def write_profile(model: Path, architecture: str, best: Trial, command: str) -> 
     entry = {"name": model.name, "sha256": digest, "architecture": architecture,
              "confidence": best.confidence, "high_score": best.high_score,
              "calibrated": {"date": datetime.date.today().isoformat(), "command": command,
-                            "every_frame": {name: {"mota": round(m, 1), "idf1": round(i, 1)}
-                                            for name, (m, i) in best.scores.items()}}}
+                            "every_frame": {
+                                "fit": _figures(best, [fitted.fit]),
+                                "held_out": _figures(best, fitted.held_out),
+                                "generic_held_out": _figures(fitted.generic, fitted.held_out)
+                                if fitted.generic else {}}}}
     models = [e for e in table.get("models", []) if e.get("sha256") != digest] + [entry]
     architectures = dict(table.get("architectures", {}))
     architectures[architecture] = {"confidence": best.confidence,
@@ -137,12 +185,22 @@ def write_profile(model: Path, architecture: str, best: Trial, command: str) -> 
     PROFILES_FILE.write_text(f"{header}\n\n{body}", encoding="utf-8")
 
 
-def ranking(trials: list[Trial], top: int = 10) -> str:
-    names = list(trials[0].scores)
-    header = ["Confidence", "HighScore", "mean"] + [f"{n} MOTA / IDF1" for n in names]
-    rows = [[f"{t.confidence:g}", f"{t.high_score:g}", f"{t.objective:.1f}"]
+def _figures(trial: Trial, names: Sequence[str]) -> dict[str, dict[str, float]]:
+    return {n: {"mota": round(trial.scores[n][0], 1), "idf1": round(trial.scores[n][1], 1)}
+            for n in names}
+
+
+def ranking(fitted: Fit, top: int = 10) -> str:
+    names = [fitted.fit] + fitted.held_out
+    header = ["Confidence", "HighScore", f"fit ({fitted.fit})", "held out (worst)"] + [
+        f"{n} MOTA / IDF1" for n in names]
+    shown = fitted.trials[:top]
+    if fitted.generic is not None and fitted.generic not in shown:
+        shown.append(fitted.generic)
+    rows = [[f"{t.confidence:g}", f"{t.high_score:g}", f"{t.objective([fitted.fit]):.1f}",
+             f"{t.objective(fitted.held_out):.1f}" if fitted.held_out else "—"]
             + [f"{t.scores[n][0]:.1f} / {t.scores[n][1]:.1f}" for n in names]
-            for t in trials[:top]]
+            for t in shown]
     return markdown(header, rows)
 
 
@@ -153,6 +211,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA,
                         help="MOTChallenge dataset folder (default: ../shared/data/mot15)")
     parser.add_argument("--seqs", nargs="+", default=list(DEFAULT_SEQS))
+    parser.add_argument("--fit", default=None,
+                        help="the sequence the thresholds are fitted on (default: the first "
+                             "of --seqs); the others are held out")
     parser.add_argument("--video-dir", default="asset:",
                         help="where sequences without img1/ find their video (default: "
                              "the asset cache)")
@@ -168,18 +229,24 @@ def main(argv: list[str] | None = None) -> int:
             "Network.Model": str(args.model), "Network.Architecture": args.architecture},
             origin=PROG)
         sequences = find_sequences(args.data, args.seqs, video_dir=args.video_dir)
-        trials = calibrate(config, sequences, args.confidences, args.high_scores)
+        fitted = calibrate(config, sequences, args.confidences, args.high_scores, args.fit)
     except UserError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
-    print(ranking(trials))
-    best = trials[0]
-    print(f"\nbest: Network.Confidence {best.confidence:g}, Tracker.HighScore "
-          f"{best.high_score:g} (mean of MOTA and IDF1 {best.objective:.1f})")
+    print(ranking(fitted))
+    best = fitted.best
+    held = (f", held out {best.objective(fitted.held_out):.1f}" if fitted.held_out else "")
+    print(f"\nbest on {fitted.fit}: Network.Confidence {best.confidence:g}, Tracker.HighScore "
+          f"{best.high_score:g} (mean of MOTA and IDF1 {best.objective([fitted.fit]):.1f}"
+          f"{held})")
+    refusal = fitted.refused()
+    if refusal:
+        print(f"{PROG}: refused: {refusal}; nothing written", file=sys.stderr)
+        return 1
     if args.write:
         architecture = args.architecture if args.architecture != "auto" else _architecture(config)
         command = "python -m " + " ".join([PROG] + [str(a) for a in (argv or sys.argv[1:])])
-        write_profile(args.model, architecture, best, command)
+        write_profile(args.model, architecture, fitted, command)
         print(f"written to {PROFILES_FILE}")
     return 0
 
