@@ -32,7 +32,7 @@ Network:
   Dataset: COCO        # label set of the model
   Classes: [person]    # classes to keep; [] = all
   Confidence: auto     # minimum detection score; auto = the model's calibrated value
-                       # (network/profiles.yml: YOLOX-nano 0.5), a number always wins
+                       # (network/profiles.yml: YOLOX-nano 0.3), a number always wins
   Nms: 0.45            # NMS IoU threshold
   InputSize: null      # network input side; null = the model's own size; auto = per
                        # detection, the largest of InputSizes that fits the frame budget

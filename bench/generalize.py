@@ -63,10 +63,11 @@ DEFAULT_CACHE = REPO_ROOT / "out" / "generalize"
 DUMP_CONFIDENCE = 0.1
 PEER_SCORES = (0.3, 0.4, 0.5, 0.6, 0.7)
 JPEG_QUALITY = 95
-#: Configurations scored unless ``--no-defaults``: the shipped default and the schedules
-#: whose identity the issues follow.
+#: Configurations scored unless ``--no-defaults``: the shipped default (and without its
+#: re-identification) and the schedules whose identity the issues follow.
 DEFAULT_CONFIGS: dict[str, dict[str, Any]] = {
     "default (interval 4 MEDIANFLOW)": {},
+    "default without re-identification": {"Tracker.ReidSimilarity": 0.0},
     "every frame": {"Tracker.Scheduler": "every_frame"},
     "adaptive MEDIANFLOW": {"Tracker.Scheduler": "adaptive"},
 }
