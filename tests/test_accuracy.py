@@ -12,7 +12,8 @@ from objecttracker.evaluation.accuracy_table import evaluate
 from tests.conftest import shared_path
 
 # (interval, look-ahead) -> (MOTA floor, IDF1 floor) with the shipped defaults (YOLOX-nano's
-# calibrated thresholds 0.5 / 0.65, the appearance cue, RecoveryFrames 8); measured
+# calibrated thresholds, the appearance cue, RecoveryFrames 8; floors set 2026-12-21 and still
+# held with re-identification and the 0.3 / 0.65 profile, 2026-12-22); measured then
 # 67.4/77.5 (every frame), 64.9/78.6 (interval 4), 73.5/84.7 (interval 4 with
 # Tracker.Lookahead, the default)
 FLOORS = {(1, False): (0.654, 0.755), (4, False): (0.629, 0.766), (4, True): (0.715, 0.827)}

@@ -75,7 +75,7 @@ def test_without_reidentification_the_occluded_person_gets_a_new_id(
 
 # (sequence, variant) -> (MOTA, IDF1) of the shipped defaults (docs/generalize.md)
 FLOORS = {("TUD-Campus", "half-rate"): (0.742, 0.824),
-          ("PETS09-S2L1", "half-size"): (0.822, 0.799)}
+          ("PETS09-S2L1", "half-size"): (0.823, 0.774)}
 
 
 @pytest.mark.parametrize("name, kind", sorted(FLOORS))

@@ -2,7 +2,7 @@
 
 Every frame a detection is what live mode runs when the machine keeps up, so it is the
 identity users see most.  The counts below are what the shipped configuration measured
-(``Tracker.Scheduler: every_frame``, YOLOX-nano, docs/accuracy.md#every-frame-identity);
+(``Tracker.Scheduler: every_frame``, YOLOX-nano, measured by these tests' runs);
 each test allows a small margin, and checks that the appearance cue is what keeps them
 that low.
 """

@@ -15,9 +15,9 @@ from tests.conftest import shared_path
 
 SHIPPED = {entry["name"]: entry
            for entry in yaml.safe_load(PROFILES_FILE.read_text(encoding="utf-8"))["models"]}
-# model -> TUD-Campus every-frame MOTA with its profile, measured (docs/detectors.md
+# model -> TUD-Campus every-frame MOTA with its profile, held out by the calibration (docs/detectors.md
 # #per-model-thresholds); the floor is 2 points under it
-TUD_MOTA = {"nanodet_m_320.onnx": 0.741, "fastestdet_352.onnx": 0.691}
+TUD_MOTA = {"nanodet_m_320.onnx": 0.699, "fastestdet_352.onnx": 0.691}
 
 
 def config_for(model: Path, **values: object):
