@@ -22,8 +22,8 @@ The configured detector (``Network.Model`` of the config, YOLOX-nano by default)
 once over each variant at a low confidence (cached in ``CACHE/SEQ_VARIANT/det/``);
 every configuration then replays those detections through the real pipeline
 (``Network.Architecture: detections-file``, the model's own thresholds: equivalent to
-running the model, see :func:`replay_config`), and is scored with motmetrics (MOTA,
-IDF1, ID switches; all GT rows, devkit filtering).  The peers (:data:`bench.peer.PEERS`:
+running the model, see :func:`objecttracker.evaluation.calibrate.replaying`), and is
+scored with motmetrics (MOTA, IDF1, ID switches; all GT rows, devkit filtering).  The peers (:data:`bench.peer.PEERS`:
 SORT, OC-SORT, ByteTrack from roboflow ``trackers``, every frame) track the same
 detections, each at the best of :data:`PEER_SCORES` *on each variant* (an upper bound
 for them, a fair target for us); the *strongest peer* of a column is the best of them.
@@ -191,21 +191,14 @@ def detections(folder: Path, config: Any) -> Path:
 
 # ----------------------------------------------------------------------------- running
 def replay_config(config: Any, overrides: dict[str, Any], dets: Path) -> Any:
-    """``config`` with ``overrides``, its detector replaced by the dumped detections.
-
-    The model's thresholds (``auto`` resolved from its profile) filter the dump, and no
-    NMS runs again: the dump is already suppressed, and suppression only ever removes a
-    box under a higher-scoring one, so filtering after it keeps exactly the boxes the
-    model would have given at that threshold.
-    """
+    """``config`` with ``overrides``, its detector replaced by the dumped detections at
+    the model's own thresholds (``auto`` resolved from its profile):
+    :func:`objecttracker.evaluation.calibrate.replaying`."""
+    from objecttracker.evaluation.calibrate import replaying
     from objecttracker.network.profiles import resolved_thresholds
 
     configured = config.with_overrides(overrides, origin=PROG)
-    confidence, high_score = resolved_thresholds(configured)
-    return configured.with_overrides({
-        "Network.Architecture": "detections-file", "Network.Model": str(dets),
-        "Network.Confidence": confidence, "Network.Nms": 1.0,
-        "Tracker.HighScore": high_score, "Logger.Status": False}, origin=PROG)
+    return replaying(configured, dets, *resolved_thresholds(configured), origin=PROG)
 
 
 def score(gt: Path, results: Path) -> dict[str, float]:

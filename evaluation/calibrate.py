@@ -116,14 +116,26 @@ def dump_detections(seq: MotSequence, config: Config, confidence: float, path: P
     path.write_text("".join(rows), encoding="utf-8")
 
 
+def replaying(config: Config, detections: Path, confidence: float, high_score: float,
+              origin: str = PROG) -> Config:
+    """``config`` with its detector replaced by a dump of :func:`dump_detections`.
+
+    ``confidence`` filters the dump and no NMS runs again: the dump is already
+    suppressed, and suppression only ever removes a box under a higher-scoring one, so
+    filtering after it keeps exactly the boxes the model gives at that threshold.
+    """
+    return config.with_overrides({
+        "Network.Architecture": "detections-file", "Network.Model": str(detections),
+        "Network.Confidence": confidence, "Network.Nms": 1.0,
+        "Tracker.HighScore": high_score, "Logger.Status": False}, origin=origin)
+
+
 def replay(seq: MotSequence, config: Config, detections: Path, confidence: float,
            high_score: float) -> tuple[float, float]:
     """MOTA and IDF1 (%) of the every-frame pipeline on ``detections`` at these thresholds."""
-    run_config = config.with_overrides({
-        "Network.Architecture": "detections-file", "Network.Model": str(detections),
-        "Network.Confidence": confidence, "Network.Nms": 1.0,
-        "Tracker.HighScore": high_score, "Tracker.Scheduler": "every_frame",
-        "Logger.Status": False}, origin=PROG)
+    run_config = replaying(config.with_overrides({"Tracker.Scheduler": "every_frame"},
+                                                 origin=PROG),
+                           detections, confidence, high_score)
     with tempfile.TemporaryDirectory(prefix="objecttracker-calibrate-") as folder:
         results = Path(folder) / "results.txt"
         run_sequence(seq, run_config, progress=False, results_path=results)
