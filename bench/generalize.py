@@ -417,15 +417,9 @@ def _main(args: argparse.Namespace, argv: list[str]) -> int:
             if results.is_file():
                 rows[label][folder.name] = score(folder / "gt" / "gt.txt", results)
     names = [f.name for f in folders]
-    if peers:
-        for peer in sorted({p for by_peer in peers.values() for p in by_peer}):
-            rows[f"peer {peer} (best score per variant)"] = {
-                v: by_peer[peer] for v, by_peer in peers.items() if peer in by_peer}
-        strongest = strongest_peer(peers)
-        rows["strongest peer (best per column)"] = strongest
-    text = _report(rows, strongest if peers else {}, names, sequences, args)
+    text = _report(rows, peers, names, sequences)
     print(text)
-    stamp = f"`python -m {PROG} {' '.join(shlex.quote(a) for a in argv)}`".replace("  ", " ")
+    stamp = f"`python -m {PROG} {' '.join(shlex.quote(a) for a in argv)}`"
     if args.report:
         args.report.parent.mkdir(parents=True, exist_ok=True)
         args.report.write_text(f"# Validation protocol\n\n{stamp}, "
@@ -445,24 +439,32 @@ def _run(jobs: list[Any], workers: int) -> Iterable[tuple[str, str, Any]]:
         yield from pool.map(_job, jobs)
 
 
-def _report(rows: dict[str, dict[str, dict[str, float]]], strongest: dict[str, Any],
-            names: list[str], sequences: list[Any], args: argparse.Namespace) -> str:
+def _report(rows: dict[str, dict[str, dict[str, float]]],
+            peers: dict[str, dict[str, dict[str, float]]], names: list[str],
+            sequences: list[Any]) -> str:
+    """The Markdown report: per sequence the configurations' rows (``rows``) and the
+    peers' (``peers``: variant -> peer -> scores), the worst cases, the goal check."""
+    shown = dict(rows)
+    for peer in sorted({p for by_peer in peers.values() for p in by_peer}):
+        shown[f"peer {peer} (best score per variant)"] = {
+            v: by_peer[peer] for v, by_peer in peers.items() if peer in by_peer}
+    strongest = strongest_peer(peers)
+    if strongest:
+        shown["strongest peer (best per column)"] = strongest
     parts = []
     for seq in sequences:
         columns = [n for n in names if n.startswith(f"{seq.name}_")]
         short = {n: n[len(seq.name) + 1:] for n in columns}
         renamed = {label: {short[v]: c for v, c in cells.items() if v in short}
-                   for label, cells in rows.items()}
+                   for label, cells in shown.items()}
         parts.append(f"## {seq.name}\n\nMOTA / IDF1 (%) per variant; bold: the row's "
                      f"worst.\n\n" + table(renamed, list(short.values())))
-    parts.append("## Worst case over every sequence and variant\n\n" + _overall(rows, names))
+    parts.append("## Worst case over every sequence and variant\n\n" + _overall(shown, names))
     if strongest:
-        parts.append("## Against the strongest peer\n\n" + goal_check(
-            {k: v for k, v in rows.items() if not k.startswith(("peer ", "strongest"))},
-            strongest, names))
+        parts.append("## Against the strongest peer\n\n" + goal_check(rows, strongest, names))
         parts.append("Peers' score thresholds per variant: " + "; ".join(
-            f"{v}: " + ", ".join(f"{p} {c['score']:g}" for p, c in by_peer.items())
-            for v, by_peer in _peer_scores(rows).items()))
+            f"{v}: " + ", ".join(f"{p} {c['score']:g}" for p, c in sorted(by_peer.items()))
+            for v, by_peer in peers.items()))
     return "\n\n".join(parts)
 
 
@@ -477,16 +479,6 @@ def _overall(rows: dict[str, dict[str, dict[str, float]]], names: list[str]) -> 
         (mv, mota), (iv, idf1) = worst(present, "mota"), worst(present, "idf1")
         body.append([label, f"{mota:.1f}", mv, f"{idf1:.1f}", iv])
     return markdown(["configuration", "worst MOTA", "on", "worst IDF1", "on"], body, "lrlrl")
-
-
-def _peer_scores(rows: dict[str, dict[str, dict[str, float]]]) -> dict[str, dict[str, Any]]:
-    out: dict[str, dict[str, Any]] = {}
-    for label, cells in rows.items():
-        if label.startswith("peer "):
-            name = label.split(" ")[1]
-            for variant, cell in cells.items():
-                out.setdefault(variant, {})[name] = cell
-    return out
 
 
 if __name__ == "__main__":
