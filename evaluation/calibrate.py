@@ -159,8 +159,8 @@ def calibrate(config: Config, sequences: list[MotSequence], confidences: Sequenc
             dump_detections(seq, config, min(confidences), dumps[seq.name])
         pairs = [(c, h) for c in confidences for h in high_scores if h >= c]
         generic = (GENERIC.confidence, GENERIC.high_score)
-        pairs += [generic] if generic not in pairs and GENERIC.confidence >= min(confidences) \
-            else []
+        if generic not in pairs and GENERIC.confidence >= min(confidences):  # in the dump
+            pairs.append(generic)
         for number, (conf, high) in enumerate(pairs, start=1):
             print(f"{PROG}: {number}/{len(pairs)} confidence {conf} high score {high}",
                   file=sys.stderr, flush=True)

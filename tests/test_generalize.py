@@ -112,8 +112,9 @@ def test_calibrate_reports_held_out_figures_on_real_frames(
                              str(cache), "--seqs", "TUD-Campus_first-half",
                              "TUD-Campus_second-half", "--confidences", "0.3",
                              "--high-scores", "0.65", "0.8"])
-    out = capsys.readouterr().out
-    assert status == 0 or "refused" in capsys.readouterr().err
+    captured = capsys.readouterr()
+    out = captured.out
+    assert status == 0 or "refused" in captured.err
     assert "held out (worst)" in out and "best on TUD-Campus_first-half" in out
     rows = [line for line in out.splitlines() if line.startswith("| 0.3 |")]
     assert len(rows) == 2 and all(line.count("/") == 2 for line in rows), out
