@@ -25,7 +25,7 @@ every configuration then replays those detections through the real pipeline
 running the model, see :func:`objecttracker.evaluation.calibrate.replaying`), and is
 scored with motmetrics (MOTA, IDF1, ID switches; all GT rows, devkit filtering).  The peers (:data:`bench.peer.PEERS`:
 SORT, OC-SORT, ByteTrack from roboflow ``trackers``, every frame) track the same
-detections, each at the best of :data:`PEER_SCORES` *on each variant* (an upper bound
+detections, each at the best of :data:`bench.peer.PEER_SCORES` *on each variant* (an upper bound
 for them, a fair target for us); the *strongest peer* of a column is the best of them.
 
 A configuration's score is its **worst** variant, never the mean: the table shows
@@ -61,7 +61,6 @@ DEFAULT_CACHE = REPO_ROOT / "out" / "generalize"
 #: The detections every configuration replays are dumped at this confidence (below
 #: every threshold a configuration or a peer uses).
 DUMP_CONFIDENCE = 0.1
-PEER_SCORES = (0.3, 0.4, 0.5, 0.6, 0.7)
 JPEG_QUALITY = 95
 #: Configurations scored unless ``--no-defaults``: the shipped default (and without its
 #: re-identification) and the schedules whose identity the issues follow.
@@ -224,30 +223,17 @@ def run_pipeline(folder: Path, config: Any, overrides: dict[str, Any], dets: Pat
 
 
 def run_peers(folder: Path, dets: Path) -> dict[str, dict[str, float]]:
-    """Every peer at every score of :data:`PEER_SCORES` on one variant; per peer its best
-    (by IDF1, then MOTA) with the score it took."""
-    from bench.peer import PEERS, make_peer, peer_rows
+    """Every peer at its best score of :data:`bench.peer.PEER_SCORES` on one variant
+    (:func:`bench.peer.best_score`), in this report's units (%)."""
+    from bench.peer import PEERS, best_score
     from objecttracker.network.detections_file import read_mot_detections
 
     seq = load_variant(folder)
     table = read_mot_detections(dets)
-    frames = {f: table[table[:, 0] == f] for f in range(1, (seq.length or 0) + 1)}
-    best: dict[str, dict[str, float]] = {}
-    with tempfile.TemporaryDirectory(prefix="objecttracker-generalize-") as scratch:
-        for name in PEERS:
-            for threshold in PEER_SCORES:
-                tracker = make_peer(name, seq.fps, threshold)
-                rows: list[str] = []
-                for number, found in frames.items():
-                    found = found[found[:, 6] >= threshold]
-                    rows += peer_rows(tracker, number, found[:, 2:6], found[:, 6])
-                results = Path(scratch) / f"{name}-{threshold}.txt"
-                results.write_text("".join(rows), encoding="utf-8")
-                scores = score(seq.require_gt(), results) | {"score": threshold}
-                if name not in best or (scores["idf1"], scores["mota"]) > (
-                        best[name]["idf1"], best[name]["mota"]):
-                    best[name] = scores
-    return best
+    frames = {f: table[table[:, 0] == f][:, 2:7] for f in range(1, (seq.length or 0) + 1)}
+    best = {name: best_score(name, seq.fps, frames, seq.require_gt()) for name in PEERS}
+    return {name: {"mota": 100.0 * b["mota"], "idf1": 100.0 * b["idf1"], "idsw": b["idsw"],
+                   "score": b["score"]} for name, b in best.items()}
 
 
 def _job(job: tuple[str, str, Path, dict[str, Any], Path | None]) -> tuple[str, str, Any]:

@@ -2,14 +2,17 @@
 
     python -m bench.suite [--sequences PETS09-S2L1 TUD-Campus] [--quick] [--repeat N]
                           [--max-frames N] [--no-heavy] [--no-overlap]
-                          [--plot docs/img/speed_accuracy.png] [--json PATH]
+                          [--plot docs/img/speed_accuracy.png] [--report PATH] [--json PATH]
 
 For each sequence it runs, each in its own child process (``python -m bench.suite
 --one CONFIG_JSON``, which prints one JSON line), so peak RSS is per configuration:
 
-* the peer pipeline (:mod:`bench.peer`: OpenCV decode → the same YOLOX-nano detector →
-  roboflow ``trackers`` ByteTrack, every frame, one loop), first and last; its FPS is
-  the mean of both runs and every FPS is also given as a ratio to it;
+* the peer pipelines (:mod:`bench.peer`: OpenCV decode → the same YOLOX-nano detector →
+  roboflow ``trackers`` SORT, OC-SORT or ByteTrack, every frame, one loop), each at its
+  best score threshold on the sequence (:func:`bench.peer.best_score` over one
+  detection pass, before the timed runs), first; ByteTrack again last: the mean FPS
+  of its two runs is the reference every FPS is also given as a ratio to (**×peer**),
+  and the *strongest peer* row takes each accuracy column's best peer;
 * ``every_frame``; ``interval`` 2/4/8 × MOSSE, MEDIANFLOW, KCF; interval 4 with the
   motion model alone (``NONE``) and MOSSE/MEDIANFLOW without ``Tracker.Lookahead``; the
   ``buffer`` scheduler (MEDIANFLOW); ``adaptive`` (MEDIANFLOW, MOSSE, KCF, the motion
@@ -31,7 +34,8 @@ without spin-waiting, and one core fewer, on every_frame with one network thread
 interval 4 MOSSE;
 ``Tracker.Workers`` 1/2 on interval 4 MEDIANFLOW).
 
-Prints a Markdown report on stdout (progress on stderr) and, with ``--plot PATH``, the
+Prints a Markdown report on stdout (progress on stderr; ``--report PATH`` also writes
+it, headed by the command and date) and, with ``--plot PATH``, the
 speed–accuracy plot (docs/img/speed_accuracy.png is the docs' figure: only a full run
 should write it).  ``--quick``: PETS09-S2L1 only, 100 frames, a few configurations
 (smoke check).  Nothing asserts on timings.
@@ -40,9 +44,11 @@ should write it).  ``--quick``: PETS09-S2L1 only, 100 frames, a few configuratio
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
 import os
 import platform
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -53,13 +59,16 @@ from typing import Any, Sequence
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 
 from bench.common import DEFAULT_MODEL, DEFAULT_SOURCE, REPO_ROOT, SHARED  # noqa: E402
-from bench.peer import peak_rss_mib, percentile, run_peer, truncated_gt  # noqa: E402
+from bench.peer import (PEERS, best_scores, peak_rss_mib, percentile, run_peer,  # noqa: E402
+                        truncated_gt)
 from bench.pipeline_fps import core_count, cpu_model, load_average, versions  # noqa: E402
 
 MOT15 = SHARED / "data" / "mot15"
 PROG = "bench.suite"
 HEAVY_INPUT_SIZE = 960  # YOLOX-nano's input for the heavy-detector regime (its own: 416)
 REALTIME_FPS = 30
+#: The peer whose mean FPS (first and last run) is the suite's speed reference.
+REFERENCE_PEER = "ByteTrack"
 
 
 def sequence_paths(name: str) -> tuple[str, str]:
@@ -74,6 +83,8 @@ def sequence_paths(name: str) -> tuple[str, str]:
 # ----------------------------------------------------------------------- configurations
 def spec(label: str, sequence: str, scheduler: str | None = None, tracker: str = "MEDIANFLOW",
          interval: int | None = None, **extra: Any) -> dict[str, Any]:
+    """One configuration to run: a pipeline (``scheduler`` given) or, with ``peer=NAME``
+    in ``extra``, a peer pipeline."""
     overrides: dict[str, Any] = {}
     if scheduler is not None:
         overrides = {"Tracker.Scheduler": scheduler, "Tracker.Type": tracker}
@@ -90,14 +101,18 @@ AUTO_TARGET = 50
 AUTO = {"Network.InputSize": "auto", "Tracker.TargetFps": AUTO_TARGET}
 
 
+def peer_configs(sequence: str) -> list[dict[str, Any]]:
+    return [spec(f"peer {name}", sequence, peer=name) for name in PEERS]
+
+
 def main_configs(sequence: str, quick: bool) -> list[dict[str, Any]]:
     if quick:
-        return [spec("peer ByteTrack", sequence),
+        return [*peer_configs(sequence),
                 spec("every_frame", sequence, "every_frame"),
                 spec("interval 4 MOSSE", sequence, "interval", "MOSSE", 4),
                 spec("interval 4 MEDIANFLOW", sequence, "interval", "MEDIANFLOW", 4),
                 spec("adaptive MEDIANFLOW", sequence, "adaptive")]
-    configs = [spec("peer ByteTrack", sequence), spec("every_frame", sequence, "every_frame")]
+    configs = [*peer_configs(sequence), spec("every_frame", sequence, "every_frame")]
     for interval in (2, 4, 8):
         for tracker in ("MOSSE", "MEDIANFLOW", "KCF"):
             configs.append(spec(f"interval {interval} {tracker}", sequence, "interval",
@@ -116,7 +131,7 @@ def main_configs(sequence: str, quick: bool) -> list[dict[str, Any]]:
                      sequence, "interval", "MEDIANFLOW", 4, overrides=AUTO),
                 spec(f"auto: adaptive MEDIANFLOW, InputSize auto, {AUTO_TARGET} FPS target",
                      sequence, "adaptive", overrides=AUTO),
-                spec("peer ByteTrack (again)", sequence)]
+                spec(f"peer {REFERENCE_PEER} (again)", sequence, peer=REFERENCE_PEER)]
     return configs
 
 
@@ -243,7 +258,8 @@ def run_one(cfg: dict[str, Any]) -> dict[str, Any]:
     model = cfg.get("model") or str(DEFAULT_MODEL)
     if cfg["kind"] == "peer":
         source, gt = sequence_paths(cfg["sequence"])
-        out = run_peer(source, model, gt=gt, max_frames=cfg.get("max_frames"))
+        out = run_peer(source, model, peer=cfg["peer"], score=cfg["score"], gt=gt,
+                       max_frames=cfg.get("max_frames"))
     else:
         out = run_pipeline_config(cfg, model)
     out["peak_rss_mb"] = round(peak_rss_mib(), 1)
@@ -268,18 +284,29 @@ def _f(value: Any, digits: int = 1) -> str:
         return "–"
 
 
+def strongest_peer(rows: list[dict[str, Any]]) -> dict[str, float]:
+    """The best peer run's MOTA and the best peer run's IDF1 (each column's own best)."""
+    peers = [r for r in rows if r["kind"] == "peer"]
+    return {key: max(r[key] for r in peers) for key in ("mota", "idf1")}
+
+
 def main_table(rows: list[dict[str, Any]], peer_fps: float) -> str:
     lines = ["| config | FPS | ×peer | decode ms | detect ms | track ms | detections | "
              "latency p50/p95 ms | delay frames p95/max | peak RSS MB | MOTA | IDF1 |",
              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
-        name = f"**{r['label']}**" if r["kind"] == "peer" else r["label"]
+        name = (f"**{r['label']}** (score {r['score']:g})" if r["kind"] == "peer"
+                else r["label"])
         lines.append(
             f"| {name} | {_f(r['fps'])} | {_f(r['fps'] / peer_fps, 2)} | {_f(r['decode_ms'])} "
             f"| {_f(r['detect_ms'])} | {_f(r['track_ms'])} | {r['detections_run']} "
             f"| {_f(r['latency_p50_ms'], 0)}/{_f(r['latency_p95_ms'], 0)} "
             f"| {_f(r['delay_p95_frames'], 0)}/{r['delay_max_frames']} "
             f"| {_f(r['peak_rss_mb'], 0)} | {_f(100 * r['mota'])} | {_f(100 * r['idf1'])} |")
+    if any(r["kind"] == "peer" for r in rows):
+        best = strongest_peer(rows)
+        lines.append("| **strongest peer** (best per column) |" + " |" * 9
+                     + f" {_f(100 * best['mota'])} | {_f(100 * best['idf1'])} |")
     return "\n".join(lines)
 
 
@@ -302,23 +329,20 @@ def goals(by_seq: dict[str, list[dict[str, Any]]], peers: dict[str, float]) -> l
     out = []
     for seq, rows in by_seq.items():
         peer_fps = peers[seq]
-        peer = next(r for r in rows if r["kind"] == "peer")
-        peer_mota = sum(r["mota"] for r in rows if r["kind"] == "peer") / \
-            sum(1 for r in rows if r["kind"] == "peer")
+        best = strongest_peer(rows)
+        peer_mota, peer_idf1 = best["mota"], best["idf1"]
         get = {r["label"]: r for r in rows}
         for name in ("interval 4 MOSSE", "interval 4 MEDIANFLOW"):
             if name in get:
                 r = get[name]
                 ok = r["fps"] >= 2.5 * peer_fps and r["mota"] >= peer_mota
-                out.append(f"- {seq}, {name} ≥ 2.5× peer FPS at ≥ its MOTA: "
+                out.append(f"- {seq}, {name} ≥ 2.5× peer FPS at ≥ the strongest peer's MOTA: "
                            f"**{'met' if ok else 'not met'}** ({r['fps'] / peer_fps:.3f}×, "
-                           f"MOTA {100 * r['mota']:.1f} vs peer {100 * peer_mota:.1f})")
+                           f"MOTA {100 * r['mota']:.1f} vs {100 * peer_mota:.1f})")
         if "every_frame" in get:
             ratio = get["every_frame"]["fps"] / peer_fps
             out.append(f"- {seq}, every_frame ≥ 1.15× peer: **{'met' if ratio >= 1.15 else 'not met'}**"
                        f" ({ratio:.3f}×)")
-        peer_idf1 = sum(r["idf1"] for r in rows if r["kind"] == "peer") / \
-            sum(1 for r in rows if r["kind"] == "peer")
         for tracker in ("MOSSE", "MEDIANFLOW", "KCF"):
             fixed = [r for r in rows if r["label"] in
                      {f"interval {n} {tracker}" for n in (2, 4, 8)}]
@@ -335,17 +359,17 @@ def goals(by_seq: dict[str, list[dict[str, Any]]], peers: dict[str, float]) -> l
                        f"2, 4 and 8 {tracker}: **{'met' if len(beaten) == len(fixed) else 'not met'}**"
                        f" (beats {len(beaten)} of {len(fixed)}: {', '.join(sorted(beaten)) or '-'};"
                        f" {best})")
-        if seq == "PETS09-S2L1":
-            cheap = [r for r in rows if r["label"] in
-                     ("adaptive MOSSE", "adaptive NONE (motion only)")]
+        cheap = [r for r in rows if r["label"] in
+                 ("adaptive MOSSE", "adaptive NONE (motion only)")]
+        if seq == "PETS09-S2L1" and cheap:
             ok = [r["label"] for r in cheap if r["fps"] >= 3 * peer_fps
                   and r["mota"] >= peer_mota and r["idf1"] >= peer_idf1]
-            out.append(f"- {seq}, adaptive MOSSE or motion model ≥ 3× peer FPS at ≥ its MOTA and "
+            out.append(f"- {seq}, adaptive MOSSE or motion model ≥ 3× peer FPS at ≥ the "
+                       "strongest peer's MOTA and "
                        f"IDF1: **{'met' if ok else 'not met'}** ("
                        + "; ".join(f"{r['label']} {r['fps'] / peer_fps:.2f}×, "
                                    f"{100 * r['mota']:.1f} / {100 * r['idf1']:.1f}" for r in cheap)
-                       + f"; peer {100 * peer_mota:.1f} / {100 * peer_idf1:.1f})")
-        del peer
+                       + f"; strongest peer {100 * peer_mota:.1f} / {100 * peer_idf1:.1f})")
     pets = by_seq.get("PETS09-S2L1")
     if pets:
         peak = max(r["peak_rss_mb"] for r in pets)
@@ -367,7 +391,7 @@ def plot(by_seq: dict[str, list[dict[str, Any]]], peers: dict[str, float], path:
             x, y = r["fps"], 100 * r["mota"]
             if r["kind"] == "peer":
                 ax.scatter([x], [y], s=220, marker="*", color="crimson", zorder=5)
-                ax.annotate("peer ByteTrack", (x, y), textcoords="offset points", xytext=(6, -12),
+                ax.annotate(r["label"], (x, y), textcoords="offset points", xytext=(6, -12),
                             color="crimson", fontsize=8)
                 continue
             tracker = next((t for t in markers if t in r["label"]), "NONE")
@@ -390,6 +414,12 @@ def plot(by_seq: dict[str, list[dict[str, Any]]], peers: dict[str, float], path:
 
 
 # ----------------------------------------------------------------------- driver
+def reference_fps(rows: list[dict[str, Any]]) -> float:
+    """The speed reference of a sequence: the mean FPS of its :data:`REFERENCE_PEER` runs."""
+    fps = [r["fps"] for r in rows if r.get("peer") == REFERENCE_PEER]
+    return sum(fps) / len(fps) if fps else float("nan")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=f"python -m {PROG}",
                                      description=__doc__.split("\n\n")[0])
@@ -403,6 +433,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--repeat", type=int, default=1,
                         help="runs per configuration; the one with the median FPS is "
                              "reported (default 1)")
+    parser.add_argument("--report", default=None, metavar="PATH",
+                        help="also write the Markdown report here, headed by the command "
+                             "and date")
     parser.add_argument("--json", default=None, help="also write every raw result here")
     parser.add_argument("--one", metavar="CONFIG_JSON", default=None, help=argparse.SUPPRESS)
     return parser
@@ -429,7 +462,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     loads: list[float] = []
     plan: list[tuple[str, dict[str, Any]]] = []
     for seq in sequences:
-        plan += [("main", c) for c in main_configs(seq, args.quick)]
+        print(f"{PROG}: {seq}: picking each peer's score threshold", file=sys.stderr, flush=True)
+        source, gt = sequence_paths(seq)
+        best = best_scores(PEERS, source, str(DEFAULT_MODEL), gt, max_frames)
+        for cfg in main_configs(seq, args.quick):
+            if cfg["kind"] == "peer":
+                cfg["score"] = best[cfg["peer"]]["score"]
+            plan.append(("main", cfg))
     if not args.no_heavy:
         plan += [("heavy", c) for c in heavy_configs(sequences[0])]
     if not args.no_overlap and not args.quick:
@@ -461,8 +500,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for group, r in results:
         if group == "main":
             by_seq.setdefault(r["sequence"], []).append(r)
-    peers = {seq: sum(r["fps"] for r in rows if r["kind"] == "peer") /
-             sum(1 for r in rows if r["kind"] == "peer") for seq, rows in by_seq.items()}
+    peers = {seq: reference_fps(rows) for seq, rows in by_seq.items()}
     lib = versions()
     try:
         from importlib.metadata import version
@@ -471,9 +509,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         lib["trackers"], lib["supervision"] = version("trackers"), version("supervision")
     except Exception:  # noqa: BLE001 - the report only
         pass
+    command = " ".join(["python", "-m", PROG, *map(shlex.quote, argv)])
     lines = [
         "## Benchmark suite", "",
-        "- command: `" + " ".join(["python", "-m", PROG, *argv]) + "`",
+        f"`{command}`, {datetime.date.today().isoformat()}", "",
         f"- machine: {cpu_model()}, {core_count()} cores, {platform.system()} {platform.release()}",
         "- versions: " + ", ".join(f"{k} {v}" for k, v in lib.items()),
         f"- frames: {max_frames or 'all'} per sequence; each configuration in its own process, "
@@ -483,7 +522,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"- load average (1 min): {load_before} before, {min(loads):.1f}–{max(loads):.1f} during, "
         f"{load_average()} after (on {os.cpu_count()} cores; other processes count too)", ""]
     for seq, rows in by_seq.items():
-        lines += [f"### {seq} (peer: mean of {sum(1 for r in rows if r['kind'] == 'peer')} runs, "
+        runs = sum(1 for r in rows if r.get("peer") == REFERENCE_PEER)
+        lines += [f"### {seq} (×peer: against peer {REFERENCE_PEER}, mean of {runs} "
+                  f"run{'s' if runs != 1 else ''}, "
                   f"{peers[seq]:.1f} FPS)", "", main_table(rows, peers[seq]), ""]
     heavy = [r for g, r in results if g == "heavy"]
     if heavy:
@@ -501,7 +542,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         lines += ["### Failed configurations (not in the tables)", ""] + \
             [f"- {line}" for line in failed] + [""]
     lines += ["### Goals", ""] + goals(by_seq, peers)
-    print("\n".join(lines), flush=True)
+    report = "\n".join(lines)
+    print(report, flush=True)
+    if args.report:
+        Path(args.report).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.report).write_text(report + "\n", encoding="utf-8")
     if args.plot:
         plot(by_seq, peers, Path(args.plot))
         print(f"{PROG}: plot written to {args.plot}", file=sys.stderr)
