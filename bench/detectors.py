@@ -218,7 +218,7 @@ def make_int8(model: Model, path: Path, work: Path) -> dict[str, Path | str]:
 def bench_model(model: Model, args: argparse.Namespace, data: dict[str, Any],
                 work: Path) -> list[Row]:
     from objecttracker.evaluation.ap import WHOLE_CURVE_FLOOR
-    from objecttracker.network.registry import available, create_detector
+    from objecttracker.network.registry import DetectorSettings, available, create_detector
 
     rows: list[Row] = []
     path = MODELS_DIR / model.file
@@ -242,10 +242,13 @@ def bench_model(model: Model, args: argparse.Namespace, data: dict[str, Any],
             for size in sizes:
                 row = Row(model.file, variant, spec, str(size))
                 try:
-                    detector = create_detector(
-                        model.arch, file, confidence=WHOLE_CURVE_FLOOR, nms=NMS,
-                        input_size=size, classes=["person"], dataset="COCO",
-                        backend=backend, threads=args.threads, precision=precision or "f32")
+                    detector = create_detector(DetectorSettings.of(file, model.arch,
+                                                                   confidence=WHOLE_CURVE_FLOOR,
+                                                                   nms=NMS, input_size=size,
+                                                                   classes=["person"],
+                                                                   dataset="COCO", backend=backend,
+                                                                   threads=args.threads,
+                                                                   precision=precision or "f32"))
                 except Exception as exc:  # noqa: BLE001 - UserError or a backend's own
                     row.notes.append(f"not run: {_short(exc)}")
                     rows.append(row)
@@ -308,7 +311,7 @@ def _score(row: Row, detector: Any, data: dict[str, Any], threshold: float) -> N
 def bench_public(data: dict[str, Any]) -> list[Row]:
     """SORT's Faster R-CNN public detections (every row, no NMS) scored the same way."""
     import objecttracker.network.detections_file  # noqa: F401 - registers "detections-file"
-    from objecttracker.network.registry import create_detector
+    from objecttracker.network.registry import DetectorSettings, create_detector
 
     rows = []
     row = Row("SORT Faster R-CNN det.txt", "public", "detections-file", "—")
@@ -316,8 +319,9 @@ def bench_public(data: dict[str, Any]) -> list[Row]:
     for key, det_file in sources.items():
         if key not in data or not det_file.is_file():
             continue
-        detector = create_detector("detections-file", det_file, confidence=0.0, nms=1.0,
-                                   input_size=None, classes=["person"], dataset="COCO")
+        detector = create_detector(DetectorSettings.of(det_file, "detections-file", confidence=0.0,
+                                                       nms=1.0, input_size=None,
+                                                       classes=["person"], dataset="COCO"))
         frames = [(f, None) for f, _ in data[key][0]]
         value, _ = person_ap(detector, frames, data[key][1])
         if key == "tud":

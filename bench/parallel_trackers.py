@@ -125,7 +125,7 @@ def time_run(kind: str, workers: int, frames: list[np.ndarray],
     The first ``track`` call (``frames[1]``) is not timed: the tracker may build its
     visual trackers lazily there, and only their update cost is measured here.
     """
-    mot = MultiObjectTracker(lib_of(kind), kind, min_hits=1, max_age=len(frames) + 10,
+    mot = MultiObjectTracker(lib=lib_of(kind), kind=kind, min_hits=1, max_age=len(frames) + 10,
                              workers=workers)
     try:
         mot.update(frames[0], [Detection(box=b, score=0.9, class_id=0, label="person")

@@ -117,10 +117,11 @@ def best_score(name: str, frame_rate: float, frames: Mapping[int, Any], gt: str 
 def peer_detector(model: str, confidence: float, threads: int = 0) -> Any:
     """The detector every peer run uses: ``model`` as ``objecttracker.yml`` builds it,
     people only, keeping detections scoring at least ``confidence``."""
-    from objecttracker.network.registry import create_detector
+    from objecttracker.network.registry import DetectorSettings, create_detector
 
-    return create_detector("auto", model, confidence=confidence, nms=0.45, input_size=None,
-                           classes=["person"], dataset="COCO", threads=threads)
+    return create_detector(DetectorSettings.of(model, "auto", confidence=confidence, nms=0.45,
+                                               input_size=None, classes=["person"], dataset="COCO",
+                                               threads=threads))
 
 
 def detect_every_frame(source: str, model: str, confidence: float,

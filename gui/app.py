@@ -38,9 +38,10 @@ from objecttracker.logger.folder import RECORDING, SNAPSHOTS
 from objecttracker.network.backends import BACKENDS
 from objecttracker.network.base import Detector
 from objecttracker.network.profiles import resolved_thresholds
-from objecttracker.pipeline.config import KEYS, SCHEDULERS, Config
+from objecttracker.pipeline.config import KEYS, Config
 from objecttracker.pipeline.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGINT,
                                           EXIT_SIGTERM)
+from objecttracker.pipeline.schedulers import scheduler_names
 
 #: Seconds to wait for a stopped pipeline's threads (a stream read may block for 5 s).
 STOP_TIMEOUT = 30.0
@@ -307,7 +308,7 @@ class MainWindow(QMainWindow):
         self.confidence_spin.setDecimals(2)
         self.confidence_spin.editingFinished.connect(
             lambda: self._setting("Network.Confidence", round(self.confidence_spin.value(), 2)))
-        self.scheduler_combo = self._choice_setting("Tracker.Scheduler", SCHEDULERS)
+        self.scheduler_combo = self._choice_setting("Tracker.Scheduler", scheduler_names())
         self.interval_spin = QSpinBox()
         self.interval_spin.setRange(1, 1000)
         self.interval_spin.editingFinished.connect(

@@ -22,6 +22,7 @@ from __future__ import annotations
 import abc
 import logging
 import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
@@ -508,28 +509,38 @@ class OpenCVBackend(InferenceBackend):
         self._net = None  # type: ignore[assignment]
 
 
-def open_backend(
-    model: str | Path,
-    name: str = "onnxruntime",
-    *,
-    providers: Sequence[str] = (CPU_PROVIDER,),
-    threads: int = 0,
-    spin_wait: bool = True,
-    precision: str = "f32",
-    opencv_backend: str = "default",
-    opencv_target: str = "cpu",
-    input_size: int | None = None,
-    fallback_size: int = DEFAULT_INPUT_SIZE,
-) -> InferenceBackend:
-    """Load ``model`` on the backend called ``name`` (``onnxruntime``, ``opencv`` or
-    ``openvino``).
+@dataclass(frozen=True)
+class BackendSettings:
+    """Which inference runtime runs a model, and how (the ``Network.*`` keys of it).
 
     ``providers``/``threads``/``spin_wait`` apply to onnxruntime (``threads`` also to
     OpenVINO), ``precision`` (:data:`PRECISIONS`) to OpenVINO (the others run only
-    ``f32``), ``opencv_backend``/``opencv_target`` to OpenCV. ``input_size`` (``Network.InputSize``) runs the model at that square
-    side; ``fallback_size`` is the side for a dynamic-input model when no
-    ``input_size`` is given. Raises :class:`UserError` for anything the user can fix.
+    ``f32``), ``opencv_backend``/``opencv_target`` to OpenCV.
     """
+
+    name: str = "onnxruntime"
+    providers: tuple[str, ...] = (CPU_PROVIDER,)
+    threads: int = 0
+    spin_wait: bool = True
+    precision: str = "f32"
+    opencv_backend: str = "default"
+    opencv_target: str = "cpu"
+
+
+def open_backend(model: str | Path, settings: BackendSettings = BackendSettings(), *,
+                 input_size: int | None = None,
+                 fallback_size: int = DEFAULT_INPUT_SIZE) -> InferenceBackend:
+    """Load ``model`` on the backend ``settings`` name (``onnxruntime``, ``opencv`` or
+    ``openvino``).
+
+    ``input_size`` (``Network.InputSize``) runs the model at that square side;
+    ``fallback_size`` is the side for a dynamic-input model when no ``input_size`` is
+    given. Raises :class:`UserError` for anything the user can fix.
+    """
+    name, precision = settings.name, settings.precision
+    providers, threads = settings.providers, settings.threads
+    spin_wait = settings.spin_wait
+    opencv_backend, opencv_target = settings.opencv_backend, settings.opencv_target
     path = Path(model)
     key = name.strip().lower()
     if precision not in PRECISIONS:

@@ -136,10 +136,11 @@ def preprocessor(arch: str, model: Path, input_size: int | None = None):  # -> c
     The detector is built on the float model with the COCO label list, as the
     pipeline would build it; only its preprocessing is used.
     """
-    from objecttracker.network.registry import create_detector
+    from objecttracker.network.registry import DetectorSettings, create_detector
 
-    detector = create_detector(arch, model, confidence=0.5, nms=0.5, input_size=input_size,
-                               classes=[], dataset="COCO")
+    detector = create_detector(DetectorSettings.of(model, arch, confidence=0.5, nms=0.5,
+                                                   input_size=input_size, classes=[],
+                                                   dataset="COCO"))
     preprocess = getattr(detector, "preprocess", None)
     if not callable(preprocess):
         detector.close()

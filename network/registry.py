@@ -21,11 +21,14 @@ Two kinds of classes can be registered:
 from __future__ import annotations
 
 import importlib
+from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Callable, Sequence, TypeVar
+from typing import Any, Callable, TypeVar
 
 from objecttracker.core.assets import missing_asset_hint
 from objecttracker.core.errors import UserError
+from objecttracker.network.backends import (BACKENDS, DEFAULT_INPUT_SIZE, BackendSettings,
+                                            open_backend)
 from objecttracker.network.base import Detector
 from objecttracker.network.labels import load_labels, resolve_class_filter
 
@@ -78,35 +81,53 @@ def available() -> list[str]:
     return sorted(_REGISTRY)
 
 
-def create_detector(
-    architecture: str,
-    model: str | Path,
-    *,
-    confidence: float,
-    nms: float,
-    input_size: int | None,
-    classes: list[str],
-    dataset: str,
-    backend: str = "onnxruntime",
-    threads: int = 0,
-    spin_wait: bool = True,
-    providers: Sequence[str] = ("CPUExecutionProvider",),
-    precision: str = "f32",
-    opencv_backend: str = "default",
-    opencv_target: str = "cpu",
-) -> Detector:
-    """Build the detector for ``architecture`` (a registered name or ``auto``).
+@dataclass(frozen=True)
+class DetectorSettings:
+    """What :func:`create_detector` builds: the ``Network.*`` keys, resolved.
 
     ``confidence`` is the minimum score kept, ``nms`` the IoU threshold of class-aware
     NMS, ``input_size`` the network side to run at (``None``: the model's own, or the
     architecture's default for a dynamic-input model), ``classes`` the class names to
-    keep (empty: all) from ``dataset``'s label list. ``backend`` is ``onnxruntime``
-    (with ``providers``, ``threads`` and ``spin_wait``), ``opencv`` (with ``opencv_backend`` and
-    ``opencv_target``) or ``openvino`` (with ``threads`` and ``precision``). Raises :class:`UserError` for anything the user can fix.
+    keep (empty: all) from ``dataset``'s label list; ``backend`` the inference runtime.
+    """
+
+    model: str | Path
+    architecture: str = AUTO
+    confidence: float = 0.3
+    nms: float = 0.45
+    input_size: int | None = None
+    classes: tuple[str, ...] = ()
+    dataset: str = "COCO"
+    backend: BackendSettings = BackendSettings()
+
+    @classmethod
+    def of(cls, model: str | Path, architecture: str = AUTO, **values: Any) -> DetectorSettings:
+        """Settings from flat keywords: this class's fields and :class:`BackendSettings`'
+        (``backend`` is the backend's name), as a script or a test writes them."""
+        own = {f.name for f in fields(cls)} - {"backend"}
+        unknown = set(values) - own - {"backend"} - {f.name for f in fields(BackendSettings)}
+        if unknown:
+            raise TypeError(f"unknown detector settings: {', '.join(sorted(unknown))}")
+        backend = {k: v for k, v in values.items() if k not in own}
+        if "backend" in values:
+            backend["name"] = backend.pop("backend")
+        if "providers" in backend:
+            backend["providers"] = tuple(backend["providers"])
+        mine = {k: v for k, v in values.items() if k in own}
+        if "classes" in mine:
+            mine["classes"] = tuple(mine["classes"])
+        return cls(model, architecture, **mine, backend=BackendSettings(**backend))
+
+
+def create_detector(settings: DetectorSettings) -> Detector:
+    """Build the detector ``settings`` describe (``architecture``: a registered name or
+    ``auto``).  Raises :class:`UserError` for anything the user can fix.
     """
     from objecttracker.network.common import NetworkDetector
 
     names = available()
+    architecture, backend = settings.architecture, settings.backend.name
+    confidence, nms, input_size = settings.confidence, settings.nms, settings.input_size
     key = architecture.strip().lower()
     cls = _REGISTRY.get(key)
     if cls is None and key != AUTO:
@@ -116,8 +137,6 @@ def create_detector(
         )
     decoder = cls is None or issubclass(cls, NetworkDetector)
     if decoder:
-        from objecttracker.network.backends import BACKENDS
-
         backends: tuple[str, ...] = BACKENDS
     else:
         backends = tuple(getattr(cls, "backends", ("onnxruntime",)))
@@ -131,15 +150,17 @@ def create_detector(
         raise UserError(f"nms threshold must be between 0 and 1, got {nms}")
     if input_size is not None and input_size <= 0:
         raise UserError(f"input size must be positive, got {input_size}")
-    if threads < 0:
-        raise UserError(f"threads must be 0 (default) or positive, got {threads}")
+    if settings.backend.threads < 0:
+        raise UserError(f"threads must be 0 (default) or positive, got "
+                        f"{settings.backend.threads}")
 
-    path = Path(model).expanduser()
+    path = Path(settings.model).expanduser()
     if not path.is_file():
         raise UserError(f"model not found: {path}{missing_asset_hint(path)}")
 
-    labels = load_labels(dataset)
-    class_filter = resolve_class_filter(labels, list(classes), dataset.strip().upper())
+    labels = load_labels(settings.dataset)
+    class_filter = resolve_class_filter(labels, list(settings.classes),
+                                        settings.dataset.strip().upper())
     if not decoder:
         # Registered classes take the settings as keywords (see the module docstring).
         factory: Callable[..., Detector] = cls  # type: ignore[assignment]
@@ -151,51 +172,30 @@ def create_detector(
             nms=nms,
             input_size=input_size,
             backend=backend,
-            threads=threads,
+            threads=settings.backend.threads,
         )
-    return _create_decoder(
-        cls, path, backend, labels=labels,
-        class_filter=class_filter, confidence=confidence, nms=nms, input_size=input_size,
-        dataset=dataset, threads=threads, spin_wait=spin_wait, providers=providers,
-        precision=precision, opencv_backend=opencv_backend, opencv_target=opencv_target)
+    return _create_decoder(cls, path, settings, labels, class_filter)
 
 
-def _create_decoder(
-    cls: type[Detector] | None,
-    path: Path,
-    backend: str,
-    *,
-    labels: list[str],
-    class_filter: set[int] | None,
-    confidence: float,
-    nms: float,
-    input_size: int | None,
-    dataset: str,
-    threads: int,
-    spin_wait: bool,
-    providers: Sequence[str],
-    precision: str,
-    opencv_backend: str,
-    opencv_target: str,
-) -> Detector:
-    """Open ``path`` on ``backend``, match its outputs, build decoder ``cls`` (``None``: auto)."""
-    from objecttracker.network.backends import DEFAULT_INPUT_SIZE, open_backend
+def _create_decoder(cls: type[Detector] | None, path: Path, settings: DetectorSettings,
+                    labels: list[str], class_filter: set[int] | None) -> Detector:
+    """Open ``path`` on the settings' backend, match its outputs, build decoder ``cls``
+    (``None``: auto)."""
     from objecttracker.network.layouts import resolve_layout
 
     layout = None if cls is None else getattr(cls, "layout")
     fallback = getattr(cls, "default_input_size", DEFAULT_INPUT_SIZE)
-    engine = open_backend(
-        path, backend, providers=providers, threads=threads, spin_wait=spin_wait,
-        precision=precision, opencv_backend=opencv_backend,
-        opencv_target=opencv_target, input_size=input_size, fallback_size=fallback)
+    engine = open_backend(path, settings.backend, input_size=settings.input_size,
+                          fallback_size=fallback)
     try:
         match = resolve_layout(layout, engine.output_shapes, len(labels),
-                               engine.input_hw, model=path, dataset=dataset.strip().upper())
+                               engine.input_hw, model=path,
+                               dataset=settings.dataset.strip().upper())
         if cls is None:  # auto: the decoder registered for the layout found
             cls = next(c for c in _REGISTRY.values() if getattr(c, "layout", None) == match.layout)
         factory: Callable[..., Detector] = cls
         return factory(engine, match, labels=labels, class_filter=class_filter,
-                       confidence=confidence, nms=nms)
+                       confidence=settings.confidence, nms=settings.nms)
     except BaseException:
         engine.close()
         raise

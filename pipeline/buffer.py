@@ -37,7 +37,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from objecttracker.core.types import Detection
-from objecttracker.pipeline.policies import (ALARMS, ARRIVAL, KEY_FRAME, NETWORK_FREE, RUN_NOW,
+from objecttracker.pipeline.policies import (ARRIVAL, KEY_FRAME, NETWORK_FREE, RUN_NOW,
                                              TRACKER_ALARM, Decision, IntervalPolicy, Observation,
                                              SchedulingPolicy)
 from objecttracker.tracker.multi import TrackMotion
@@ -356,9 +356,7 @@ class DelayedRealTimeBuffer:
             slot.requested = obs.requested  # Run now: its new tracks are shown at once
             if obs.since_key is not None and obs.since_key > 0:
                 slot.gap = obs.since_key
-            # An alarm's key frame is an extra detection: the plan and the frames
-            # decided from it stand, whenever the alarm came (batch runs repeat).
-            self._mark_key(slot, anchor=decision.reason not in ALARMS)
+            self._mark_key(slot, anchor=decision.anchor)
         return decision
 
     def _mark_key(self, slot: FrameSlot, anchor: bool = True) -> None:

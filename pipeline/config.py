@@ -24,11 +24,15 @@ import yaml
 from objecttracker.camera.sources import MAX_FPS, MIN_FPS
 from objecttracker.core.assets import ASSET_PREFIX, resolve_asset
 from objecttracker.core.errors import ConfigError
-from objecttracker.network.backends import BACKENDS, OPENCV_BACKENDS, OPENCV_TARGETS, PRECISIONS
+from objecttracker.network.backends import (BACKENDS, OPENCV_BACKENDS, OPENCV_TARGETS, PRECISIONS,
+                                            BackendSettings)
+from objecttracker.network.profiles import resolved_thresholds
+from objecttracker.network.registry import DetectorSettings
+from objecttracker.pipeline.schedulers import scheduler_help, scheduler_names
+from objecttracker.tracker.multi import TrackerSettings
 
 TRACKER_LIBS = ("opencv", "dlib")
 MAX_BUFFER_SIZE = 256  # frames: 256 1080p frames are 1.6 GB
-SCHEDULERS = ("buffer", "interval", "every_frame", "adaptive")
 MAX_THREADS = 64  # Network.Threads, Tracker.Workers (300 threads made onnxruntime crash)
 MAX_WORKERS = 16  # Network.Workers: each holds a detector of its own
 MAX_COUNT = 2**31 - 1  # frame counts: fits every int32 of OpenCV and onnxruntime
@@ -37,6 +41,8 @@ MAX_RATE = 10_000.0  # frames per second of a measured capacity (regime, budget)
 MAX_CONFIG_BYTES = 1 << 20  # a config file is a few KB; 1 MiB is surely not one
 MAX_YAML_DEPTH = 32  # nesting of a config file or --set value (the schema needs 4)
 NAME_MAX = 255  # bytes in one path component (Linux file systems)
+#: The multi-object tracker's own defaults: the ``Tracker.*`` keys it reads take them.
+TRACKING = TrackerSettings()
 PATH_MAX = 4096  # bytes in a whole path
 
 
@@ -49,7 +55,7 @@ class Key:
     default: Any
     help: str
     check: Callable[[Any], bool] | None = None
-    expect: str = ""  # what the check wants, for the error message
+    expect: str | Callable[[], str] = ""  # what the check wants, for the error message
     nullable: bool = False
     path: bool = False  # resolve relative to the config file
 
@@ -143,19 +149,17 @@ SCHEMA: tuple[Key, ...] = (
         lambda v: bool(v) and all(isinstance(x, int) and not isinstance(x, bool)
                                   and _input_side(x) for x in v),
         "a list of multiples of 32 from 32 to 4096", nullable=True),
-    Key("Tracker.Lib", (str,), "opencv", "visual tracker library",
+    Key("Tracker.Lib", (str,), TRACKING.lib, "visual tracker library",
         lambda v: v.lower() in TRACKER_LIBS, f"one of {', '.join(TRACKER_LIBS)}"),
-    Key("Tracker.Type", (str,), "MEDIANFLOW",
+    Key("Tracker.Type", (str,), TRACKING.kind,
         "visual tracker: KCF, CSRT, MOSSE, MEDIANFLOW, MIL, TLD, BOOSTING (opencv); "
         "CORRELATION (dlib); NONE: motion model only"),
-    Key("Tracker.PsrThreshold", (int, float), 7.0,
+    Key("Tracker.PsrThreshold", (int, float), TRACKING.psr_threshold,
         "dlib peak-to-side-lobe ratio below which a track has failed",
         **_range(0, 1000, open_low=True)),
     Key("Tracker.Scheduler", (str,), "interval",
-        "which frames the network detects on: buffer (whenever it is free, as in the "
-        "thesis), interval (every N-th frame, deterministic), every_frame, adaptive "
-        "(detect when the scene changed, a track was lost, or at MaxInterval)",
-        lambda v: v in SCHEDULERS, f"one of {', '.join(SCHEDULERS)}"),
+        f"which frames the network detects on: {scheduler_help()}",
+        lambda v: v in scheduler_names(), lambda: f"one of {', '.join(scheduler_names())}"),
     Key("Tracker.Interval", (int,), 4, "N for the interval scheduler",
         **_range(1, MAX_GAP, integer=True)),
     Key("Tracker.Adaptive.MaxInterval", (int,), 6,
@@ -193,22 +197,22 @@ SCHEMA: tuple[Key, ...] = (
         "so a track the detector misses for up to that long and finds again is filled "
         "in over the gap, and a new track is shown from its first detection (live runs "
         "wait only as long as Live.MaxLatency allows)", **_range(0, MAX_GAP, integer=True)),
-    Key("Tracker.Appearance", (int, float), 1.0,
+    Key("Tracker.Appearance", (int, float), TRACKING.appearance_weight,
         "weight of the appearance cue (colour histograms of each box's halves) against "
         "overlap in association; 0 = overlap alone", lambda v: 0 <= v <= 10,
         "a number in [0, 10]"),
-    Key("Tracker.ReidSimilarity", (int, float), 0.8,
+    Key("Tracker.ReidSimilarity", (int, float), TRACKING.reid_similarity,
         "re-identification: a lost track takes a detection nothing else matched when it "
         "is where the track's motion can have taken it and looks at least this similar "
         "(colour, 0..1) to it, clearly more than to any other lost track there; "
         "0 = off", lambda v: 0 <= v <= 1, "a number in [0, 1]"),
-    Key("Tracker.IouThreshold", (int, float), 0.2,
+    Key("Tracker.IouThreshold", (int, float), TRACKING.iou_threshold,
         "minimum IoU for a detection to continue an existing track's ID", _fraction,
         "a number in (0, 1]"),
-    Key("Tracker.LowIouThreshold", (int, float), 0.5,
+    Key("Tracker.LowIouThreshold", (int, float), TRACKING.low_iou_threshold,
         "minimum IoU for a low-score detection (second pass) to continue a track",
         _fraction, "a number in (0, 1]"),
-    Key("Tracker.IouBuffer", (int, float), 0.5,
+    Key("Tracker.IouBuffer", (int, float), TRACKING.iou_buffer,
         "association compares boxes grown by this fraction of their size on each side "
         "(buffered IoU), for detections frames apart", lambda v: 0 <= v <= 2,
         "a number in [0, 2]"),
@@ -217,19 +221,19 @@ SCHEMA: tuple[Key, ...] = (
         "ones (down to Network.Confidence) only continue confirmed tracks; auto: the "
         "model's calibrated value (network/profiles.yml, else 0.65)", _fraction_or_auto,
         "a number in (0, 1], or auto"),
-    Key("Tracker.MinHits", (int,), 2,
+    Key("Tracker.MinHits", (int,), TRACKING.min_hits,
         "detections that confirm a new track before it is shown (the first key frame's "
         "and a Run now detection's are shown at once)", **_range(1, 1000, integer=True)),
-    Key("Tracker.MaxAge", (int,), 30,
+    Key("Tracker.MaxAge", (int,), TRACKING.max_age,
         "frames a track may go unseen, neither detected nor followed by its visual "
         "tracker, before it is removed (a track its visual tracker holds lives on "
         "without detections; one a key frame missed is lost meanwhile: predicted, not "
         "shown, recoverable with its ID)",
         **_range(0, MAX_GAP, integer=True)),
-    Key("Tracker.ScoreDecay", (int, float), 0.95,
+    Key("Tracker.ScoreDecay", (int, float), TRACKING.score_decay,
         "factor per frame applied to a bridged track's last detection score", _fraction,
         "a number in (0, 1]"),
-    Key("Tracker.Workers", (int,), 1,
+    Key("Tracker.Workers", (int,), TRACKING.workers,
         "threads updating the visual trackers of different objects in parallel",
         **_range(1, MAX_THREADS, integer=True)),
     Key("Tracker.Regime.Enabled", (bool, str), "auto",
@@ -337,7 +341,8 @@ def validate_value(name: str, value: Any, origin: str) -> Any:
     if key.path and isinstance(value, str):
         _check_path(name, value, origin)
     if key.check is not None and not key.check(value):
-        raise ConfigError(f"{origin}: '{name}' must be {key.expect}, got {_shown(value)}")
+        expect = key.expect() if callable(key.expect) else key.expect
+        raise ConfigError(f"{origin}: '{name}' must be {expect}, got {_shown(value)}")
     return value
 
 
@@ -534,3 +539,34 @@ def parse_override(text: str) -> tuple[str, Any]:
     except yaml.YAMLError:
         raise ConfigError(f"--set {name}: cannot parse value {_shown(raw)}") from None
     return name, value
+
+
+def tracker_settings(config: Config) -> TrackerSettings:
+    """The multi-object tracker's settings in ``config`` (``Tracker.HighScore: auto``
+    resolved for the configured model)."""
+    return TrackerSettings(
+        lib=config["Tracker.Lib"], kind=config["Tracker.Type"],
+        iou_threshold=config["Tracker.IouThreshold"],
+        low_iou_threshold=config["Tracker.LowIouThreshold"],
+        iou_buffer=config["Tracker.IouBuffer"], high_score=resolved_thresholds(config)[1],
+        min_hits=config["Tracker.MinHits"], max_age=config["Tracker.MaxAge"],
+        psr_threshold=config["Tracker.PsrThreshold"], score_decay=config["Tracker.ScoreDecay"],
+        workers=config["Tracker.Workers"], appearance_weight=config["Tracker.Appearance"],
+        reid_similarity=config["Tracker.ReidSimilarity"])
+
+
+def detector_settings(config: Config, *, input_size: int | None, threads: int,
+                      spin_wait: bool) -> DetectorSettings:
+    """The detector settings in ``config`` at one input side, with the run's resolved
+    inference threads and spin-waiting (``Network.Confidence: auto`` resolved for the
+    model)."""
+    return DetectorSettings(
+        config["Network.Model"], config["Network.Architecture"],
+        confidence=resolved_thresholds(config)[0], nms=config["Network.Nms"],
+        input_size=input_size, classes=tuple(config["Network.Classes"]),
+        dataset=config["Network.Dataset"],
+        backend=BackendSettings(
+            config["Network.Backend"], providers=tuple(config["Network.Providers"]),
+            threads=threads, spin_wait=spin_wait, precision=config["Network.Precision"],
+            opencv_backend=config["Network.OpencvBackend"],
+            opencv_target=config["Network.OpencvTarget"]))

@@ -48,7 +48,6 @@ KEY_FRAME = "key_frame"
 #: The tracker's alarms (``Observation.alarm``): a visual tracker lost its track, or
 #: follows it with falling confidence.
 TRACK_LOST, TRACK_WEAK = "track_lost", "track_weak"
-ALARMS = (TRACK_LOST, TRACK_WEAK)
 THUMBNAIL_SIZE = (64, 48)  # width, height of the adaptive policy's change thumbnails
 #: Pixels from the frame's edge at which a box counts as reaching it (adaptive plan).
 EDGE_PX = 1.0
@@ -110,17 +109,31 @@ class Observation:
 @dataclass(frozen=True)
 class Decision:
     """Detect on the frame or not, and why (the reason goes into the frame file); a
-    plan (``KEY_FRAME``) gives the gap to the next key frame in ``next_in``."""
+    plan (``KEY_FRAME``) gives the gap to the next key frame in ``next_in``.
+
+    ``anchor``: a key frame the schedule counts from (``since_key``, the plan, the
+    border thumbnail).  An extra detection, such as one answering a tracker's alarm,
+    does not anchor: the plan and the frames already decided from it stand.
+    """
 
     detect: bool
     reason: str
     next_in: int | None = None
+    anchor: bool = True
 
     def as_record(self) -> dict[str, Any]:
         record: dict[str, Any] = {"detect": self.detect, "reason": self.reason}
         if self.next_in is not None:
             record["next_in"] = self.next_in
+        if not self.anchor:
+            record["anchor"] = False
         return record
+
+    @classmethod
+    def from_record(cls, record: Mapping[str, Any]) -> Decision:
+        """The inverse of :meth:`as_record` (the observation's keys ignored)."""
+        return cls(record["detect"], record["reason"], record.get("next_in"),
+                   record.get("anchor", True))
 
 
 class SchedulingPolicy(ABC):
@@ -268,7 +281,7 @@ class AdaptivePolicy(SchedulingPolicy):
         if obs.border_change is not None and obs.border_change >= self.border_threshold:
             return Decision(True, "border_change")
         if obs.alarm is not None:
-            return Decision(True, obs.alarm)
+            return Decision(True, obs.alarm, anchor=False)
         if obs.event == TRACKER_ALARM:
             return Decision(False, "planned")  # an alarm without one pending: nothing to do
         if obs.planned is None:
@@ -423,34 +436,6 @@ def replay_sizes(frames: Iterable[Mapping[str, Any]]) -> list[tuple[int, int, in
     return mismatches
 
 
-def make_policy(config: Mapping[str, Any], *, live: bool,
-                source_fps: float | None) -> SchedulingPolicy:
-    """The policy ``Tracker.Scheduler`` names; wrapped in :class:`LatencyFirstPolicy`
-    for a live run (``Live.MaxLatency``, ``source_fps`` gives the frame period)."""
-    scheduler = config["Tracker.Scheduler"]
-    policy: SchedulingPolicy
-    if scheduler == "buffer":
-        policy = NetworkFreePolicy()
-    elif scheduler == "adaptive":
-        policy = AdaptivePolicy(
-            max_interval=config["Tracker.Adaptive.MaxInterval"],
-            border_threshold=config["Tracker.Adaptive.BorderThreshold"],
-            border_fraction=config["Tracker.Adaptive.BorderFraction"],
-            target_fps=config["Tracker.TargetFps"],
-            overlap_iou=config["Tracker.Adaptive.OverlapIou"],
-            motion_limit=config["Tracker.Adaptive.MotionLimit"],
-            confirm_interval=config["Tracker.Adaptive.ConfirmInterval"],
-            uncertainty_limit=config["Tracker.Adaptive.UncertaintyLimit"])
-    elif scheduler == "every_frame":
-        policy = IntervalPolicy(1, "every_frame")
-    else:
-        policy = IntervalPolicy(config["Tracker.Interval"])
-    if not live:
-        return policy
-    period = 1000.0 / source_fps if source_fps else None
-    return LatencyFirstPolicy(policy, config["Live.MaxLatency"], period)
-
-
 def replay(policy: SchedulingPolicy,
            frames: Iterable[Mapping[str, Any]]) -> list[tuple[int, Decision, Decision]]:
     """Feed every decision recorded in ``frames`` (frame-file mappings) to ``policy``.
@@ -461,7 +446,7 @@ def replay(policy: SchedulingPolicy,
     mismatches = []
     for frame in frames:
         for record in (frame.get("schedule") or {}).get("decisions", ()):
-            recorded = Decision(record["detect"], record["reason"], record.get("next_in"))
+            recorded = Decision.from_record(record)
             replayed = policy.decide(Observation.from_record(record))
             if replayed != recorded:
                 mismatches.append((frame["frame"], recorded, replayed))

@@ -26,8 +26,8 @@ from objecttracker.core.errors import UserError
 from objecttracker.core.types import RunSummary
 from objecttracker.logger.folder import INCOMPLETE
 from objecttracker.pipeline.config import flat_keys, load_config, parse_override
-from objecttracker.pipeline.policies import (Decision, SchedulingPolicy, make_policy, replay,
-                                             replay_sizes)
+from objecttracker.pipeline.policies import Decision, SchedulingPolicy, replay, replay_sizes
+from objecttracker.pipeline.schedulers import make_policy
 
 PROG = "objecttracker.pipeline.replay"
 

@@ -30,12 +30,11 @@ from objecttracker.network.ladder import AUTO_SIZE, SizeLadder, default_ladder
 from objecttracker.network.registry import create_detector
 from objecttracker.pipeline.buffer import (NOTHING_YET, DelayedRealTimeBuffer, FrameSlot,
                                            StageStalled, running_mean)
-from objecttracker.pipeline.config import Config
-from objecttracker.pipeline.policies import (TRACK_LOST, TRACK_WEAK, choose_input_size, make_policy,
-                                             thumbnail)
+from objecttracker.pipeline.config import Config, detector_settings, tracker_settings
+from objecttracker.pipeline.policies import TRACK_LOST, TRACK_WEAK, choose_input_size, thumbnail
 from objecttracker.pipeline.regime import Regime, RegimeController
+from objecttracker.pipeline.schedulers import make_policy, scheduler_spec
 from objecttracker.pipeline.signals import SIGNAL_POLL, Interrupted, StopSignals
-from objecttracker.network.profiles import resolved_thresholds
 from objecttracker.tracker.lookahead import LookaheadBridge
 from objecttracker.tracker.multi import MOTION_ONLY, MultiObjectTracker, VisualFactory
 from objecttracker.tracker.single import validate_tracker
@@ -49,24 +48,11 @@ MAX_AUTO_WORKERS = 4
 STOP_GRACE, HURRIED_GRACE, STUCK_STAGE_GRACE = 10.0, 1.0, 2.0
 
 
-#: The key bounding each scheduler's run of frames without a detection.
-GAP_KEYS = {"interval": "Tracker.Interval", "adaptive": "Tracker.Adaptive.MaxInterval"}
-
-
-def longest_gap(config: Config) -> int:
-    """Most frames in a row the configured scheduler lets pass without a detection
-    (``buffer``: whenever the network is free, so up to the buffer's size)."""
-    scheduler = config["Tracker.Scheduler"]
-    if scheduler in GAP_KEYS:
-        return config[GAP_KEYS[scheduler]]
-    return 1 if scheduler == "every_frame" else config["Source.BufferSize"]
-
-
 def lookahead_horizon(config: Config) -> int:
-    """Most results the look-ahead holds: the longest gap and ``Tracker.RecoveryFrames``,
-    capped at ``Source.BufferSize`` so that the frames it holds stay within the
-    documented memory bound."""
-    return min(longest_gap(config) + config["Tracker.RecoveryFrames"],
+    """Most results the look-ahead holds: the scheduler's longest gap and
+    ``Tracker.RecoveryFrames``, capped at ``Source.BufferSize`` so that the frames it
+    holds stay within the documented memory bound."""
+    return min(scheduler_spec(config).longest_gap(config) + config["Tracker.RecoveryFrames"],
                config["Source.BufferSize"])
 
 
@@ -92,7 +78,7 @@ def network_workers(config: Config, *, live: bool) -> int:
     workers = config["Network.Workers"]
     if workers:
         return workers
-    if live or config["Tracker.Scheduler"] != "every_frame" \
+    if live or not scheduler_spec(config).every_frame \
             or config["Network.InputSize"] == AUTO_SIZE:
         return 1
     return max(1, min(usable_cores(), MAX_AUTO_WORKERS))
@@ -113,7 +99,7 @@ def inference_threads(config: Config, workers: int = 1) -> int:
         return threads
     if workers > 1:
         return max(1, usable_cores() // workers)
-    if config["Tracker.Scheduler"] == "every_frame":
+    if scheduler_spec(config).every_frame:
         return 0
     return max(1, usable_cores() - 1)
 
@@ -122,7 +108,7 @@ def spin_wait(config: Config) -> bool:
     """``Network.SpinWait``, with ``auto`` resolved: spin only when the detector runs on
     every frame, back to back, and never waits for the other stages."""
     value = config["Network.SpinWait"]
-    return config["Tracker.Scheduler"] == "every_frame" if value == "auto" else bool(value)
+    return scheduler_spec(config).every_frame if value == "auto" else bool(value)
 
 
 def build_detector(config: Config, workers: int = 1) -> Detector:
@@ -130,15 +116,9 @@ def build_detector(config: Config, workers: int = 1) -> Detector:
     ``workers`` network threads; with ``Network.InputSize: auto``, a
     :class:`~objecttracker.network.ladder.SizeLadder`."""
     def build_at(side: int | None) -> Detector:
-        return create_detector(
-            config["Network.Architecture"], config["Network.Model"],
-            confidence=resolved_thresholds(config)[0], nms=config["Network.Nms"],
-            input_size=side, classes=config["Network.Classes"],
-            dataset=config["Network.Dataset"], backend=config["Network.Backend"],
-            threads=inference_threads(config, workers), spin_wait=spin_wait(config),
-            providers=config["Network.Providers"], precision=config["Network.Precision"],
-            opencv_backend=config["Network.OpencvBackend"],
-            opencv_target=config["Network.OpencvTarget"])
+        return create_detector(detector_settings(
+            config, input_size=side, threads=inference_threads(config, workers),
+            spin_wait=spin_wait(config)))
 
     if config["Network.InputSize"] != AUTO_SIZE:
         return build_at(config["Network.InputSize"])
@@ -178,15 +158,8 @@ def probe_detector(detector: Detector, size: tuple[int, int] | None, model: str)
 def build_tracker(config: Config, lib: str, kind: str,
                   visual_factory: VisualFactory | None = None) -> MultiObjectTracker:
     """The multi-object tracker the config asks for (lib/kind already validated)."""
-    return MultiObjectTracker(
-        lib, kind, visual_factory=visual_factory, iou_threshold=config["Tracker.IouThreshold"],
-        low_iou_threshold=config["Tracker.LowIouThreshold"],
-        iou_buffer=config["Tracker.IouBuffer"], high_score=resolved_thresholds(config)[1],
-        min_hits=config["Tracker.MinHits"],
-        max_age=config["Tracker.MaxAge"], psr_threshold=config["Tracker.PsrThreshold"],
-        score_decay=config["Tracker.ScoreDecay"], workers=config["Tracker.Workers"],
-        appearance_weight=config["Tracker.Appearance"],
-        reid_similarity=config["Tracker.ReidSimilarity"])
+    return MultiObjectTracker(tracker_settings(config), visual_factory=visual_factory,
+                              lib=lib, kind=kind)
 
 
 class _Stage(threading.Thread):
@@ -275,7 +248,7 @@ class Pipeline:
             self.close()
             raise ConfigError(f"{config.source}: 'Tracker.Regime.SlowFps' must be below "
                               f"'Tracker.Regime.FastFps'")
-        gap_key = GAP_KEYS.get(config["Tracker.Scheduler"])
+        gap_key = scheduler_spec(config).gap_key
         if gap_key and config["Tracker.MaxAge"] < config[gap_key]:
             self.close()
             raise ConfigError(f"{config.source}: 'Tracker.MaxAge' "
@@ -455,6 +428,8 @@ class Pipeline:
             self.buffer.release(slot)
             if slot.key and size is not None and self.policy.plans:
                 self.buffer.report_key_frame(slot, mot.motion(), size)  # plan from the tracks
+            # Copied once its plan is made: the plan is recorded with its key frame.
+            result.decisions = list(slot.decisions)
             now = time.monotonic()
             if result.source != "dropped":  # only real work measures the capacity
                 self._tracker.frames += 1
@@ -494,7 +469,7 @@ class Pipeline:
         """Turn one frame into its result: detections folded in, tracked, or dropped."""
         result = FrameResult(slot.index, slot.timestamp, "tracker", regime.value,
                              backlog, 0.0, schedule=slot.schedule_reason,
-                             decisions=slot.decisions, captured_at=slot.captured_at)
+                             captured_at=slot.captured_at)
         if slot.image is None:
             result.source, result.drop_reason = "dropped", slot.drop_reason
         elif slot.key and slot.detections is not None:

@@ -12,6 +12,13 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED = REPO_ROOT.parent / "shared"
 
 
+def sparse_schedulers() -> list[str]:
+    """The registered schedulers that do not detect on every frame."""
+    from objecttracker.pipeline.schedulers import scheduler_names, scheduler_spec
+
+    return [name for name in scheduler_names() if not scheduler_spec(name).every_frame]
+
+
 def shared_path(*parts: str) -> Path:
     """Return ``../shared/<parts>``, skipping the test with a clear reason when it is absent."""
     path = SHARED.joinpath(*parts)

@@ -121,7 +121,7 @@ def test_arrival_follows_the_plan_and_the_signals_of_the_frame():
     assert policy.decide(observation(since_key=2, planned=5, border_change=30.0)) == \
         Decision(True, "border_change")
     assert policy.decide(observation(since_key=2, planned=5, alarm="track_lost")) == \
-        Decision(True, "track_lost")
+        Decision(True, "track_lost", anchor=False)  # an extra detection: the plan stands
     assert policy.decide(observation(since_key=2)) == Decision(False, "no_plan")
 
 
@@ -302,7 +302,7 @@ def test_changing_the_input_side_between_detections_keeps_identities(tud_campus,
         assert ladder.input_sizes == (320, 416, 640) and ladder.own_side == 416
 
         def identities(sides: list[int]) -> set[int]:
-            mot = MultiObjectTracker("opencv", "MEDIANFLOW", iou_threshold=0.2,
+            mot = MultiObjectTracker(kind="MEDIANFLOW", iou_threshold=0.2,
                                      iou_buffer=0.5, high_score=0.65)
             seen: set[int] = set()
             for i, frame in enumerate(frames):

@@ -10,7 +10,7 @@ import pytest
 from objecttracker.evaluation.ap import (WHOLE_CURVE_FLOOR, above, average_precision, collect_detections,
                            detector_ap, iter_frames, load_gt, voc_ap)
 from objecttracker.core.types import Detection
-from objecttracker.network.registry import create_detector
+from objecttracker.network.registry import DetectorSettings, create_detector
 from tests.conftest import shared_path
 
 # --------------------------------------------------------------------------- hand-computed
@@ -173,9 +173,10 @@ BACKENDS = ("onnxruntime", "opencv")
 def _tud_detections(architecture: str, backend: str, confidence: float) -> dict[int, np.ndarray]:
     """Person detections ``{frame: (N, 5)}`` of a shared model over the 71 TUD-Campus frames."""
     model, _, _ = REFERENCE[architecture]
-    detector = create_detector(architecture, shared_path("models", model),
-                               confidence=confidence, nms=0.45, input_size=None,
-                               classes=["person"], dataset="COCO", backend=backend)
+    detector = create_detector(DetectorSettings.of(shared_path("models", model), architecture,
+                                                   confidence=confidence, nms=0.45,
+                                                   input_size=None, classes=["person"],
+                                                   dataset="COCO", backend=backend))
     try:
         frames = list(iter_frames(shared_path("data", "mot15", "TUD-Campus")))
         assert [f for f, _ in frames] == list(range(1, TUD_FRAMES + 1))
@@ -234,9 +235,9 @@ def test_public_detections_ap() -> None:
     import objecttracker.network.detections_file  # noqa: F401 - registers "detections-file"
 
     sequence = shared_path("data", "mot15", "TUD-Campus")
-    detector = create_detector("detections-file", sequence / "det" / "det.txt",
-                               confidence=0.0, nms=1.0, input_size=None, classes=[],
-                               dataset="COCO")
+    detector = create_detector(DetectorSettings.of(sequence / "det" / "det.txt", "detections-file",
+                                                   confidence=0.0, nms=1.0, input_size=None,
+                                                   classes=[], dataset="COCO"))
     gt = load_gt(sequence / "gt" / "gt.txt")
     result = detector_ap(detector, ((f, None) for f in range(1, TUD_FRAMES + 1)), gt)
     assert result["tp"] + result["fp"] == 321

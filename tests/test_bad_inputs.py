@@ -1005,7 +1005,7 @@ def test_extreme_model_outputs(case_id: str, tmp_path: Path, tud_campus: Path) -
     every RuntimeWarning an error."""
     import warnings
 
-    from objecttracker.network.registry import create_detector
+    from objecttracker.network.registry import DetectorSettings, create_detector
 
     model = tmp_path / "extreme.onnx"
     extreme_yolox_onnx(model)
@@ -1015,8 +1015,8 @@ def test_extreme_model_outputs(case_id: str, tmp_path: Path, tud_campus: Path) -
                    "--set", "Source.MaxFrames=6")
     lines = assert_complete_run(proc, out, 6)
     assert len(lines) == 1 and "RuntimeWarning" not in proc.stderr, lines
-    detector = create_detector("yolox", model, confidence=0.3, nms=0.45, input_size=None,
-                               classes=[], dataset="COCO")
+    detector = create_detector(DetectorSettings.of(model, "yolox", confidence=0.3, nms=0.45,
+                                                   input_size=None, classes=[], dataset="COCO"))
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error")

@@ -11,7 +11,7 @@ from objecttracker.core.types import Detection
 # Importing the module registers "detections-file" (it is also in the registry's builtins).
 from objecttracker.network.detections_file import DetectionsFileDetector, read_mot_detections
 from objecttracker.network.labels import load_labels
-from objecttracker.network.registry import available, create_detector
+from objecttracker.network.registry import DetectorSettings, available, create_detector
 from objecttracker.pipeline.config import load_config
 from objecttracker.core.errors import UserError
 from objecttracker.pipeline.runner import Pipeline
@@ -35,7 +35,7 @@ def make(path: str | Path, **overrides) -> DetectionsFileDetector:
     settings: dict = dict(confidence=0.0, nms=1.0, input_size=None, classes=["person"],
                           dataset="COCO")
     settings.update(overrides)
-    detector = create_detector("detections-file", path, **settings)
+    detector = create_detector(DetectorSettings.of(path, "detections-file", **settings))
     assert isinstance(detector, DetectionsFileDetector)
     return detector
 

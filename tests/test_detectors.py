@@ -17,19 +17,19 @@ import cv2
 import numpy as np
 import pytest
 
-from objecttracker.network.backends import open_backend
+from objecttracker.network.backends import BackendSettings, open_backend
 from objecttracker.core.types import Detection
 from objecttracker.network.common import NetworkDetector
 from objecttracker.network.fastestdet import FastestDetDetector
 from objecttracker.network.layouts import LAYOUTS, LayoutMatch, cells, detect_layouts, match_layout
 from objecttracker.network.nanodet import NanoDetDetector
-from objecttracker.network.registry import create_detector
+from objecttracker.network.registry import DetectorSettings, create_detector
 from objecttracker.network.yolo_generic import YoloV5Detector, YoloV8Detector
 from objecttracker.network.yolox import YoloxDetector
 from objecttracker.pipeline.config import load_config
 from objecttracker.core.errors import UserError
 from objecttracker.pipeline.runner import Pipeline
-from tests.conftest import shared_path
+from tests.conftest import shared_path, sparse_schedulers
 from tests.test_cli import assert_bad_input, run_cli
 
 BACKENDS = ("onnxruntime", "opencv", "openvino")
@@ -67,7 +67,7 @@ def make(arch: str, model: str | Path, **overrides: object) -> NetworkDetector:
     settings: dict = dict(confidence=0.3, nms=0.45, input_size=None, classes=[],
                           dataset="COCO")
     settings.update(overrides)
-    detector = create_detector(arch, model, **settings)
+    detector = create_detector(DetectorSettings.of(model, arch, **settings))
     assert isinstance(detector, NetworkDetector)
     return detector
 
@@ -275,12 +275,12 @@ def test_unavailable_provider_falls_back_with_one_warning(caplog) -> None:
 
 def test_unavailable_opencv_target_falls_back_with_one_warning(caplog) -> None:
     with caplog.at_level(logging.WARNING, logger="objecttracker.network.backends"):
-        backend = open_backend(model_path("fastestdet"), "opencv",
-                               opencv_backend="cuda", opencv_target="cuda_fp16")
+        backend = open_backend(model_path("fastestdet"), BackendSettings(
+            "opencv", opencv_backend="cuda", opencv_target="cuda_fp16"))
     assert len([r for r in caplog.records if r.levelno >= logging.WARNING]) == 1
     assert backend.describe() == "opencv (default/cpu)"
     with pytest.raises(UserError) as exc:
-        open_backend(model_path("fastestdet"), "opencv", opencv_target="gpu")
+        open_backend(model_path("fastestdet"), BackendSettings("opencv", opencv_target="gpu"))
     assert "Network.OpencvTarget 'gpu'" in one_line(exc)
 
 
@@ -294,8 +294,8 @@ def test_unreadable_model_is_one_line(tmp_path: Path, backend: str) -> None:
 
 
 def test_backend_output_order_and_shapes_agree() -> None:
-    a = open_backend(model_path("nanodet"), "onnxruntime")
-    b = open_backend(model_path("nanodet"), "opencv")
+    a = open_backend(model_path("nanodet"), BackendSettings("onnxruntime"))
+    b = open_backend(model_path("nanodet"), BackendSettings("opencv"))
     assert a.output_names == b.output_names and a.output_shapes == b.output_shapes
     assert a.input_shape == b.input_shape == (1, 3, 320, 320)
     blob = np.random.default_rng(0).normal(size=a.input_shape).astype(np.float32)
@@ -528,7 +528,7 @@ def test_auto_inference_threads_leave_a_core_unless_detecting_every_frame() -> N
     base = load_config(None)
     every = base.with_overrides({"Tracker.Scheduler": "every_frame"})
     assert inference_threads(every) == 0  # the backend's default: every core
-    for scheduler in ("interval", "adaptive", "buffer"):
+    for scheduler in sparse_schedulers():
         config = base.with_overrides({"Tracker.Scheduler": scheduler})
         assert inference_threads(config) == max(1, usable_cores() - 1)
     assert inference_threads(base.with_overrides({"Network.Threads": 3})) == 3

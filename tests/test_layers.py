@@ -168,3 +168,24 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
                 if len(component) > 1:
                     found.append(sorted(component))
     return found
+
+
+def test_the_scheduler_registry_is_the_only_list_of_schedulers() -> None:
+    """No literal tuple, list or set names two schedulers outside the registry
+    (``pipeline/schedulers.py``): code and tests take the names from it."""
+    from objecttracker.pipeline.schedulers import scheduler_names
+
+    names = set(scheduler_names())
+    registry = REPO_ROOT / "pipeline" / "schedulers.py"
+    files = [p for p in shipped_modules().values() if p != registry]
+    files += sorted((REPO_ROOT / "tests").glob("*.py")) + sorted((REPO_ROOT / "bench").glob("*.py"))
+    lists = []
+    for path in files:
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, (ast.Tuple, ast.List, ast.Set)):
+                strings = {e.value for e in node.elts
+                           if isinstance(e, ast.Constant) and isinstance(e.value, str)}
+                if len(strings & names) >= 2:
+                    lists.append(f"{path.relative_to(REPO_ROOT)}:{node.lineno}: "
+                                 f"{ast.unparse(node)[:80]}")
+    assert not lists, "\n".join(lists)

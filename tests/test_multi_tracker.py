@@ -118,7 +118,7 @@ def nearest(tracks: list[TrackedObject], box: Box) -> TrackedObject | None:
 
 def motion(**kw) -> MultiObjectTracker:
     kw.setdefault("kind", "NONE")
-    return MultiObjectTracker("opencv", **kw)
+    return MultiObjectTracker(**kw)
 
 
 # --------------------------------------------------------------------------- birth
@@ -248,7 +248,7 @@ def stub_tracker(holds: list[int | None], **kw) -> MultiObjectTracker:
     (later ones hold forever)."""
     built = iter(holds)
     return MultiObjectTracker(
-        "opencv", "MEDIANFLOW", visual_factory=lambda *a, **k: StubVisual(next(built, None)),
+        kind="MEDIANFLOW", visual_factory=lambda *a, **k: StubVisual(next(built, None)),
         **kw)
 
 
@@ -297,7 +297,7 @@ def test_medianflow_keeps_walkers_without_detections_and_drops_the_one_it_loses(
     max_age = 5
     walkers = [Obj(60, 80, 3, 2), Obj(520, 300, -2, -1)]
     scene = Scene(walkers)
-    mot = MultiObjectTracker("opencv", "MEDIANFLOW", max_age=max_age)
+    mot = MultiObjectTracker(kind="MEDIANFLOW", max_age=max_age)
     assert ids(mot.update(scene.frame(0), scene.detections(0))) == [1, 2]
     last = 10 * max_age
     for f in range(1, last + 1):
@@ -501,7 +501,7 @@ def test_one_detection_overlapping_two_tracks_matches_one() -> None:
 def test_bridged_score_decays_and_class_kept(kind: str) -> None:
     walker = Obj(200, 150, 2, 1)
     scene = Scene([walker])
-    mot = MultiObjectTracker("opencv", kind, score_decay=0.9)
+    mot = MultiObjectTracker(kind=kind, score_decay=0.9)
     box = walker.box(0)
     shown = mot.update(scene.frame(0), [det(box, 0.8, class_id=2, label="car")])
     assert shown[0].score == pytest.approx(0.8)
@@ -520,7 +520,7 @@ def test_bridged_score_decays_and_class_kept(kind: str) -> None:
 def test_visual_tracker_bridges_between_detections(kind: str) -> None:
     objects = [Obj(60, 80, 3, 2), Obj(520, 300, -4, -1), Obj(300, 40, 1, 4)]
     scene = Scene(objects)
-    mot = MultiObjectTracker("opencv", kind)
+    mot = MultiObjectTracker(kind=kind)
     worst = 1.0
     try:
         for f in range(33):
@@ -546,7 +546,7 @@ def bridge_real_sequence(folder: Path, kind: str, interval: int) -> dict[str, fl
     for line in (folder / "gt" / "gt.txt").read_text().splitlines():
         f, oid, x, y, w, h = (float(v) for v in line.split(",")[:6])
         gt.setdefault(int(f), {})[int(oid)] = (x, y, w, h)
-    mot = MultiObjectTracker("opencv", kind)
+    mot = MultiObjectTracker(kind=kind)
     owner: dict[int, int] = {}
     switches = present = matched = 0
     best: list[float] = []
@@ -594,7 +594,7 @@ def test_failed_visual_tracker_falls_back_to_kalman() -> None:
     tracker given the same detections, and keeps its ID to the next detection."""
     walker = Obj(60, 80, 3, 2)
     scene = Scene([walker])
-    visual = MultiObjectTracker("opencv", "MEDIANFLOW")
+    visual = MultiObjectTracker(kind="MEDIANFLOW")
     blind = motion()
     for f in range(26):
         if f % 4 == 0:
@@ -619,7 +619,7 @@ def test_two_workers_same_boxes_as_one(kind: str) -> None:
     runs = []
     for workers in (1, 2):
         scene = Scene(objects)  # same seed: same frames and jitter
-        mot = MultiObjectTracker("opencv", kind, workers=workers)
+        mot = MultiObjectTracker(kind=kind, workers=workers)
         out = []
         try:
             for f in range(20):
@@ -647,7 +647,7 @@ class FadingVisual(StubVisual):
 
 
 def test_a_visual_tracker_losing_confidence_is_reported_weak_before_lost() -> None:
-    mot = MultiObjectTracker("opencv", "MEDIANFLOW",
+    mot = MultiObjectTracker(kind="MEDIANFLOW",
                              visual_factory=lambda *a, **k: FadingVisual(None))
     frame = Scene([]).frame(0)
     mot.update(frame, [det((100.0, 100.0, 48.0, 96.0))])

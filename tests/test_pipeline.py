@@ -18,6 +18,8 @@ from objecttracker.pipeline.config import Config, load_config
 from tests.faults import Fault, faulty_visual_factory
 from objecttracker.tracker.single import VisualTracker, create_visual_tracker
 from objecttracker.pipeline.runner import Pipeline, build_detector, lookahead_horizon
+from objecttracker.pipeline.schedulers import scheduler_names
+from tests.conftest import sparse_schedulers
 
 STAGE_NAMES = {"camera", "network", "network-2", "tracker"}
 TUD_FRAMES = 71
@@ -185,7 +187,7 @@ def test_auto_network_workers_only_where_throughput_is_all() -> None:
     assert inference_threads(every, many) == (max(1, usable_cores() // many) if many > 1 else 0)
     assert network_workers(every, live=True) == 1  # live: each detection soon
     assert network_workers(every.with_overrides({"Network.InputSize": "auto"}), live=False) == 1
-    for scheduler in ("interval", "adaptive", "buffer"):
+    for scheduler in sparse_schedulers():
         sparse = every.with_overrides({"Tracker.Scheduler": scheduler})
         assert network_workers(sparse, live=False) == 1
     assert network_workers(every.with_overrides({"Network.Workers": 3}), live=True) == 3
@@ -199,7 +201,7 @@ def test_interval_run_is_deterministic(tud_campus, yolox_model):
         [(r.source, [(o.id, o.box) for o in r.objects]) for r in second]
 
 
-@pytest.mark.parametrize("scheduler", ["interval", "buffer", "every_frame"])
+@pytest.mark.parametrize("scheduler", [n for n in scheduler_names() if n != "adaptive"])
 def test_slowed_detector_widens_the_interval_without_losing_frames(
         tud_campus, yolox_model, scheduler):
     """Live, a network slower than the camera: detections never queue behind each

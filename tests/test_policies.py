@@ -83,6 +83,18 @@ def test_observation_survives_its_frame_file_record():
     assert Observation.from_record(record) == plan
 
 
+def test_an_alarm_detection_does_not_anchor_and_says_so_in_its_record():
+    policy = AdaptivePolicy(8)
+    alarm = policy.decide(observation(alarm="track_lost", planned=6))
+    planned = policy.decide(observation(since_key=6, planned=6, plan_reason="motion"))
+    assert alarm == Decision(True, "track_lost", anchor=False)
+    assert planned == Decision(True, "motion") and planned.anchor
+    for decision in (alarm, planned, Decision(False, "occlusion", 3)):
+        record = yaml.safe_load(yaml.safe_dump({**observation().as_record(),
+                                                **decision.as_record()}))
+        assert Decision.from_record(record) == decision
+
+
 SCHEDULES = [
     ("interval", {}), ("every_frame", {}), ("buffer", {}),
     ("adaptive", {"Tracker.Adaptive.MaxInterval": 6}),

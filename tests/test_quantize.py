@@ -12,7 +12,7 @@ import pytest
 
 from objecttracker.evaluation.ap import detector_ap, iter_frames, load_gt
 from objecttracker.network.quantize import calibration_images, main, quantize
-from objecttracker.network.registry import create_detector
+from objecttracker.network.registry import DetectorSettings, create_detector
 from tests.conftest import shared_path
 from objecttracker.tracker.geometry import iou_matrix
 
@@ -38,8 +38,9 @@ def quantized(yolox: Path, tmp_path_factory) -> dict[str, tuple[Path, dict]]:
 
 
 def _detector(path: Path, classes=("person",)):
-    return create_detector("yolox", path, confidence=0.3, nms=0.45, input_size=None,
-                           classes=list(classes), dataset="COCO")
+    return create_detector(DetectorSettings.of(path, "yolox", confidence=0.3, nms=0.45,
+                                               input_size=None, classes=list(classes),
+                                               dataset="COCO"))
 
 
 def _ops(path: Path) -> collections.Counter:

@@ -33,6 +33,7 @@ from objecttracker.network.base import Detector
 from objecttracker.core.types import Detection
 from tests.faults import Fault, FaultyDetector, FaultySource, faulty_visual_factory
 from objecttracker.pipeline.runner import Pipeline, build_detector
+from objecttracker.pipeline.schedulers import scheduler_names
 from tests.test_pipeline import STAGE_NAMES, make_config
 
 DEFAULT_RUNS = 24
@@ -40,7 +41,7 @@ RUNS = int(os.environ.get("OBJECTTRACKER_STRESS_RUNS", DEFAULT_RUNS))
 SEED = int(os.environ.get("OBJECTTRACKER_STRESS_SEED", 20240607))
 RUN_BOUND_S = 60.0  # a normal run here takes well under 5 s, even on a busy machine
 FAULTS = ("none", "detector_raise", "detector_slow", "tracker_raise", "source_raise")
-SCHEDULERS = ("buffer", "interval", "every_frame", "adaptive")
+SCHEDULERS = scheduler_names()  # the registry's built-ins (this module loads before any test registers one)
 COMMANDS = ("run_now", "continuous_off", "continuous_on")  # the GUI's buttons
 TRACKERS = ("MOSSE", "KCF", "MEDIANFLOW", "NONE")
 

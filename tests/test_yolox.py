@@ -11,7 +11,7 @@ import pytest
 from objecttracker.core.types import Detection
 from objecttracker.network.common import letterbox, nms
 from objecttracker.network.labels import load_labels, resolve_class_filter
-from objecttracker.network.registry import available, create_detector
+from objecttracker.network.registry import DetectorSettings, available, create_detector
 from objecttracker.core.errors import UserError
 from tests.conftest import shared_path
 
@@ -34,7 +34,7 @@ def _create(model: str | Path, **overrides: object):
         confidence=0.3, nms=0.45, input_size=None, classes=[], dataset="COCO"
     )
     settings.update(overrides)
-    return create_detector("yolox", model, **settings)
+    return create_detector(DetectorSettings.of(model, "yolox", **settings))
 
 
 @pytest.fixture(scope="module")
@@ -108,10 +108,8 @@ def _one_line(exc: pytest.ExceptionInfo) -> str:
 def test_unknown_architecture(tmp_path: Path) -> None:
     assert "yolox" in available()
     with pytest.raises(UserError) as exc:
-        create_detector(
-            "yolo9000", tmp_path / "any.onnx", confidence=0.3, nms=0.45, input_size=None,
-            classes=[], dataset="COCO",
-        )
+        create_detector(DetectorSettings.of(tmp_path / "any.onnx", "yolo9000", confidence=0.3,
+                                            nms=0.45, input_size=None, classes=[], dataset="COCO"))
     msg = _one_line(exc)
     assert "yolo9000" in msg and "yolox" in msg
 

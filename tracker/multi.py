@@ -53,13 +53,14 @@ from __future__ import annotations
 
 import itertools
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
-from typing import Callable, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
 from objecttracker.core.types import Box, Detection, TrackedObject
+from objecttracker.network.profiles import GENERIC
 from objecttracker.tracker import appearance
 from objecttracker.tracker.geometry import buffered, iou_matrix
 from objecttracker.tracker.kalman import BoxKalman
@@ -171,35 +172,56 @@ def match(tracks: list[Box], detections: list[Box], min_iou: float,
             [j for j in range(len(detections)) if j not in matched_d])
 
 
+@dataclass(frozen=True)
+class TrackerSettings:
+    """How a :class:`MultiObjectTracker` tracks: the ``Tracker.*`` keys it reads, whose
+    defaults in the config's schema are these (so the library and a run track alike).
+    ``high_score`` is the generic one; a run resolves ``auto`` per model
+    (:mod:`objecttracker.network.profiles`)."""
+
+    lib: str = "opencv"
+    kind: str = "MEDIANFLOW"
+    iou_threshold: float = 0.2
+    low_iou_threshold: float = 0.5
+    iou_buffer: float = 0.5
+    high_score: float = GENERIC.high_score
+    min_hits: int = 2
+    max_age: int = 30
+    psr_threshold: float = 7.0
+    score_decay: float = 0.95
+    workers: int = 1
+    appearance_weight: float = 1.0
+    reid_similarity: float = 0.8
+
+
 class MultiObjectTracker:
     """Keeps identities across frames; owned by the tracker thread alone."""
 
-    def __init__(self, lib: str = "opencv", kind: str = "MEDIANFLOW", *,
-                 visual_factory: VisualFactory | None = None, iou_threshold: float = 0.3,
-                 low_iou_threshold: float = 0.5, iou_buffer: float = 0.0,
-                 high_score: float = 0.6, min_hits: int = 2, max_age: int = 30,
-                 psr_threshold: float = 7.0, score_decay: float = 0.95,
-                 workers: int = 1, appearance_weight: float = 0.0,
-                 reid_similarity: float = 0.0) -> None:
-        self.lib, self.kind = lib, kind
+    def __init__(self, settings: TrackerSettings | None = None, *,
+                 visual_factory: VisualFactory | None = None, **changes: Any) -> None:
+        """``settings`` (default :class:`TrackerSettings`, the config's defaults) with
+        ``changes`` (its field names: ``Tracker(kind="MOSSE", iou_buffer=0.5)``)."""
+        settings = replace(settings or TrackerSettings(), **changes)
+        self.settings = settings
+        self.lib, self.kind = settings.lib, settings.kind
         self._visual_factory = visual_factory or create_visual_tracker
-        self.iou_threshold = iou_threshold
-        self.iou_buffer = iou_buffer
-        self.low_iou_threshold = low_iou_threshold
-        self.high_score = high_score
-        self.min_hits = min_hits
-        self.max_age = max_age
-        self.psr_threshold = psr_threshold
-        self.score_decay = score_decay
-        self.appearance_weight = appearance_weight
-        self.reid_similarity = reid_similarity
+        self.iou_threshold = settings.iou_threshold
+        self.iou_buffer = settings.iou_buffer
+        self.low_iou_threshold = settings.low_iou_threshold
+        self.high_score = settings.high_score
+        self.min_hits = settings.min_hits
+        self.max_age = settings.max_age
+        self.psr_threshold = settings.psr_threshold
+        self.score_decay = settings.score_decay
+        self.appearance_weight = settings.appearance_weight
+        self.reid_similarity = settings.reid_similarity
         self._tracks: list[_Track] = []
         self._ids = itertools.count(1)
         self._first_detections = True
         self.lost_in_last_frame = 0  # shown tracks whose visual tracker failed last frame
         self.weak_in_last_frame = 0  # shown tracks followed with confidence under WEAK
-        self._pool = ThreadPoolExecutor(workers, thread_name_prefix="visual") \
-            if workers > 1 else None
+        self._pool = ThreadPoolExecutor(settings.workers, thread_name_prefix="visual") \
+            if settings.workers > 1 else None
 
     def close(self) -> None:
         """Stop the visual-tracker pool."""
@@ -351,8 +373,12 @@ class MultiObjectTracker:
             track.state = TrackState.CONFIRMED
         track.visual, track.seed = None, (frame, det.box)
 
-    def _appearance(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray | None:
-        if self.appearance_weight <= 0 and self.reid_similarity <= 0 or not detections:
+    def _appearance(self, frame: np.ndarray | None,
+                    detections: list[Detection]) -> np.ndarray | None:
+        """The detections' colour descriptors; ``None`` where the cue is off or there
+        are no pixels (the motion model alone tracks boxes without frames)."""
+        if self.appearance_weight <= 0 and self.reid_similarity <= 0 or not detections \
+                or frame is None:
             return None
         return appearance.describe(frame, [d.box for d in detections])
 
