@@ -256,6 +256,9 @@ def run_pipeline_config(cfg: dict[str, Any], model: str) -> dict[str, Any]:
 
 def run_one(cfg: dict[str, Any]) -> dict[str, Any]:
     model = cfg.get("model") or str(DEFAULT_MODEL)
+    if cfg["kind"] == "sweep":  # each peer's best score threshold on the sequence
+        source, gt = sequence_paths(cfg["sequence"])
+        return best_scores(PEERS, source, model, gt, cfg.get("max_frames"))
     if cfg["kind"] == "peer":
         source, gt = sequence_paths(cfg["sequence"])
         out = run_peer(source, model, peer=cfg["peer"], score=cfg["score"], gt=gt,
@@ -463,8 +466,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     plan: list[tuple[str, dict[str, Any]]] = []
     for seq in sequences:
         print(f"{PROG}: {seq}: picking each peer's score threshold", file=sys.stderr, flush=True)
-        source, gt = sequence_paths(seq)
-        best = best_scores(PEERS, source, str(DEFAULT_MODEL), gt, max_frames)
+        # In a child too: Linux keeps a process's peak RSS across fork and exec, so a
+        # parent that had loaded the detector would raise every child's figure.
+        best = run_child({"label": "score thresholds", "sequence": seq, "kind": "sweep",
+                          "max_frames": max_frames})
         for cfg in main_configs(seq, args.quick):
             if cfg["kind"] == "peer":
                 cfg["score"] = best[cfg["peer"]]["score"]
