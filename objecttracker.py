@@ -228,7 +228,7 @@ def run_command(args: argparse.Namespace, signals: StopSignals | None = None) ->
     from objecttracker.pipeline.headless import run_headless
 
     config = load_effective_config(args)
-    if config["GUI.Enabled"] and not args.no_gui:
+    if config.settings.gui.enabled and not args.no_gui:
         if not gui_installed():
             from objecttracker.core.extras import install_hint
 

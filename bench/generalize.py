@@ -39,7 +39,6 @@ stderr; ``--report PATH`` writes the Markdown headed by the command and date.
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import os
 import shlex
@@ -194,10 +193,10 @@ def replay_config(config: Any, overrides: dict[str, Any], dets: Path) -> Any:
     the model's own thresholds (``auto`` resolved from its profile):
     :func:`objecttracker.evaluation.calibrate.replaying`."""
     from objecttracker.evaluation.calibrate import replaying
-    from objecttracker.network.profiles import resolved_thresholds
+    from objecttracker.pipeline.config import score_thresholds
 
     configured = config.with_overrides(overrides, origin=PROG)
-    return replaying(configured, dets, *resolved_thresholds(configured), origin=PROG)
+    return replaying(configured, dets, *score_thresholds(configured), origin=PROG)
 
 
 def score(gt: Path, results: Path) -> dict[str, float]:
@@ -407,10 +406,9 @@ def _main(args: argparse.Namespace, argv: list[str]) -> int:
     print(text)
     stamp = f"`python -m {PROG} {' '.join(shlex.quote(a) for a in argv)}`"
     if args.report:
-        args.report.parent.mkdir(parents=True, exist_ok=True)
-        args.report.write_text(f"# Validation protocol\n\n{stamp}, "
-                               f"{datetime.date.today().isoformat()}\n\n{text}\n",
-                               encoding="utf-8")
+        from objecttracker.logger.writers import write_report
+
+        write_report(args.report, "Validation protocol", PROG, argv, text)
     if args.json:
         args.json.write_text(json.dumps({"command": stamp, "rows": rows, "peers": peers},
                                         indent=1) + "\n", encoding="utf-8")

@@ -74,7 +74,7 @@ def sequence_config(seq: Sequence, config: Config, *, realtime: bool = False,
         "Logger.FrameFiles": False, "GUI.Enabled": False,
     }
     if seq.length:
-        limit = config["Source.MaxFrames"]
+        limit = config.settings.source.max_frames
         values["Source.MaxFrames"] = min(seq.length, limit) if limit else seq.length
     if realtime:
         values["Tracker.Scheduler"] = "buffer"
@@ -277,7 +277,7 @@ def evaluate(sequences: list[Sequence], config: Config, output: Path, *,
                                    results_path=folder / f"{seq.name}.txt", progress=progress,
                                    label=" (real-time)" if live else "")
                 hyp, run_speed, run_lat = run.results, run.speed, run.latencies_ms
-                last = run.frames if config["Source.MaxFrames"] else None
+                last = run.frames if config.settings.source.max_frames else None
             if seq.gt_path is None:
                 print(f"mot: {seq.name}: no gt/gt.txt, results written but not scored",
                       file=sys.stderr)
@@ -347,6 +347,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--plots", action="store_true",
                         help="write OUTPUT/plots/sequences.png")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument("--report", metavar="PATH",
+                        help="also write the tables as Markdown, headed by the command and "
+                             "date (docs/results/mot15.md is the docs' copy)")
     return parser
 
 
@@ -389,7 +392,13 @@ def main(argv: list[str] | None = None) -> int:
                 "benchmarks": {s.name: s.benchmark for s in sequences},
                 "config": str(args.config or DEFAULT_CONFIG), "overrides": overrides,
                 "results": args.results, "realtime_fps": args.realtime_fps}
-        print(report(result, output, meta))
+        text = report(result, output, meta)
+        print(text)
+        if args.report:
+            from objecttracker.logger.writers import write_report
+
+            write_report(args.report, "MOTChallenge evaluation", "objecttracker.evaluation.mot",
+                         sys.argv[1:] if argv is None else argv, text)
         if args.plots:
             from objecttracker.evaluation.charts import sequence_bars
 

@@ -215,7 +215,7 @@ def run_job(job: Job) -> JobResult:
     config = load_config(job.base_config).with_overrides(job.overrides)
     run = run_sequence(job.sequence, config, progress=False)
     score = evaluate_sequence(job.sequence, run.results,
-                              run.frames if config["Source.MaxFrames"] else None)
+                              run.frames if config.settings.source.max_frames else None)
     return JobResult(job.config_index, job.sequence.name, score, run.speed, run.latencies_ms,
                      time.monotonic() - started, socket.gethostname())
 
@@ -367,6 +367,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, help="Network.Threads of every job")
     parser.add_argument("--output", metavar="DIR", help="also write sweep.csv and sweep.json")
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--report", metavar="PATH",
+                        help="also write the ranking as Markdown, headed by the command and "
+                             "date")
     args = parser.parse_args(argv)
     try:
         if args.workers is not None and args.workers < 1:
@@ -384,9 +387,14 @@ def main(argv: list[str] | None = None) -> int:
     metric = args.metric or spec.metric
     header, body = ranking_table(outcome.ranked, metric)
     seqs = ", ".join(outcome.ranked[0]["sequences"]) if outcome.ranked else ""
-    print(f"{len(outcome.configs)} configurations x {seqs} on {outcome.backend}, "
-          f"{outcome.seconds:.0f} s; ranked by {metric}\n")
-    print(markdown(header, body))
+    text = (f"{len(outcome.configs)} configurations x {seqs} on {outcome.backend}, "
+            f"{outcome.seconds:.0f} s; ranked by {metric}\n\n{markdown(header, body)}")
+    print(text)
+    if args.report:
+        from objecttracker.logger.writers import write_report
+
+        write_report(args.report, f"Sweep {spec.path.name}", "objecttracker.evaluation.sweep",
+                     sys.argv[1:] if argv is None else argv, text)
     if args.output:
         out = Path(args.output)
         write_csv(out / "sweep.csv", header, body)

@@ -37,8 +37,7 @@ from objecttracker.gui.worker import OpenedRun, PipelineWorker, Snapshot, Status
 from objecttracker.logger.folder import RECORDING, SNAPSHOTS
 from objecttracker.network.backends import BACKENDS
 from objecttracker.network.base import Detector
-from objecttracker.network.profiles import resolved_thresholds
-from objecttracker.pipeline.config import KEYS, Config
+from objecttracker.pipeline.config import KEYS, Config, score_thresholds
 from objecttracker.pipeline.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGINT,
                                           EXIT_SIGTERM)
 from objecttracker.pipeline.schedulers import scheduler_names
@@ -407,26 +406,26 @@ class MainWindow(QMainWindow):
 
     def _sync_choices(self) -> None:
         """Show the running config's values in the settings, the title and the buttons."""
-        config = self.config
-        wanted = (config["Tracker.Lib"].lower(), config["Tracker.Type"].upper())
+        config, settings = self.config, self.config.settings
+        wanted = (settings.tracker.lib.lower(), settings.tracker.type.upper())
         for i in range(self.tracker_combo.count()):
             lib, kind = self.tracker_combo.itemData(i)
             if (lib, kind) == wanted or (kind == wanted[1] == "NONE"):
                 self.tracker_combo.setCurrentIndex(i)
                 break
         self.backend_combo.setCurrentIndex(
-            max(0, self.backend_combo.findData(config["Network.Backend"])))
+            max(0, self.backend_combo.findData(settings.network.backend)))
         self.scheduler_combo.setCurrentIndex(
-            max(0, self.scheduler_combo.findData(config["Tracker.Scheduler"])))
-        self.interval_spin.setValue(int(config["Tracker.Interval"]))
-        self.interval_spin.setEnabled(config["Tracker.Scheduler"] == "interval")
-        self.confidence_spin.setValue(resolved_thresholds(config)[0])  # auto: the model's
-        self.classes_edit.setText(", ".join(config["Network.Classes"]))
-        self.model_label.setText(os.path.basename(config["Network.Model"]))
-        output = config["Logger.Path"] if config["Logger.Status"] else None
+            max(0, self.scheduler_combo.findData(settings.tracker.scheduler)))
+        self.interval_spin.setValue(int(settings.tracker.interval))
+        self.interval_spin.setEnabled(settings.tracker.scheduler == "interval")
+        self.confidence_spin.setValue(score_thresholds(config)[0])  # auto: the model's
+        self.classes_edit.setText(", ".join(settings.network.classes))
+        self.model_label.setText(os.path.basename(settings.network.model))
+        output = settings.logger.path if settings.logger.status else None
         self.output_label.setText(output or "(not written: Logger.Status is false)")
         self.open_output_button.setEnabled(output is not None)
-        source = config["Source.Path"]
+        source = settings.source.path
         if isinstance(source, int):
             self.device_spin.setValue(source)
             name = f"camera {source}"
@@ -477,7 +476,8 @@ class MainWindow(QMainWindow):
 
     def output_folder(self) -> Path:
         """Where recordings and snapshots go: the run's output folder (or here)."""
-        return Path(self.config["Logger.Path"]) if self.config["Logger.Status"] else Path.cwd()
+        logger = self.config.settings.logger
+        return Path(logger.path) if logger.status else Path.cwd()
 
     def set_recording(self, enabled: bool) -> None:
         """Start or stop saving every annotated output frame to ``annotated.mp4``."""
@@ -583,25 +583,25 @@ class MainWindow(QMainWindow):
 
     def open_model(self) -> None:
         path, _ = QFileDialog.getOpenFileName(self, "Open ONNX model",
-                                              os.path.dirname(self.config["Network.Model"]),
+                                              os.path.dirname(self.config.settings.network.model),
                                               MODEL_FILTER)
         if path:  # the architecture is read from the model's outputs, as `auto` does
             self.restart({"Network.Model": path, "Network.Architecture": "auto"})
 
     def open_output_folder(self) -> None:
-        if self.config["Logger.Status"]:
-            QDesktopServices.openUrl(QUrl.fromLocalFile(str(self.config["Logger.Path"])))
+        if self.config.settings.logger.status:
+            QDesktopServices.openUrl(QUrl.fromLocalFile(str(self.config.settings.logger.path)))
 
     def _dialog_dir(self) -> str:
-        source = self.config["Source.Path"]
+        source = self.config.settings.source.path
         if isinstance(source, str) and os.path.exists(source):
             return os.path.dirname(os.path.normpath(source))
         return os.getcwd()
 
     def _tracker_chosen(self, index: int) -> None:
         lib, kind = self.tracker_combo.itemData(index)
-        if (lib, kind) != (self.config["Tracker.Lib"].lower(),
-                           self.config["Tracker.Type"].upper()):
+        if (lib, kind) != (self.config.settings.tracker.lib.lower(),
+                           self.config.settings.tracker.type.upper()):
             self.restart({"Tracker.Lib": lib, "Tracker.Type": kind})
 
     def restart(self, overrides: Mapping[str, Any], *, start_frame: int = 1) -> bool:
@@ -801,7 +801,7 @@ class MainWindow(QMainWindow):
                        self.stop_button):
             widget.setEnabled(False)
         self.play_button.setText("Play")  # plays the source again from the start
-        output = self.config["Logger.Path"] if self.config["Logger.Status"] else None
+        output = self.config.settings.logger.path if self.config.settings.logger.status else None
         if worker.summary is not None and self.verbose:
             print(summary_line(worker.summary, output), file=sys.stderr)
         if worker.error:

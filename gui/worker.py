@@ -286,21 +286,22 @@ def open_run(config: Config, *, realtime: bool = False,
     config = config.with_overrides({"Tracker.Lookahead": False}, origin="GUI")
 
     # As headless: claim the output folder first, clear it only once the run can start.
-    folder = OutputFolder(config["Logger.Path"], config["Logger.FrameFiles"]) \
-        if config["Logger.Status"] else None
+    settings = config.settings
+    folder = OutputFolder(settings.logger.path, settings.logger.frame_files) \
+        if settings.logger.status else None
     with ExitStack() as undo:  # bad input: release what was opened, in reverse order
         if folder:
             undo.callback(folder.release)
-        opened_source = open_source(config["Source.Path"], fps=config["Source.Fps"])
+        opened_source = open_source(settings.source.path, fps=settings.source.fps)
         undo.callback(opened_source.close)
         source = RecordingSource(start_at(opened_source, start_frame))
         detector = (detector_factory or build_detector)(config)
         undo.callback(detector.close)
-        probe_detector(detector, source.info.size, config["Network.Model"])
+        probe_detector(detector, source.info.size, settings.network.model)
         recorder = RecordingDetector(detector)
         pipeline = Pipeline(config, realtime=realtime, detector=recorder, source=source,
                             keep_images=True)
-        writer = RunWriter(folder, config["Logger.FrameFiles"]) if folder else None
+        writer = RunWriter(folder, settings.logger.frame_files) if folder else None
         undo.pop_all()  # the run owns them now
     return OpenedRun(pipeline, writer, source, recorder)
 
@@ -489,7 +490,7 @@ class PipelineWorker:
             if writer:
                 writer.abandon()
                 writer = None
-            error, user = (f"cannot write output in {self.config['Logger.Path']}: "
+            error, user = (f"cannot write output in {self.config.settings.logger.path}: "
                            f"{exc.strerror or exc}"), True
         except UserError as exc:
             error, user = str(exc), True
@@ -501,7 +502,7 @@ class PipelineWorker:
             try:
                 writer.close(summary)
             except OSError as exc:
-                error, user = (f"cannot write output in {self.config['Logger.Path']}: "
+                error, user = (f"cannot write output in {self.config.settings.logger.path}: "
                                f"{exc.strerror or exc}"), True
             except Exception as exc:  # noqa: BLE001 - a bug: the run failed, say so
                 error = f"cannot finish the output: {type(exc).__name__}: {exc}"

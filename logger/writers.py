@@ -9,15 +9,30 @@ how a folder says that its run did not finish, is :mod:`objecttracker.logger.fol
 
 from __future__ import annotations
 
+import datetime
 import os
+import shlex
 from pathlib import Path
+from typing import Sequence
 
 from objecttracker.core.errors import UserError
 from objecttracker.core.types import FrameResult, RunSummary
 from objecttracker.logger.folder import (FRAMES, RESULTS, RESULTS_PART, SUMMARY, OutputFolder,
                                          dump_yaml, write_atomic, write_yaml)
 
-__all__ = ["RunWriter", "mot_rows", "write_atomic"]
+__all__ = ["RunWriter", "mot_rows", "write_atomic", "write_report"]
+
+
+def write_report(path: str | Path, title: str, program: str, argv: Sequence[str],
+                 text: str) -> None:
+    """A generated Markdown report: ``# title``, then the command that made it
+    (``python -m program argv``) and today's date, then ``text`` (the docs link such
+    files instead of retyping their figures)."""
+    command = " ".join(["python", "-m", program, *map(shlex.quote, argv)])
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    stamp = f"`{command}`, {datetime.date.today().isoformat()}"
+    write_atomic(path, f"# {title}\n\n{stamp}\n\n{text.rstrip()}\n")
 
 
 def mot_rows(result: FrameResult) -> str:

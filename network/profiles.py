@@ -76,12 +76,13 @@ def profile_for(model: str | Path, architecture: str) -> ScoreProfile:
     return GENERIC
 
 
-def resolved_thresholds(config: Mapping[str, Any]) -> tuple[float, float]:
+def resolved_thresholds(confidence: float | str, high_score: float | str, model: str | Path,
+                        architecture: str) -> tuple[float, float]:
     """``(Network.Confidence, Tracker.HighScore)`` with ``auto`` resolved from the
-    model's profile; an explicit number is kept as it is."""
-    confidence, high = config["Network.Confidence"], config["Tracker.HighScore"]
-    if AUTO not in (confidence, high):
-        return float(confidence), float(high)
-    profile = profile_for(config["Network.Model"], config["Network.Architecture"])
+    profile of ``model`` (``Network.Architecture`` ``architecture``); an explicit number
+    is kept as it is."""
+    if AUTO not in (confidence, high_score):
+        return float(confidence), float(high_score)
+    profile = profile_for(model, architecture)
     return (profile.confidence if confidence == AUTO else float(confidence),
-            profile.high_score if high == AUTO else float(high))
+            profile.high_score if high_score == AUTO else float(high_score))

@@ -94,6 +94,10 @@ class SourceJob:
     model: bytes | None = field(default=None, repr=False)  # shipped: run on a copy
     ship: bool = False  # the output comes back to the driver as an archive
 
+    @property
+    def config(self) -> Config:
+        return Config(self.values, self.origin)
+
 
 @dataclass
 class SourceResult:
@@ -245,7 +249,7 @@ def _run_source(job: SourceJob, signals: StopSignals) -> SourceResult:
     with tempfile.TemporaryDirectory(prefix="objecttracker-batch-") as scratch:
         overrides = {}
         if job.model is not None:
-            model = Path(scratch) / Path(job.values["Network.Model"]).name
+            model = Path(scratch) / Path(job.config.settings.network.model).name
             model.write_bytes(job.model)
             overrides["Network.Model"] = str(model)
         out = Path(scratch) / "out" if job.ship else Path(job.out)
@@ -264,7 +268,7 @@ def _run_in(job: SourceJob, out: str, overrides: dict[str, Any],
 
     result = SourceResult(job.source.name, job.source.path, job.out, EXIT_FAILED, "")
     try:
-        config = Config(job.values, job.origin).with_overrides(
+        config = job.config.with_overrides(
             {"Source.Path": job.source.path, "Logger.Path": out, **overrides}, origin=PROG)
         try:
             outcome = run_headless(config, signals=signals, progress=False)
@@ -293,7 +297,7 @@ def _as_driver_sees_it(summary_path: Path, job: SourceJob) -> None:
     the worker ran on (so that it reads right, and a resume recognises it)."""
     summary = yaml.safe_load(summary_path.read_text(encoding="utf-8"))
     if isinstance(summary.get("config"), dict):
-        summary["config"]["Network"]["Model"] = job.values["Network.Model"]
+        summary["config"]["Network"]["Model"] = job.config.settings.network.model
         summary["config"]["Logger"]["Path"] = job.out
     write_yaml(summary_path, summary)
 
@@ -399,11 +403,12 @@ def run_batch(sources: Sequence[BatchSource], config: Config, output: Path, *,
     if threads is None:
         threads = 1 if on_ray else max(1, cores // workers)
     values = dict(config.flat())
-    if not values["Network.Threads"] and (on_ray or workers > 1 or threads != cores):
+    network = config.settings.network
+    if not network.threads and (on_ray or workers > 1 or threads != cores):
         values["Network.Threads"] = threads  # one worker alone keeps the auto choice
-        if not values["Network.Workers"]:
+        if not network.workers:
             values["Network.Workers"] = 1  # the pool shares the cores out already
-    model = _read_model(values["Network.Model"]) if ship and todo else None
+    model = _read_model(network.model) if ship and todo else None
     jobs = [SourceJob(source, str(output / source.name), values, config.source, model, ship)
             for source in todo]
     backend = f"ray ({ray or 'initialised'})" if on_ray else \

@@ -28,7 +28,8 @@ from objecttracker.network.backends import (BACKENDS, OPENCV_BACKENDS, OPENCV_TA
                                             BackendSettings)
 from objecttracker.network.profiles import resolved_thresholds
 from objecttracker.network.registry import DetectorSettings
-from objecttracker.pipeline.schedulers import scheduler_help, scheduler_names
+from objecttracker.pipeline.schedulers import scheduler_help, scheduler_names, scheduler_spec
+from objecttracker.pipeline.settings import Settings, from_values
 from objecttracker.tracker.multi import TrackerSettings
 
 TRACKER_LIBS = ("opencv", "dlib")
@@ -374,6 +375,8 @@ class Config:
     def __init__(self, values: Mapping[str, Any], source: str = "<defaults>") -> None:
         self._values = dict(values)
         self.source = source
+        #: The same values as typed sections: what the program reads.
+        self.settings: Settings = from_values(self._values)
 
     def __getitem__(self, name: str) -> Any:
         return self._values[name]
@@ -544,15 +547,14 @@ def parse_override(text: str) -> tuple[str, Any]:
 def tracker_settings(config: Config) -> TrackerSettings:
     """The multi-object tracker's settings in ``config`` (``Tracker.HighScore: auto``
     resolved for the configured model)."""
+    tracker = config.settings.tracker
     return TrackerSettings(
-        lib=config["Tracker.Lib"], kind=config["Tracker.Type"],
-        iou_threshold=config["Tracker.IouThreshold"],
-        low_iou_threshold=config["Tracker.LowIouThreshold"],
-        iou_buffer=config["Tracker.IouBuffer"], high_score=resolved_thresholds(config)[1],
-        min_hits=config["Tracker.MinHits"], max_age=config["Tracker.MaxAge"],
-        psr_threshold=config["Tracker.PsrThreshold"], score_decay=config["Tracker.ScoreDecay"],
-        workers=config["Tracker.Workers"], appearance_weight=config["Tracker.Appearance"],
-        reid_similarity=config["Tracker.ReidSimilarity"])
+        lib=tracker.lib, kind=tracker.type, iou_threshold=tracker.iou_threshold,
+        low_iou_threshold=tracker.low_iou_threshold, iou_buffer=tracker.iou_buffer,
+        high_score=score_thresholds(config)[1], min_hits=tracker.min_hits,
+        max_age=tracker.max_age, psr_threshold=tracker.psr_threshold,
+        score_decay=tracker.score_decay, workers=tracker.workers,
+        appearance_weight=tracker.appearance, reid_similarity=tracker.reid_similarity)
 
 
 def detector_settings(config: Config, *, input_size: int | None, threads: int,
@@ -560,13 +562,36 @@ def detector_settings(config: Config, *, input_size: int | None, threads: int,
     """The detector settings in ``config`` at one input side, with the run's resolved
     inference threads and spin-waiting (``Network.Confidence: auto`` resolved for the
     model)."""
+    network = config.settings.network
     return DetectorSettings(
-        config["Network.Model"], config["Network.Architecture"],
-        confidence=resolved_thresholds(config)[0], nms=config["Network.Nms"],
-        input_size=input_size, classes=tuple(config["Network.Classes"]),
-        dataset=config["Network.Dataset"],
+        network.model, network.architecture, confidence=score_thresholds(config)[0],
+        nms=network.nms, input_size=input_size, classes=network.classes,
+        dataset=network.dataset,
         backend=BackendSettings(
-            config["Network.Backend"], providers=tuple(config["Network.Providers"]),
-            threads=threads, spin_wait=spin_wait, precision=config["Network.Precision"],
-            opencv_backend=config["Network.OpencvBackend"],
-            opencv_target=config["Network.OpencvTarget"]))
+            network.backend, providers=network.providers, threads=threads,
+            spin_wait=spin_wait, precision=network.precision,
+            opencv_backend=network.opencv_backend, opencv_target=network.opencv_target))
+
+
+def score_thresholds(config: Config) -> tuple[float, float]:
+    """``(Network.Confidence, Tracker.HighScore)`` of ``config``, ``auto`` resolved for
+    its model (:mod:`objecttracker.network.profiles`)."""
+    network = config.settings.network
+    return resolved_thresholds(network.confidence, config.settings.tracker.high_score,
+                               network.model, network.architecture)
+
+
+def check_run_settings(config: Config) -> None:
+    """The checks across keys that a run needs (a file may set one key of a pair and
+    ``--set`` the other, so they are made on the whole configuration)."""
+    settings = config.settings
+    regime = settings.tracker.regime
+    if regime.slow_fps >= regime.fast_fps:
+        raise ConfigError(f"{config.source}: 'Tracker.Regime.SlowFps' must be below "
+                          f"'Tracker.Regime.FastFps'")
+    gap_key = scheduler_spec(settings).gap_key
+    if gap_key and settings.tracker.max_age < settings.value(gap_key):
+        raise ConfigError(f"{config.source}: 'Tracker.MaxAge' ({settings.tracker.max_age}) "
+                          f"must be at least '{gap_key}' ({settings.value(gap_key)}), or a "
+                          "track its visual tracker loses is removed before the next "
+                          "detection")

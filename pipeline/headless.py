@@ -38,8 +38,8 @@ def run_headless(config: Config, *, realtime: bool = False,
     signals = signals if signals is not None else StopSignals()
     # Claim the folder first (a second run into it is refused before any work), load
     # the source and the model, and only then clear the folder of an earlier run.
-    folder = OutputFolder(config["Logger.Path"], config["Logger.FrameFiles"]) \
-        if config["Logger.Status"] else None
+    logger = config.settings.logger
+    folder = OutputFolder(logger.path, logger.frame_files) if logger.status else None
     try:
         signals.check()
         pipeline = Pipeline(config, realtime=realtime)
@@ -49,7 +49,7 @@ def run_headless(config: Config, *, realtime: bool = False,
         raise
     try:
         signals.check()
-        writer = RunWriter(folder, config["Logger.FrameFiles"]) if folder else None
+        writer = RunWriter(folder, logger.frame_files) if folder else None
     except BaseException:
         pipeline.close()
         if folder:
@@ -71,7 +71,7 @@ def run_headless(config: Config, *, realtime: bool = False,
         bar.close()
         if writer:
             writer.abandon()
-        raise UserError(f"cannot write output in {config['Logger.Path']}: "
+        raise UserError(f"cannot write output in {logger.path}: "
                         f"{exc.strerror or exc}") from None
     except BaseException:
         bar.close()
@@ -83,9 +83,9 @@ def run_headless(config: Config, *, realtime: bool = False,
         try:
             writer.close(summary)
         except OSError as exc:  # disk full while finishing results.txt / summary.yml
-            raise UserError(f"cannot write output in {config['Logger.Path']}: "
+            raise UserError(f"cannot write output in {logger.path}: "
                             f"{exc.strerror or exc}") from None
-    return judge(status, summary, config["Logger.Path"] if writer else None)
+    return judge(status, summary, logger.path if writer else None)
 
 
 def judge(status: int, summary: RunSummary, out: str | None) -> RunOutcome:

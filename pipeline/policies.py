@@ -51,6 +51,10 @@ TRACK_LOST, TRACK_WEAK = "track_lost", "track_weak"
 THUMBNAIL_SIZE = (64, 48)  # width, height of the adaptive policy's change thumbnails
 #: Pixels from the frame's edge at which a box counts as reaching it (adaptive plan).
 EDGE_PX = 1.0
+#: Frames the adaptive plan looks ahead at most (it runs under the buffer's lock, and
+#: ``Tracker.Adaptive.MaxInterval`` may be far larger): no risk by then plans the next
+#: detection there (``horizon``), where a new plan looks further.
+PLAN_HORIZON = 256
 
 
 @dataclass(frozen=True)
@@ -134,6 +138,20 @@ class Decision:
         """The inverse of :meth:`as_record` (the observation's keys ignored)."""
         return cls(record["detect"], record["reason"], record.get("next_in"),
                    record.get("anchor", True))
+
+
+def detection_budget_ms(period_ms: float, track_ms: float, gap: int) -> float:
+    """The budget model: a detection and ``gap - 1`` tracked frames (``track_ms``
+    each) fit ``gap`` frame periods, so one detection may cost this much."""
+    return gap * period_ms - (gap - 1) * track_ms
+
+
+def shortest_gap(detect_ms: float, track_ms: float, period_ms: float, longest: int) -> int:
+    """The same model solved for the gap: the fewest frames per detection (at most
+    ``longest``) whose :func:`detection_budget_ms` a detection of ``detect_ms`` fits."""
+    if period_ms <= track_ms:
+        return longest  # tracking alone exceeds the period
+    return max(1, min(longest, math.ceil((detect_ms - track_ms) / (period_ms - track_ms))))
 
 
 class SchedulingPolicy(ABC):
@@ -225,7 +243,8 @@ class AdaptivePolicy(SchedulingPolicy):
       acceleration (its velocity's change between its last two detections) puts off a
       constant-velocity path (``uncertain``: a young track whose speed is not known
       yet, one the detector placed inconsistently, one speeding up or turning);
-    * else ``max_interval`` frames on (``max_interval``; ``empty`` without tracks).
+    * else ``max_interval`` frames on (``max_interval``; ``empty`` without tracks), or
+      :data:`PLAN_HORIZON` frames on when that is nearer (``horizon``).
 
     The gap is never shorter than the throughput budget allows: with a target
     ``target_fps``, a detection costing ``d`` and a tracked frame ``t``, detecting every
@@ -264,12 +283,8 @@ class AdaptivePolicy(SchedulingPolicy):
         """The shortest detection interval the throughput budget allows (1 without one)."""
         if not self.target_fps or obs.detect_ms is None:
             return 1
-        track = (obs.track_ms or 0.0) / 1000.0
-        frame_budget = 1.0 / self.target_fps
-        if frame_budget <= track:
-            return self.max_interval  # tracking alone exceeds the budget
-        needed = (obs.detect_ms / 1000.0 - track) / (frame_budget - track)
-        return max(1, min(self.max_interval, math.ceil(needed)))
+        return shortest_gap(obs.detect_ms, obs.track_ms or 0.0, 1000.0 / self.target_fps,
+                            self.max_interval)
 
     def _rule(self, obs: Observation) -> Decision:
         if obs.event == KEY_FRAME:
@@ -314,7 +329,8 @@ class AdaptivePolicy(SchedulingPolicy):
         pairs = np.triu(np.ones((len(tracks), len(tracks)), bool), 1)
         in_contact = (iou_matrix(boxes, boxes) >= self.overlap_iou) & pairs
         now_out = self._at_edge(boxes, frame_size) if frame_size is not None else None
-        for ahead in range(1, self.max_interval + 1):
+        horizon = min(self.max_interval, PLAN_HORIZON)
+        for ahead in range(1, horizon + 1):
             if ahead >= self.confirm_interval and not confirmed.all():
                 return ahead, "new_track"
             future = boxes + velocity * ahead
@@ -334,7 +350,8 @@ class AdaptivePolicy(SchedulingPolicy):
                             + (0.5 * acceleration * ahead ** 2) ** 2)
             if (drift >= self.uncertainty_limit * widths).any():
                 return ahead, "uncertain"
-        return self.max_interval, "max_interval"
+        return (self.max_interval, "max_interval") if horizon == self.max_interval \
+            else (horizon, "horizon")
 
     @staticmethod
     def _at_edge(boxes: np.ndarray, frame_size: tuple[int, int]) -> np.ndarray:

@@ -49,7 +49,8 @@ def policy_for_run(summary: RunSummary,
                                                origin="summary.yml")
     if overrides:
         config = config.with_overrides(overrides)
-    return make_policy(config, live=bool(summary["live"]), source_fps=summary.get("source_fps"))
+    return make_policy(config.settings, live=bool(summary["live"]),
+                       source_fps=summary.get("source_fps"))
 
 
 def load_frames(folder: Path) -> list[dict[str, Any]]:

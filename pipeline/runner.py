@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 
 from objecttracker.camera.sources import FrameSource, SourceReadError, open_source
-from objecttracker.core.errors import ConfigError, UserError
+from objecttracker.core.errors import UserError
 from objecttracker.core.types import FrameResult, RunSummary
 from objecttracker.network.base import Detector, sanitize_detections
 from objecttracker.network.common import NetworkDetector
@@ -30,8 +30,10 @@ from objecttracker.network.ladder import AUTO_SIZE, SizeLadder, default_ladder
 from objecttracker.network.registry import create_detector
 from objecttracker.pipeline.buffer import (NOTHING_YET, DelayedRealTimeBuffer, FrameSlot,
                                            StageStalled, running_mean)
-from objecttracker.pipeline.config import Config, detector_settings, tracker_settings
-from objecttracker.pipeline.policies import TRACK_LOST, TRACK_WEAK, choose_input_size, thumbnail
+from objecttracker.pipeline.config import (Config, check_run_settings, detector_settings,
+                                           tracker_settings)
+from objecttracker.pipeline.policies import (TRACK_LOST, TRACK_WEAK, choose_input_size,
+                                             detection_budget_ms, thumbnail)
 from objecttracker.pipeline.regime import Regime, RegimeController
 from objecttracker.pipeline.schedulers import make_policy, scheduler_spec
 from objecttracker.pipeline.signals import SIGNAL_POLL, Interrupted, StopSignals
@@ -52,8 +54,9 @@ def lookahead_horizon(config: Config) -> int:
     """Most results the look-ahead holds: the scheduler's longest gap and
     ``Tracker.RecoveryFrames``, capped at ``Source.BufferSize`` so that the frames it
     holds stay within the documented memory bound."""
-    return min(scheduler_spec(config).longest_gap(config) + config["Tracker.RecoveryFrames"],
-               config["Source.BufferSize"])
+    settings = config.settings
+    return min(scheduler_spec(settings).longest_gap(settings)
+               + settings.tracker.recovery_frames, settings.source.buffer_size)
 
 
 def usable_cores() -> int:
@@ -75,11 +78,11 @@ def network_workers(config: Config, *, live: bool) -> int:
     detection soon, not more of them; sparse schedulers keep the network mostly idle;
     ``InputSize: auto`` learns one set of costs.
     """
-    workers = config["Network.Workers"]
+    workers = config.settings.network.workers
     if workers:
         return workers
-    if live or not scheduler_spec(config).every_frame \
-            or config["Network.InputSize"] == AUTO_SIZE:
+    if live or not scheduler_spec(config.settings).every_frame \
+            or config.settings.network.input_size == AUTO_SIZE:
         return 1
     return max(1, min(usable_cores(), MAX_AUTO_WORKERS))
 
@@ -94,12 +97,12 @@ def inference_threads(config: Config, workers: int = 1) -> int:
     1.25x faster than on both cores spinning, and within noise of both without
     spinning: docs/performance.md, the suite's overlap table).
     """
-    threads = config["Network.Threads"]
+    threads = config.settings.network.threads
     if threads:
         return threads
     if workers > 1:
         return max(1, usable_cores() // workers)
-    if scheduler_spec(config).every_frame:
+    if scheduler_spec(config.settings).every_frame:
         return 0
     return max(1, usable_cores() - 1)
 
@@ -107,8 +110,8 @@ def inference_threads(config: Config, workers: int = 1) -> int:
 def spin_wait(config: Config) -> bool:
     """``Network.SpinWait``, with ``auto`` resolved: spin only when the detector runs on
     every frame, back to back, and never waits for the other stages."""
-    value = config["Network.SpinWait"]
-    return scheduler_spec(config).every_frame if value == "auto" else bool(value)
+    value = config.settings.network.spin_wait
+    return scheduler_spec(config.settings).every_frame if value == "auto" else bool(value)
 
 
 def build_detector(config: Config, workers: int = 1) -> Detector:
@@ -120,13 +123,14 @@ def build_detector(config: Config, workers: int = 1) -> Detector:
             config, input_size=side, threads=inference_threads(config, workers),
             spin_wait=spin_wait(config)))
 
-    if config["Network.InputSize"] != AUTO_SIZE:
-        return build_at(config["Network.InputSize"])
+    network = config.settings.network
+    if network.input_size != AUTO_SIZE:
+        return build_at(network.input_size)  # type: ignore[arg-type]
     own = build_at(None)
     own_side = own.input_size if isinstance(own, NetworkDetector) else None
     if own_side is None:  # a detections file: nothing to resize
         return own
-    sizes = tuple(config["Network.InputSizes"] or default_ladder(own_side))
+    sizes = tuple(network.input_sizes or default_ladder(own_side))
     try:
         ladder = SizeLadder.build(sizes, own_side,
                                   lambda side: own if side == own_side else build_at(side))
@@ -215,16 +219,18 @@ class Pipeline:
                  detector: Detector | None = None, source: FrameSource | None = None,
                  visual_factory: VisualFactory | None = None,
                  keep_images: bool = False) -> None:
+        check_run_settings(config)
         self.config = config
+        settings = self.settings = config.settings
         self.visual_factory = visual_factory
         self.keep_images = keep_images
-        if config["Tracker.Type"].upper() == MOTION_ONLY:
-            self.tracker_lib, self.tracker_type = config["Tracker.Lib"].lower(), MOTION_ONLY
+        tracker = settings.tracker
+        if tracker.type.upper() == MOTION_ONLY:
+            self.tracker_lib, self.tracker_type = tracker.lib.lower(), MOTION_ONLY
         else:
-            self.tracker_lib, self.tracker_type = validate_tracker(
-                config["Tracker.Lib"], config["Tracker.Type"])
+            self.tracker_lib, self.tracker_type = validate_tracker(tracker.lib, tracker.type)
         self.source: FrameSource = source if source is not None else open_source(
-            config["Source.Path"], fps=config["Source.Fps"])
+            settings.source.path, fps=settings.source.fps)
         info = self.source.info
         self.live = info.is_live or realtime
         self._workers: list[_NetworkWorker] = []
@@ -236,7 +242,7 @@ class Pipeline:
                 for _ in range(count):
                     built = build_detector(config, count)
                     self._workers.append(_NetworkWorker(built, _Counters(), {}))
-                probe_detector(self._workers[0].detector, info.size, config["Network.Model"])
+                probe_detector(self._workers[0].detector, info.size, settings.network.model)
             self.detector = self._workers[0].detector
         except BaseException:
             for worker in self._workers:
@@ -244,25 +250,13 @@ class Pipeline:
             self.source.close()
             raise
         self.pace_source = realtime and not info.is_live
-        if config["Tracker.Regime.SlowFps"] >= config["Tracker.Regime.FastFps"]:
-            self.close()
-            raise ConfigError(f"{config.source}: 'Tracker.Regime.SlowFps' must be below "
-                              f"'Tracker.Regime.FastFps'")
-        gap_key = scheduler_spec(config).gap_key
-        if gap_key and config["Tracker.MaxAge"] < config[gap_key]:
-            self.close()
-            raise ConfigError(f"{config.source}: 'Tracker.MaxAge' "
-                              f"({config['Tracker.MaxAge']}) must be at least "
-                              f"'{gap_key}' ({config[gap_key]}), or a track "
-                              "its visual tracker loses is removed before the "
-                              "next detection")
-        enabled = config["Tracker.Regime.Enabled"]
+        enabled = tracker.regime.enabled
         self.regime_enabled = self.live if enabled == "auto" else bool(enabled)
-        self.policy = make_policy(config, live=self.live, source_fps=info.fps)
+        self.policy = make_policy(settings, live=self.live, source_fps=info.fps)
         # Seconds between a live source's frames (0 when unknown): a read may take that
         # long on top of the watchdog, and the look-ahead releases a frame one period on.
         self.frame_period = 1.0 / info.fps if self.live and info.fps else 0.0
-        self.buffer = DelayedRealTimeBuffer(config["Source.BufferSize"], self.policy,
+        self.buffer = DelayedRealTimeBuffer(settings.source.buffer_size, self.policy,
                                             live=self.live, read_slack=self.frame_period,
                                             network_workers=len(self._workers))
         try:
@@ -272,7 +266,7 @@ class Pipeline:
         except BaseException:
             self.close()
             raise
-        self.max_frames: int | None = config["Source.MaxFrames"]
+        self.max_frames: int | None = settings.source.max_frames
         self._camera = _Counters()
         self._tracker = _Counters()
         self._dropped = 0
@@ -345,17 +339,16 @@ class Pipeline:
         periods, the adaptive budget's model; a live run also keeps it within
         ``Live.MaxLatency``.  The period is the source's in a live run, else
         ``1 / Tracker.TargetFps``; neither: no budget."""
-        target = self.config["Tracker.TargetFps"]
+        target = self.settings.tracker.target_fps
         if self.live and self.frame_period:
             period = self.frame_period * 1000.0
         elif target:
             period = 1000.0 / target
         else:
             return None
-        gap = slot.gap or 1
-        budget = gap * period - (gap - 1) * (self.buffer.track_ms or 0.0)
+        budget = detection_budget_ms(period, self.buffer.track_ms or 0.0, slot.gap or 1)
         if self.live:
-            budget = min(budget, float(self.config["Live.MaxLatency"]))
+            budget = min(budget, float(self.settings.live.max_latency))
         return round(budget, 3)
 
     def _choose_size(self, worker: _NetworkWorker, slot: FrameSlot) -> int | None:
@@ -402,11 +395,11 @@ class Pipeline:
             mot.close()
 
     def _track_frames(self, mot: MultiObjectTracker) -> None:
-        config = self.config
+        regime_settings = self.settings.tracker.regime
         controller = RegimeController(
-            config["Tracker.Regime.FpsBuffer"], config["Tracker.Regime.SlowFps"],
-            config["Tracker.Regime.FastFps"], config["Tracker.Regime.SlowCount"],
-            config["Tracker.Regime.SamplePeriod"]) if self.regime_enabled else None
+            regime_settings.fps_buffer, regime_settings.slow_fps, regime_settings.fast_fps,
+            regime_settings.slow_count, regime_settings.sample_period) \
+            if self.regime_enabled else None
         bridge = self._lookahead_bridge()
         frame_size: tuple[int, int] | None = None
         while True:
@@ -451,13 +444,13 @@ class Pipeline:
     def _lookahead_bridge(self) -> LookaheadBridge | None:
         """The look-ahead for this run: batch runs hold up to the horizon; live runs
         only as long as ``Live.MaxLatency`` allows."""
-        config = self.config
-        if not config["Tracker.Lookahead"]:
+        tracker = self.settings.tracker
+        if not tracker.lookahead:
             return None
         return LookaheadBridge(
-            config["Tracker.MaxAge"], lookahead_horizon(config),
-            max_wait=config["Live.MaxLatency"] / 1000.0 if self.live else None,
-            frame_period=self.frame_period, recovery=config["Tracker.RecoveryFrames"])
+            tracker.max_age, lookahead_horizon(self.config),
+            max_wait=self.settings.live.max_latency / 1000.0 if self.live else None,
+            frame_period=self.frame_period, recovery=tracker.recovery_frames)
 
     def _emit(self, result: FrameResult) -> bool:
         """Hand one result to the consumers; ``False`` once the run is aborted."""
@@ -516,7 +509,7 @@ class Pipeline:
         ]
         started = time.monotonic()
         interrupted: BaseException | None = None
-        watchdog = self.config["Watchdog.Seconds"] or None
+        watchdog = self.settings.watchdog.seconds or None
         try:
             for stage in stages:
                 stage.start()

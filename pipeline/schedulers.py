@@ -13,15 +13,12 @@ one :func:`register` call (``tests/test_schedulers.py`` adds one that way).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping
+from typing import Callable
 
 from objecttracker.core.errors import ConfigError
 from objecttracker.pipeline.policies import (AdaptivePolicy, IntervalPolicy, LatencyFirstPolicy,
                                              NetworkFreePolicy, SchedulingPolicy)
-
-#: The settings a factory reads: a :class:`~objecttracker.pipeline.config.Config` or
-#: any mapping of dotted keys.
-Settings = Mapping[str, Any]
+from objecttracker.pipeline.settings import Settings
 
 
 @dataclass(frozen=True)
@@ -42,10 +39,10 @@ class SchedulerSpec:
 
     def longest_gap(self, settings: Settings) -> int:
         if self.gap_key is not None:
-            return int(settings[self.gap_key])
+            return int(settings.value(self.gap_key))
         if self.fixed_gap is not None:
             return self.fixed_gap
-        return int(settings["Source.BufferSize"])
+        return settings.source.buffer_size
 
     @property
     def every_frame(self) -> bool:
@@ -77,7 +74,7 @@ def scheduler_names() -> tuple[str, ...]:
 def scheduler_spec(name_or_settings: str | Settings) -> SchedulerSpec:
     """The spec of a scheduler, by name or as ``Tracker.Scheduler`` of the settings."""
     name = (name_or_settings if isinstance(name_or_settings, str)
-            else name_or_settings["Tracker.Scheduler"])
+            else name_or_settings.tracker.scheduler)
     try:
         return _REGISTRY[name]
     except KeyError:
@@ -98,19 +95,17 @@ def make_policy(settings: Settings, *, live: bool,
     if not live:
         return policy
     period = 1000.0 / source_fps if source_fps else None
-    return LatencyFirstPolicy(policy, settings["Live.MaxLatency"], period)
+    return LatencyFirstPolicy(policy, settings.live.max_latency, period)
 
 
 def _adaptive(settings: Settings) -> SchedulingPolicy:
+    adaptive = settings.tracker.adaptive
     return AdaptivePolicy(
-        max_interval=settings["Tracker.Adaptive.MaxInterval"],
-        border_threshold=settings["Tracker.Adaptive.BorderThreshold"],
-        border_fraction=settings["Tracker.Adaptive.BorderFraction"],
-        target_fps=settings["Tracker.TargetFps"],
-        overlap_iou=settings["Tracker.Adaptive.OverlapIou"],
-        motion_limit=settings["Tracker.Adaptive.MotionLimit"],
-        confirm_interval=settings["Tracker.Adaptive.ConfirmInterval"],
-        uncertainty_limit=settings["Tracker.Adaptive.UncertaintyLimit"])
+        max_interval=adaptive.max_interval, border_threshold=adaptive.border_threshold,
+        border_fraction=adaptive.border_fraction, target_fps=settings.tracker.target_fps,
+        overlap_iou=adaptive.overlap_iou, motion_limit=adaptive.motion_limit,
+        confirm_interval=adaptive.confirm_interval,
+        uncertainty_limit=adaptive.uncertainty_limit)
 
 
 register(SchedulerSpec(
@@ -118,7 +113,7 @@ register(SchedulerSpec(
     lambda settings: NetworkFreePolicy()))
 register(SchedulerSpec(
     "interval", "every Tracker.Interval-th frame, deterministic",
-    lambda settings: IntervalPolicy(settings["Tracker.Interval"]),
+    lambda settings: IntervalPolicy(settings.tracker.interval),
     gap_key="Tracker.Interval"))
 register(SchedulerSpec(
     "every_frame", "every frame", lambda settings: IntervalPolicy(1, "every_frame"),

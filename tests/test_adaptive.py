@@ -13,9 +13,9 @@ import yaml
 from objecttracker.core.types import FrameResult
 from objecttracker.logger.writers import RunWriter
 from objecttracker.pipeline.buffer import DelayedRealTimeBuffer
-from objecttracker.pipeline.policies import (ARRIVAL, KEY_FRAME, TRACKER_ALARM, AdaptivePolicy,
-                                             Decision, choose_input_size, replay_sizes,
-                                             thumbnail)
+from objecttracker.pipeline.policies import (ARRIVAL, KEY_FRAME, PLAN_HORIZON, TRACKER_ALARM,
+                                             AdaptivePolicy, Decision, choose_input_size,
+                                             replay_sizes, thumbnail)
 from objecttracker.pipeline.replay import replay_run
 from objecttracker.pipeline.runner import Pipeline, build_detector
 from objecttracker.tracker.geometry import iou_matrix
@@ -73,6 +73,14 @@ def test_an_isolated_track_at_constant_speed_grows_the_interval_to_its_maximum()
     assert plan(policy) == Decision(False, "empty", 8)
     # Faster, it reaches a box width (MotionLimit 1) before that: 40 px at 8 px/frame.
     assert plan(policy, track(300, 200, vx=8)) == Decision(False, "motion", 5)
+
+
+def test_the_plan_looks_at_most_its_horizon_ahead_however_long_the_longest_gap():
+    still = track(300, 200, velocity_std=0.0)  # nothing will ever go wrong with it
+    assert plan(AdaptivePolicy(max_interval=1_000_000), still) == \
+        Decision(False, "horizon", PLAN_HORIZON)  # then it plans again from there
+    assert plan(AdaptivePolicy(max_interval=PLAN_HORIZON), still) == \
+        Decision(False, "max_interval", PLAN_HORIZON)
 
 
 def test_a_track_heading_out_of_the_frame_is_detected_when_it_reaches_the_border():

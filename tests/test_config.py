@@ -517,3 +517,30 @@ def test_non_ascii_digits_are_a_path_not_a_device() -> None:
     name, value = parse_override("Source.Path=٣")
     assert isinstance(value, str) and value.endswith("٣")
     assert parse_override("Source.Path=3") == ("Source.Path", 3)
+
+
+def test_the_typed_sections_hold_exactly_the_schema_s_keys() -> None:
+    """Every key of the schema is one field of :class:`Settings` and the other way
+    round, and a config's settings are its values."""
+    from objecttracker.pipeline.settings import key_names
+
+    assert sorted(key_names()) == sorted(KEYS)
+    config = load_config(None).with_overrides({"Tracker.Adaptive.MaxInterval": 9,
+                                               "Network.Classes": ["person", "car"],
+                                               "GUI.Enabled": False})
+    for name in KEYS:
+        value = config[name]
+        assert config.settings.value(name) == (tuple(value) if isinstance(value, list)
+                                               else value), name
+    assert config.settings.tracker.adaptive.max_interval == 9
+    assert config.settings.network.classes == ("person", "car")
+
+
+def test_the_library_tracker_s_defaults_are_the_config_s() -> None:
+    """``Tracker()`` tracks as a run with the shipped configuration does."""
+    from objecttracker.pipeline.config import tracker_settings
+    from objecttracker.tracker.multi import TrackerSettings
+
+    shipped = tracker_settings(load_config(None).with_overrides(
+        {"Tracker.HighScore": TrackerSettings().high_score}))
+    assert shipped == TrackerSettings()

@@ -189,3 +189,23 @@ def test_the_scheduler_registry_is_the_only_list_of_schedulers() -> None:
                     lists.append(f"{path.relative_to(REPO_ROOT)}:{node.lineno}: "
                                  f"{ast.unparse(node)[:80]}")
     assert not lists, "\n".join(lists)
+
+
+def test_no_module_reads_the_config_by_string_key_outside_config_py() -> None:
+    """``config["Tracker.MaxAge"]`` only in ``pipeline/config.py``: the rest of the
+    program reads the typed sections (``config.settings.tracker.max_age``), so a key's
+    name and type live in one place.  A subscript counts when it reads a dotted schema
+    key from something named ``*config``, ``*cfg`` or ``*settings``."""
+    from objecttracker.pipeline.config import KEYS
+
+    allowed = {REPO_ROOT / "pipeline" / "config.py"}
+    reads = []
+    for path in shipped_modules().values():
+        if path in allowed:
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Subscript) and isinstance(node.ctx, ast.Load) \
+                    and isinstance(node.slice, ast.Constant) and node.slice.value in KEYS \
+                    and ast.unparse(node.value).lower().endswith(("config", "cfg", "settings")):
+                reads.append(f"{path.relative_to(REPO_ROOT)}:{node.lineno}: {ast.unparse(node)}")
+    assert not reads, "\n".join(reads)

@@ -9,8 +9,8 @@ import pytest
 import yaml
 
 from objecttracker.evaluation.accuracy_table import evaluate
-from objecttracker.network.profiles import GENERIC, PROFILES_FILE, profile_for, resolved_thresholds
-from objecttracker.pipeline.config import load_config
+from objecttracker.network.profiles import GENERIC, PROFILES_FILE, profile_for
+from objecttracker.pipeline.config import load_config, score_thresholds
 from tests.conftest import shared_path
 
 SHIPPED = {entry["name"]: entry
@@ -28,16 +28,16 @@ def config_for(model: Path, **values: object):
 def test_switching_only_the_model_takes_its_calibrated_thresholds(name: str) -> None:
     model = shared_path("models", name)
     entry = SHIPPED[name]
-    assert resolved_thresholds(config_for(model)) == (entry["confidence"], entry["high_score"])
+    assert score_thresholds(config_for(model)) == (entry["confidence"], entry["high_score"])
     assert profile_for(model, "auto").origin == f"model {name}"
 
 
 def test_an_explicit_setting_wins_over_the_profile() -> None:
     model = shared_path("models", "nanodet_m_320.onnx")
     entry = SHIPPED["nanodet_m_320.onnx"]
-    assert resolved_thresholds(config_for(model, **{"Network.Confidence": 0.42})) == \
+    assert score_thresholds(config_for(model, **{"Network.Confidence": 0.42})) == \
         (0.42, entry["high_score"])
-    assert resolved_thresholds(config_for(
+    assert score_thresholds(config_for(
         model, **{"Network.Confidence": 0.2, "Tracker.HighScore": 0.9})) == (0.2, 0.9)
 
 

@@ -86,11 +86,12 @@ def test_every_built_in_spec_names_real_settings_and_its_longest_gap():
     config = load_config(None).with_overrides({"Tracker.Interval": 5,
                                                "Tracker.Adaptive.MaxInterval": 7,
                                                "Source.BufferSize": 20})
-    gaps = {name: scheduler_spec(name).longest_gap(config) for name in scheduler_names()}
+    gaps = {name: scheduler_spec(name).longest_gap(config.settings)
+            for name in scheduler_names()}
     assert gaps == {"buffer": 20, "interval": 5, "every_frame": 1, "adaptive": 7}
     assert [name for name in scheduler_names() if scheduler_spec(name).every_frame] == \
         ["every_frame"]
     for name in scheduler_names():
         spec = scheduler_spec(name)
         assert set(spec.keys) | ({spec.gap_key} - {None}) <= set(KEYS), name
-        assert spec.build(config).name == name
+        assert spec.build(config.settings).name == name
