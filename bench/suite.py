@@ -44,11 +44,9 @@ should write it).  ``--quick``: PETS09-S2L1 only, 100 frames, a few configuratio
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import os
 import platform
-import shlex
 import subprocess
 import sys
 import tempfile
@@ -514,10 +512,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         lib["trackers"], lib["supervision"] = version("trackers"), version("supervision")
     except Exception:  # noqa: BLE001 - the report only
         pass
-    command = " ".join(["python", "-m", PROG, *map(shlex.quote, argv)])
     lines = [
-        "## Benchmark suite", "",
-        f"`{command}`, {datetime.date.today().isoformat()}", "",
         f"- machine: {cpu_model()}, {core_count()} cores, {platform.system()} {platform.release()}",
         "- versions: " + ", ".join(f"{k} {v}" for k, v in lib.items()),
         f"- frames: {max_frames or 'all'} per sequence; each configuration in its own process, "
@@ -550,8 +545,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     report = "\n".join(lines)
     print(report, flush=True)
     if args.report:
-        Path(args.report).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.report).write_text(report + "\n", encoding="utf-8")
+        from objecttracker.logger.writers import write_report
+
+        write_report(args.report, "Benchmark suite", PROG, argv, report)
     if args.plot:
         plot(by_seq, peers, Path(args.plot))
         print(f"{PROG}: plot written to {args.plot}", file=sys.stderr)

@@ -3,7 +3,7 @@
 Each sequence is materialised as a variant (half the frame rate, half the size) the
 way ``python -m bench.generalize`` does, and the shipped configuration runs over it
 with the real YOLOX-nano.  The floors are what the protocol measured
-(docs/generalize.md) less a small margin.
+(docs/results/generalize.md) less a small margin.
 """
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ def test_without_reidentification_the_occluded_person_gets_a_new_id(
     assert len(ids_of(tud_half_rate, results, OCCLUDED)) > 1
 
 
-# (sequence, variant) -> (MOTA, IDF1) of the shipped defaults (docs/generalize.md)
+# (sequence, variant) -> (MOTA, IDF1) of the shipped defaults (docs/results/generalize.md)
 FLOORS = {("TUD-Campus", "half-rate"): (0.742, 0.824),
           ("PETS09-S2L1", "half-size"): (0.823, 0.774)}
 
