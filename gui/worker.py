@@ -21,16 +21,14 @@ import threading
 import time
 import traceback
 from collections import deque
-from contextlib import ExitStack
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Sequence, cast
 
 import numpy as np
 
-from objecttracker.camera.sources import FrameSource, open_source, start_at
+from objecttracker.camera.sources import FrameSource, start_at
 from objecttracker.core.errors import UserError
 from objecttracker.core.types import Detection, FrameResult, RunSummary
-from objecttracker.logger.folder import OutputFolder
 from objecttracker.logger.writers import RunWriter
 from objecttracker.network.base import Detector
 from objecttracker.pipeline.config import Config
@@ -281,29 +279,19 @@ def open_run(config: Config, *, realtime: bool = False,
     The GUI runs without the look-ahead: it would hold every frame after a key frame
     until the next detection, so a paused or stepped source would not show its newest
     frames (``Tracker.Lookahead: false`` is in the run's summary)."""
-    from objecttracker.pipeline.runner import Pipeline, build_detector, probe_detector
+    from objecttracker.pipeline.assembly import PartWrappers
+    from objecttracker.pipeline.assembly import open_run as open_pipeline_run
+    from objecttracker.pipeline.runner import build_detector
 
     config = config.with_overrides({"Tracker.Lookahead": False}, origin="GUI")
-
-    # As headless: claim the output folder first, clear it only once the run can start.
-    settings = config.settings
-    folder = OutputFolder(settings.logger.path, settings.logger.frame_files) \
-        if settings.logger.status else None
-    with ExitStack() as undo:  # bad input: release what was opened, in reverse order
-        if folder:
-            undo.callback(folder.release)
-        opened_source = open_source(settings.source.path, fps=settings.source.fps)
-        undo.callback(opened_source.close)
-        source = RecordingSource(start_at(opened_source, start_frame))
-        detector = (detector_factory or build_detector)(config)
-        undo.callback(detector.close)
-        probe_detector(detector, source.info.size, settings.network.model)
-        recorder = RecordingDetector(detector)
-        pipeline = Pipeline(config, realtime=realtime, detector=recorder, source=source,
-                            keep_images=True)
-        writer = RunWriter(folder, settings.logger.frame_files) if folder else None
-        undo.pop_all()  # the run owns them now
-    return OpenedRun(pipeline, writer, source, recorder)
+    wrappers = PartWrappers(
+        detector_factory=detector_factory or build_detector,  # one network thread
+        source=lambda opened: RecordingSource(start_at(opened, start_frame)),
+        detector=RecordingDetector)
+    opened = open_pipeline_run(config, realtime=realtime, keep_images=True, wrappers=wrappers)
+    pipeline = opened.pipeline
+    return OpenedRun(pipeline, opened.writer, cast(RecordingSource, pipeline.source),
+                     cast(RecordingDetector, pipeline.detector))
 
 
 @dataclass

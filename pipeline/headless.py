@@ -1,7 +1,8 @@
 """One headless run, start to end: the command line's run and every source of a batch.
 
-:func:`run_headless` claims the output folder, builds the pipeline, writes the output
-and returns the exit status with the one line that reports the run, so that the command
+:func:`run_headless` opens the run (:func:`objecttracker.pipeline.assembly.open_run`:
+the output folder claimed, the pipeline and the writer built), writes the output and
+returns the exit status with the one line that reports the run, so that the command
 line (:mod:`objecttracker`) and the batch workers (:mod:`objecttracker.pipeline.batch`) cannot differ
 in what they write or how they judge a run.
 """
@@ -12,13 +13,11 @@ from dataclasses import dataclass
 
 from objecttracker.core.errors import UserError
 from objecttracker.core.types import RunSummary
-from objecttracker.logger.folder import OutputFolder
 from objecttracker.logger.progress import ProgressBar
-from objecttracker.logger.writers import RunWriter
+from objecttracker.pipeline.assembly import open_run
 from objecttracker.pipeline.buffer import StageStalled
 from objecttracker.pipeline.config import Config
 from objecttracker.pipeline.exits import EXIT_FAILED, EXIT_OK, EXIT_SIGINT
-from objecttracker.pipeline.runner import Pipeline
 from objecttracker.pipeline.signals import Interrupted, StopSignals
 
 
@@ -36,25 +35,9 @@ def run_headless(config: Config, *, realtime: bool = False,
     """Run ``config`` headless and write its output; bad input raises ``UserError``
     (nothing written), a stop signal during start-up raises ``Interrupted``."""
     signals = signals if signals is not None else StopSignals()
-    # Claim the folder first (a second run into it is refused before any work), load
-    # the source and the model, and only then clear the folder of an earlier run.
     logger = config.settings.logger
-    folder = OutputFolder(logger.path, logger.frame_files) if logger.status else None
-    try:
-        signals.check()
-        pipeline = Pipeline(config, realtime=realtime)
-    except BaseException:
-        if folder:
-            folder.release()
-        raise
-    try:
-        signals.check()
-        writer = RunWriter(folder, logger.frame_files) if folder else None
-    except BaseException:
-        pipeline.close()
-        if folder:
-            folder.release()
-        raise
+    opened = open_run(config, realtime=realtime, signals=signals)
+    pipeline, writer = opened.pipeline, opened.writer
     sinks = [writer.write_frame] if writer else []
     bar = ProgressBar(pipeline.total_frames, enabled=progress and not pipeline.live)
     sinks.append(bar.update)

@@ -16,6 +16,7 @@ import os
 import threading
 import time
 import traceback
+from contextlib import ExitStack
 from dataclasses import dataclass
 from typing import Callable
 
@@ -204,62 +205,109 @@ class _NetworkWorker:
     size_costs: dict[int, float]
 
 
+def tracker_kind(config: Config) -> tuple[str, str]:
+    """``(lib, kind)`` of the configured visual tracker, validated (``UserError``)."""
+    tracker = config.settings.tracker
+    if tracker.type.upper() == MOTION_ONLY:
+        return tracker.lib.lower(), MOTION_ONLY
+    return validate_tracker(tracker.lib, tracker.type)
+
+
+@dataclass
+class RunParts:
+    """What a run is built from: its frame source and one detector per network thread."""
+
+    source: FrameSource
+    detectors: list[Detector]
+
+    def close(self) -> None:
+        self.source.close()
+        for detector in self.detectors:
+            detector.close()
+
+
+def open_parts(config: Config, *, realtime: bool = False, source: FrameSource | None = None,
+               detector: Detector | None = None,
+               wrap_source: Callable[[FrameSource], FrameSource] | None = None,
+               detector_factory: Callable[[Config], Detector] | None = None,
+               wrap_detector: Callable[[Detector], Detector] | None = None) -> RunParts:
+    """The settings checked, the source opened and the detectors built and probed, in
+    that order; whatever was opened is closed again when a later step fails.
+
+    ``source`` and ``detector`` are used as given (a given detector, or one from
+    ``detector_factory``, runs on one network thread whatever ``Network.Workers`` says:
+    a detector object is not safe to share between threads); otherwise the configured
+    ones are built, one per network thread (:func:`network_workers`).  ``wrap_source``
+    and ``wrap_detector`` wrap them after the probe (the GUI's recorders).
+    """
+    check_run_settings(config)
+    tracker_kind(config)
+    settings = config.settings
+    with ExitStack() as undo:
+        if source is None:
+            source = open_source(settings.source.path, fps=settings.source.fps)
+        undo.callback(source.close)
+        if wrap_source is not None:
+            source = wrap_source(source)
+        detectors: list[Detector] = []
+        if detector is not None:
+            detectors.append(detector)
+            undo.callback(detector.close)
+        else:
+            live = source.info.is_live or realtime
+            count = 1 if detector_factory else network_workers(config, live=live)
+            for _ in range(count):
+                built = detector_factory(config) if detector_factory \
+                    else build_detector(config, count)
+                undo.callback(built.close)
+                detectors.append(built)
+            probe_detector(detectors[0], source.info.size, settings.network.model)
+        if wrap_detector is not None:
+            detectors = [wrap_detector(d) for d in detectors]
+        undo.pop_all()
+    return RunParts(source, detectors)
+
+
 class Pipeline:
     """One run of the tracking pipeline over one source.
 
     ``realtime`` replays a file at its frame rate as a live camera would deliver it.
-    ``detector`` replaces the configured one (tests wrap the real detector this way);
-    it runs on one network thread, whatever ``Network.Workers`` says, as a detector
-    object is not safe to share between threads.
+    ``parts`` are the source and detectors to run (:func:`open_parts`, which
+    :func:`objecttracker.pipeline.assembly.open_run` calls); without them the pipeline
+    opens its own, with ``source`` and ``detector`` as given (tests wrap the real
+    detector this way).
     ``keep_images``: results carry their frame (``FrameResult.image``) for display
     sinks; without it a frame's image is released as soon as the tracker is done.
     """
 
     def __init__(self, config: Config, *, realtime: bool = False,
                  detector: Detector | None = None, source: FrameSource | None = None,
-                 visual_factory: VisualFactory | None = None,
+                 parts: RunParts | None = None, visual_factory: VisualFactory | None = None,
                  keep_images: bool = False) -> None:
-        check_run_settings(config)
+        if parts is None:
+            parts = open_parts(config, realtime=realtime, source=source, detector=detector)
         self.config = config
         settings = self.settings = config.settings
         self.visual_factory = visual_factory
         self.keep_images = keep_images
-        tracker = settings.tracker
-        if tracker.type.upper() == MOTION_ONLY:
-            self.tracker_lib, self.tracker_type = tracker.lib.lower(), MOTION_ONLY
-        else:
-            self.tracker_lib, self.tracker_type = validate_tracker(tracker.lib, tracker.type)
-        self.source: FrameSource = source if source is not None else open_source(
-            settings.source.path, fps=settings.source.fps)
-        info = self.source.info
-        self.live = info.is_live or realtime
-        self._workers: list[_NetworkWorker] = []
+        # From here on the pipeline owns the parts: close() releases them.
+        self.source: FrameSource = parts.source
+        self._workers = [_NetworkWorker(d, _Counters(), {}) for d in parts.detectors]
+        self.detector = self._workers[0].detector
         try:
-            if detector is not None:
-                self._workers.append(_NetworkWorker(detector, _Counters(), {}))
-            else:
-                count = network_workers(config, live=self.live)
-                for _ in range(count):
-                    built = build_detector(config, count)
-                    self._workers.append(_NetworkWorker(built, _Counters(), {}))
-                probe_detector(self._workers[0].detector, info.size, settings.network.model)
-            self.detector = self._workers[0].detector
-        except BaseException:
-            for worker in self._workers:
-                worker.detector.close()
-            self.source.close()
-            raise
-        self.pace_source = realtime and not info.is_live
-        enabled = tracker.regime.enabled
-        self.regime_enabled = self.live if enabled == "auto" else bool(enabled)
-        self.policy = make_policy(settings, live=self.live, source_fps=info.fps)
-        # Seconds between a live source's frames (0 when unknown): a read may take that
-        # long on top of the watchdog, and the look-ahead releases a frame one period on.
-        self.frame_period = 1.0 / info.fps if self.live and info.fps else 0.0
-        self.buffer = DelayedRealTimeBuffer(settings.source.buffer_size, self.policy,
-                                            live=self.live, read_slack=self.frame_period,
-                                            network_workers=len(self._workers))
-        try:
+            self.tracker_lib, self.tracker_type = tracker_kind(config)
+            info = self.source.info
+            self.live = info.is_live or realtime
+            self.pace_source = realtime and not info.is_live
+            enabled = settings.tracker.regime.enabled
+            self.regime_enabled = self.live if enabled == "auto" else bool(enabled)
+            self.policy = make_policy(settings, live=self.live, source_fps=info.fps)
+            # Seconds between a live source's frames (0 when unknown): a read may take that
+            # long on top of the watchdog, and the look-ahead releases a frame one period on.
+            self.frame_period = 1.0 / info.fps if self.live and info.fps else 0.0
+            self.buffer = DelayedRealTimeBuffer(settings.source.buffer_size, self.policy,
+                                                live=self.live, read_slack=self.frame_period,
+                                                network_workers=len(self._workers))
             for worker in self._workers:
                 if worker.detector.input_sizes:
                     worker.size_costs.update(self._calibrate_sizes(worker.detector))
