@@ -9,10 +9,10 @@ output runs behind the input and every input frame leaves the buffer exactly onc
 (processed or marked dropped).
 
 This module owns the frames, the lock and every wait; nothing else in the pipeline is
-shared between threads.  Which frames are key frames is not decided here: the buffer
-builds an :class:`~objecttracker.pipeline.policies.Observation` under its lock and asks the
-scheduling policy (:mod:`objecttracker.pipeline.policies`, pure, no locks), then records the
-observation and the decision on the frame.
+shared between threads.  Which frames are key frames is not decided here: on every
+event the buffer calls its :class:`~objecttracker.pipeline.scheduler.Scheduler` under
+its lock, which asks the scheduling policy (:mod:`objecttracker.pipeline.policies`,
+pure) and hands the frames it picks back to the buffer's network queue.
 
 Back-pressure: a batch source blocks in :meth:`DelayedRealTimeBuffer.put` while
 ``capacity`` frames with an image are held; a live source never blocks, and a frame
@@ -31,84 +31,64 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, field
 from typing import Any, Iterator
 
 import numpy as np
 
 from objecttracker.core.types import Detection
-from objecttracker.pipeline.policies import (ARRIVAL, KEY_FRAME, NETWORK_FREE, RUN_NOW,
-                                             TRACKER_ALARM, Decision, IntervalPolicy, Observation,
-                                             SchedulingPolicy)
+from objecttracker.pipeline.policies import NETWORK_FREE, IntervalPolicy, SchedulingPolicy
+from objecttracker.pipeline.scheduler import QueueView, Scheduler
+from objecttracker.pipeline.slots import DropRun, FrameSlot
 from objecttracker.tracker.multi import TrackMotion
 
-COST_SMOOTHING = 0.2  # weight of a new cost measurement in the running means
 NOTHING_YET = object()  # next_result: no result within ``wait_at_most``
-
-
-@dataclass
-class FrameSlot:
-    """A frame on its way through the pipeline, and what has been learnt about it."""
-
-    index: int  # 1-based, in source order
-    timestamp: float  # seconds in source time
-    captured_at: float  # time.monotonic() when the camera delivered it
-    image: np.ndarray | None  # None for a frame dropped on arrival
-    drop_reason: str | None = None
-    key: bool = False  # chosen for detection
-    requested: bool = False  # a key frame because the user asked (Run now)
-    detections: list[Detection] | None = None
-    detection_error: str | None = None
-    detection_done: bool = False
-    detection_seconds: float = 0.0
-    decisions: list[dict[str, Any]] = field(default_factory=list)  # observation + decision
-    thumb: np.ndarray | None = None  # for policies that measure scene change
-    undecided: bool = False  # waiting for a planning policy's plan (see the buffer)
-    gap: int | None = None  # key frame: frames since the previous one (None: the first)
-    network: dict[str, Any] | None = None  # key frame: the input side chosen, and why
-
-    @property
-    def schedule_reason(self) -> str:
-        """Why the policy did or did not pick this frame (its last decision)."""
-        return self.decisions[-1]["reason"] if self.decisions else ""
-
-
-@dataclass
-class DropRun:
-    """Consecutive frames dropped on arrival (live, buffer full): a record, not a slot."""
-
-    first: int
-    last: int
-    reason: str
-    first_timestamp: float
-    last_timestamp: float
-    first_captured: float
-    last_captured: float
-
-    def take_first(self) -> FrameSlot:
-        """The run's first frame as a dropped slot; the run then starts one later."""
-        span = self.last - self.first
-        fraction = 0.0 if span == 0 else 1.0 / span
-        slot = FrameSlot(self.first, self.first_timestamp, self.first_captured, None,
-                         self.reason)
-        self.first_timestamp += (self.last_timestamp - self.first_timestamp) * fraction
-        self.first_captured += (self.last_captured - self.first_captured) * fraction
-        self.first += 1
-        return slot
 
 
 class StageStalled(RuntimeError):
     """The watchdog saw a stage stuck on one frame; the message names it, in one line."""
 
 
-def running_mean(mean: float | None, value: float) -> float:
-    """``mean`` moved :data:`COST_SMOOTHING` of the way to ``value`` (``value`` itself
-    for the first measurement): the pipeline's measured costs."""
-    return value if mean is None else mean + COST_SMOOTHING * (value - mean)
+class Playback:
+    """When the camera may read its next frame (the GUI's transport): paused, with the
+    steps asked for, or played as fast as possible or at one frame per ``period``.
+    No lock: the buffer calls it under its own."""
 
+    def __init__(self) -> None:
+        self.paused = False
+        self.steps = 0  # frames allowed while paused
+        self.period: float | None = None  # None: as fast as possible
+        self._next_due: float | None = None
 
-def _ms(seconds: float | None) -> float | None:
-    return None if seconds is None else round(seconds * 1000.0, 3)
+    def set(self, paused: bool, period: float | None) -> None:
+        if paused != self.paused or period != self.period:
+            self._next_due = None  # the pace restarts from now
+        self.paused, self.period = paused, period
+        if not paused:
+            self.steps = 0
+
+    def step(self) -> bool:
+        """One more frame while paused; ``False`` (nothing to do) while playing."""
+        if self.paused:
+            self.steps += 1
+        return self.paused
+
+    def turn(self, now: float) -> float | None:
+        """``0.0``: read now (the turn is taken); else how long to wait before asking
+        again (``None``: until something changes)."""
+        if self.paused:
+            if self.steps:
+                self.steps -= 1
+                return 0.0
+            return None
+        if self.period is None:
+            return 0.0
+        if self._next_due is not None and self._next_due > now:
+            return self._next_due - now
+        # Behind by more than a frame (a slow stage): go on from now, no burst.
+        due = self._next_due if self._next_due is not None \
+            and self._next_due > now - self.period else now
+        self._next_due = due + self.period
+        return 0.0
 
 
 class DelayedRealTimeBuffer:
@@ -127,7 +107,10 @@ class DelayedRealTimeBuffer:
             raise ValueError("network_workers must be at least 1")
         self._network_workers = network_workers
         self._capacity = capacity
-        self._policy = policy if policy is not None else IntervalPolicy(1, "every_frame")
+        self._scheduler = Scheduler(
+            policy if policy is not None else IntervalPolicy(1, "every_frame"),
+            QueueView(network_busy=self._network_busy, backlog=lambda: len(self._slots),
+                      detect=self._pending_append))
         self._live = live
         self._read_slack = read_slack
         self._cond = threading.Condition()
@@ -137,27 +120,7 @@ class DelayedRealTimeBuffer:
         self._pending: deque[FrameSlot] = deque()  # key frames waiting for the network
         # Key frames a network thread is detecting, with when it started (the watchdog).
         self._detecting: dict[int, tuple[FrameSlot, float]] = {}
-        # The last key frame that *anchors* the schedule (its plan, the frames since it);
-        # a key frame an alarm asked for is detected without moving it.
-        self._last_key_index: int | None = None
-        self._taken_key: int | None = None  # the last key frame the tracker took
-        self._key_thumb: np.ndarray | None = None
-        self._alarm: str | None = None  # a tracker alarm no key frame has answered yet
-        # A planning policy's plan: (key frame it was made for, gap, reason), and the
-        # frames that arrived after that key frame before its plan did, in order.
-        self._plan: tuple[int, int, str] | None = None
-        self._undecided: deque[FrameSlot] = deque()
-        self._requested = False  # Run now with no frame to put it on yet
-        self._paused = False
-        # Playback (the GUI's transport): the source paused, frames allowed while paused,
-        # the period to deliver frames at (None: as fast as possible) and the next due time.
-        self._source_paused = False
-        self._steps = 0
-        self._frame_period: float | None = None
-        self._next_due: float | None = None
-        self._regime = "normal"
-        self._detect_seconds: float | None = None
-        self._track_seconds: float | None = None
+        self._playback = Playback()  # the GUI's transport: pause, step, pace
         self._ended = False
         self._end_reason = "end_of_stream"
         self._aborted: str | None = None
@@ -205,18 +168,13 @@ class DelayedRealTimeBuffer:
         finish what they hold) or play it, as fast as possible (``frame_period`` None)
         or one frame per ``frame_period`` seconds."""
         with self._cond:
-            if paused != self._source_paused or frame_period != self._frame_period:
-                self._next_due = None  # the pace restarts from now
-            self._source_paused, self._frame_period = paused, frame_period
-            if not paused:
-                self._steps = 0
+            self._playback.set(paused, frame_period)
             self._cond.notify_all()
 
     def step(self) -> None:
         """While paused: let the camera read one more frame."""
         with self._cond:
-            if self._source_paused:
-                self._steps += 1
+            if self._playback.step():
                 self._cond.notify_all()
 
     def wait_for_turn(self) -> bool:
@@ -225,23 +183,10 @@ class DelayedRealTimeBuffer:
         the watchdog does not count it."""
         with self._cond:
             while self._aborted is None:
-                if self._source_paused:
-                    if self._steps:
-                        self._steps -= 1
-                        return True
-                    self._cond.wait()
-                    continue
-                period, now = self._frame_period, time.monotonic()
-                if period is None:
+                wait = self._playback.turn(time.monotonic())
+                if wait == 0.0:
                     return True
-                if self._next_due is not None and self._next_due > now:
-                    self._cond.wait(self._next_due - now)
-                    continue
-                # Behind by more than a frame (a slow stage): go on from now, no burst.
-                due = self._next_due if self._next_due is not None \
-                    and self._next_due > now - period else now
-                self._next_due = due + period
-                return True
+                self._cond.wait(wait)
             return False
 
     # -- camera side -----------------------------------------------------------------
@@ -272,11 +217,7 @@ class DelayedRealTimeBuffer:
                 slot = FrameSlot(index, timestamp, now, image, thumb=thumb)
                 self._held += 1
                 self._slots.append(slot)
-                if self._awaiting_plan():
-                    slot.undecided = True
-                    self._undecided.append(slot)
-                else:
-                    self._decide(slot, ARRIVAL)
+                self._scheduler.arrived(slot)
             self._cond.notify_all()
             return True
 
@@ -296,77 +237,11 @@ class DelayedRealTimeBuffer:
             self._end_reason = reason
             self._cond.notify_all()
 
-    # -- scheduling (under the lock) -----------------------------------------------------
-    def _current_plan(self) -> tuple[int, str] | None:
-        """The plan made for the last key frame, ``(gap, reason)``, if there is one."""
-        plan = self._plan
-        if plan is None or plan[0] != self._last_key_index:
-            return None
-        return plan[1], plan[2]
+    # -- what the scheduler reads (under the lock) --------------------------------------
+    def _network_busy(self) -> bool:
+        return len(self._detecting) >= self._network_workers or bool(self._pending)
 
-    def _awaiting_plan(self) -> bool:
-        """A planning policy has a key frame whose plan is not made yet: decisions on
-        the frames after it wait (they are then made in order, from the plan)."""
-        return (self._policy.plans and self._last_key_index is not None
-                and (bool(self._undecided) or self._current_plan() is None))
-
-    def _settle(self, through: FrameSlot | None = None) -> None:
-        """Decide the waiting frames in order: while a plan exists (they stop at a new
-        key frame), or, with ``through``, every one up to that frame whatever the plan
-        (the tracker has reached it, or Run now chose a frame after them)."""
-        while self._undecided:
-            if through is None and self._current_plan() is None:
-                return
-            slot = self._undecided.popleft()
-            slot.undecided = False
-            if slot is not through:
-                self._decide(slot, ARRIVAL)
-            if through is not None and slot.index >= through.index:
-                return
-
-    def _observe(self, slot: FrameSlot, event: str, requested: bool = False,
-                 alarm: str | None = None, since_from: int | None = None,
-                 **extra: Any) -> Observation:
-        """``since_from``: the key frame to count ``since_key`` from (default: the
-        anchor)."""
-        since_from = self._last_key_index if since_from is None else since_from
-        since = None if since_from is None else slot.index - since_from
-        border = None
-        if self._policy.needs_change and slot.thumb is not None and self._key_thumb is not None:
-            border = round(self._policy.measure_change(slot.thumb, self._key_thumb), 3)
-        plan = self._current_plan() if self._policy.plans else None
-        return Observation(
-            frame=slot.index, event=event, since_key=since,
-            network_busy=len(self._detecting) >= self._network_workers or bool(self._pending),
-            backlog=len(self._slots), regime=self._regime,
-            detect_ms=_ms(self._detect_seconds), track_ms=_ms(self._track_seconds),
-            paused=self._paused, requested=requested or self._requested,
-            alarm=alarm or self._alarm, border_change=border,
-            planned=plan[0] if plan else None, plan_reason=plan[1] if plan else None,
-            **extra)
-
-    def _decide(self, slot: FrameSlot, event: str, **observed: Any) -> Decision:
-        """Ask the policy about ``slot`` at ``event``; record both; mark a key frame."""
-        obs = self._observe(slot, event, **observed)
-        decision = self._policy.decide(obs)
-        slot.decisions.append({**obs.as_record(), **decision.as_record()})
-        if event == KEY_FRAME:
-            return decision
-        if decision.detect and not slot.key:
-            slot.requested = obs.requested  # Run now: its new tracks are shown at once
-            if obs.since_key is not None and obs.since_key > 0:
-                slot.gap = obs.since_key
-            self._mark_key(slot, anchor=decision.anchor)
-        return decision
-
-    def _mark_key(self, slot: FrameSlot, anchor: bool = True) -> None:
-        slot.key = True
-        if anchor and (self._last_key_index is None or slot.index >= self._last_key_index):
-            self._last_key_index = slot.index
-            if slot.thumb is not None:
-                self._key_thumb = slot.thumb
-        self._alarm = None
-        self._requested = False
+    def _pending_append(self, slot: FrameSlot) -> None:
         self._pending.append(slot)
 
     def _untracked(self) -> Iterator[FrameSlot]:
@@ -406,20 +281,16 @@ class DelayedRealTimeBuffer:
             slot.detection_done = True
             self._detecting.pop(slot.index, None)
             if error is None:
-                self._detect_seconds = running_mean(self._detect_seconds, seconds)
-            if NETWORK_FREE in self._policy.events and not self._pending:
-                newest = next((s for s in self._untracked()
-                               if self._last_key_index is None
-                               or s.index > self._last_key_index), None)
-                if newest is not None:
-                    self._decide(newest, NETWORK_FREE)
+                self._scheduler.detection_cost(seconds)
+            if self._scheduler.acts_on(NETWORK_FREE) and not self._pending:
+                self._scheduler.network_free(self._untracked())
             self._cond.notify_all()
 
     @property
     def track_ms(self) -> float | None:
         """The running mean of tracking one frame, in ms (``None`` before the first)."""
         with self._cond:
-            return _ms(self._track_seconds)
+            return self._scheduler.track_ms
 
     # -- commands (GUI) --------------------------------------------------------------
     def request_detection(self) -> None:
@@ -431,13 +302,7 @@ class DelayedRealTimeBuffer:
         detects there at once (no ``Tracker.MinHits``).
         """
         with self._cond:
-            newest = next(self._untracked(), None)
-            if newest is not None:
-                if newest.undecided:  # the frames before it are decided first
-                    self._settle(through=newest)
-                self._decide(newest, RUN_NOW, requested=True)
-            else:
-                self._requested = True
+            self._scheduler.run_now(next(self._untracked(), None))
             self._cond.notify_all()
 
     def set_detection_enabled(self, enabled: bool) -> None:
@@ -448,7 +313,7 @@ class DelayedRealTimeBuffer:
         :meth:`request_detection` still works.
         """
         with self._cond:
-            self._paused = not enabled
+            self._scheduler.set_paused(not enabled)
             self._cond.notify_all()
 
     # -- tracker side ----------------------------------------------------------------
@@ -474,14 +339,12 @@ class DelayedRealTimeBuffer:
                             self._slots.popleft()
                         return slot, waited_for_input, len(self._slots)
                     if head.undecided:  # no plan came (none can now): decide it
-                        self._settle(through=head)
-                        self._decide(head, ARRIVAL)
+                        self._scheduler.reached(head)
                         self._cond.notify_all()  # a key frame now: wake the network
                         continue
                     if not head.key or head.detection_done:
                         self._slots.popleft()
-                        if head.key:
-                            self._taken_key = head.index
+                        self._scheduler.took(head)
                         self._awaiting = None
                         self._tracking = (head.index, time.monotonic())
                         return head, waited_for_input, len(self._slots)
@@ -507,24 +370,12 @@ class DelayedRealTimeBuffer:
 
     def report_tracking(self, seconds: float, regime: str, alarm: str | None = None) -> None:
         """The tracker's cost for one frame, its regime, and an alarm (``track_lost``,
-        ``track_weak``).
-
-        A policy that acts on ``tracker_alarm`` re-decides the next frame the tracker
-        will take; if that does not answer the alarm, it stays pending for later
-        observations until a key frame is scheduled.
-        """
+        ``track_weak``): the scheduler may make the next frame a key frame
+        (:meth:`~objecttracker.pipeline.scheduler.Scheduler.tracked`)."""
         with self._cond:
-            self._track_seconds = running_mean(self._track_seconds, seconds)
-            self._regime = regime
-            if alarm is None or TRACKER_ALARM not in self._policy.events:
-                return
             following = self._slots[0] if self._slots else None
-            if isinstance(following, FrameSlot) and not following.key:
-                # Counted from the key frame the tracker last took, not from a planned
-                # one ahead of it, so the answer does not depend on how far the camera is.
-                self._decide(following, TRACKER_ALARM, alarm=alarm, since_from=self._taken_key)
-            if not (isinstance(following, FrameSlot) and following.key):
-                self._alarm = alarm  # unanswered: pending for the next observations
+            self._scheduler.tracked(seconds, regime, alarm,
+                                    following if isinstance(following, FrameSlot) else None)
             self._cond.notify_all()
 
     def report_key_frame(self, slot: FrameSlot, tracks: list[TrackMotion],
@@ -533,17 +384,10 @@ class DelayedRealTimeBuffer:
         into ``tracks`` (:class:`~objecttracker.tracker.multi.TrackMotion`): a planning
         policy plans the next key frame from them, and the frames waiting for that plan
         are decided.  Recorded with the frame's decisions (event ``key_frame``)."""
-        if not self._policy.plans:
+        if not self._scheduler.policy.plans:
             return
         with self._cond:
-            # Rounded as the frame files keep them, so a replay decides on the same values.
-            rounded = tuple(TrackMotion(*(round(float(v), 2) for v in t[:-2]), int(t.hits),
-                                        bool(t.confirmed)) for t in tracks)
-            decision = self._decide(slot, KEY_FRAME, tracks=rounded,
-                                    frame_size=(int(frame_size[0]), int(frame_size[1])))
-            if slot.index == self._last_key_index and decision.next_in is not None:
-                self._plan = (slot.index, decision.next_in, decision.reason)
-                self._settle()
+            self._scheduler.folded(slot, tracks, frame_size)
             self._cond.notify_all()
 
     # -- output side (tracker -> writers/GUI) ------------------------------------------

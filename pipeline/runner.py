@@ -29,8 +29,7 @@ from objecttracker.network.base import Detector, sanitize_detections
 from objecttracker.network.common import NetworkDetector
 from objecttracker.network.ladder import AUTO_SIZE, SizeLadder, default_ladder
 from objecttracker.network.registry import create_detector
-from objecttracker.pipeline.buffer import (NOTHING_YET, DelayedRealTimeBuffer, FrameSlot,
-                                           StageStalled, running_mean)
+from objecttracker.pipeline.buffer import NOTHING_YET, DelayedRealTimeBuffer, StageStalled
 from objecttracker.pipeline.config import (Config, check_run_settings, detector_settings,
                                            tracker_settings)
 from objecttracker.pipeline.policies import (TRACK_LOST, TRACK_WEAK, choose_input_size,
@@ -38,6 +37,7 @@ from objecttracker.pipeline.policies import (TRACK_LOST, TRACK_WEAK, choose_inpu
 from objecttracker.pipeline.regime import Regime, RegimeController
 from objecttracker.pipeline.schedulers import make_policy, scheduler_spec
 from objecttracker.pipeline.signals import SIGNAL_POLL, Interrupted, StopSignals
+from objecttracker.pipeline.slots import FrameSlot, running_mean
 from objecttracker.tracker.lookahead import LookaheadBridge
 from objecttracker.tracker.multi import MOTION_ONLY, MultiObjectTracker, VisualFactory
 from objecttracker.tracker.single import validate_tracker

@@ -335,3 +335,21 @@ def test_paused_camera_waits_for_a_step_and_an_abort_releases_it() -> None:
     buffer.abort("stopped")
     thread.join(10)
     assert turns == [True, True, False] and not thread.is_alive()
+
+
+def test_playback_paces_frames_steps_when_paused_and_never_bursts_after_a_stall():
+    """The camera's turns under the GUI's transport, on a fake clock."""
+    from objecttracker.pipeline.buffer import Playback
+
+    playback = Playback()
+    assert playback.turn(0.0) == 0.0  # no pace: read at once
+    playback.set(False, 0.1)
+    assert playback.turn(10.0) == 0.0 and playback.turn(10.0) == pytest.approx(0.1)
+    assert playback.turn(10.1) == 0.0
+    # 5 s late (a slow stage): one frame now, the next a period on, not 49 at once.
+    assert playback.turn(15.0) == 0.0 and playback.turn(15.0) == pytest.approx(0.1)
+    playback.set(True, 0.1)
+    assert playback.turn(16.0) is None  # paused: wait for a change
+    assert playback.step() and playback.turn(16.0) == 0.0 and playback.turn(16.0) is None
+    playback.set(False, None)
+    assert not playback.step() and playback.turn(17.0) == 0.0
