@@ -459,9 +459,8 @@ def _seqinfo_int(section: configparser.SectionProxy, key: str, ini: Path) -> int
     return value
 
 
-def _open_mot(seq_dir: Path, fps: float | None) -> FrameSource:
-    """A MOTChallenge sequence directory described by its ``seqinfo.ini``."""
-    ini = seq_dir / "seqinfo.ini"
+def _read_seqinfo(ini: Path) -> configparser.SectionProxy:
+    """The ``[Sequence]`` section of a ``seqinfo.ini`` (``UserError`` naming the file)."""
     parser = configparser.ConfigParser(interpolation=None)
     try:
         with ini.open(encoding="utf-8") as handle:
@@ -473,8 +472,36 @@ def _open_mot(seq_dir: Path, fps: float | None) -> FrameSource:
         raise UserError(f"cannot read {ini}: {exc.strerror or exc}") from None
     if not parser.has_section("Sequence"):
         raise UserError(f"malformed {ini}: no [Sequence] section")
-    section = parser["Sequence"]
+    return parser["Sequence"]
 
+
+def _open_mot_video(seq_dir: Path, im_dir: str, name: str, rate: float | None,
+                    seq_length: int | None) -> FrameSource:
+    """A MOT sequence folder without its image folder: the video beside ``seqinfo.ini``."""
+    videos = sorted(
+        (p for p in seq_dir.iterdir() if p.is_file() and p.suffix.lower() in VIDEO_EXTENSIONS),
+        key=_natural_key,
+    )
+    if not videos:
+        raise UserError(f"MOT sequence {seq_dir} has no {im_dir}/ folder and no video")
+    if len(videos) > 1:
+        log.warning("%s: several videos, using %s", seq_dir, videos[0].name)
+    capture, first = _read_video(videos[0])
+    info = SourceInfo(
+        kind="mot",
+        description=f"MOT sequence {name} ({videos[0]})",
+        fps=rate,
+        frame_count=seq_length if seq_length is not None else _capture_count(capture),
+        size=_size_of(first),
+        is_live=False,
+    )
+    return CaptureSource(capture, info, first)
+
+
+def _open_mot(seq_dir: Path, fps: float | None) -> FrameSource:
+    """A MOTChallenge sequence directory described by its ``seqinfo.ini``."""
+    ini = seq_dir / "seqinfo.ini"
+    section = _read_seqinfo(ini)
     raw_rate = section.get("frameRate")
     try:
         frame_rate = float(raw_rate) if raw_rate is not None and raw_rate.isascii() else None
@@ -504,24 +531,7 @@ def _open_mot(seq_dir: Path, fps: float | None) -> FrameSource:
                         ini, seq_length, len(files), im_ext, frames_dir)
         source = ImageListSource(files, "mot", f"MOT sequence {name} ({seq_dir})", rate)
     else:
-        videos = sorted(
-            (p for p in seq_dir.iterdir() if p.is_file() and p.suffix.lower() in VIDEO_EXTENSIONS),
-            key=_natural_key,
-        )
-        if not videos:
-            raise UserError(f"MOT sequence {seq_dir} has no {im_dir}/ folder and no video")
-        if len(videos) > 1:
-            log.warning("%s: several videos, using %s", seq_dir, videos[0].name)
-        capture, first = _read_video(videos[0])
-        info = SourceInfo(
-            kind="mot",
-            description=f"MOT sequence {name} ({videos[0]})",
-            fps=rate,
-            frame_count=seq_length if seq_length is not None else _capture_count(capture),
-            size=_size_of(first),
-            is_live=False,
-        )
-        source = CaptureSource(capture, info, first)
+        source = _open_mot_video(seq_dir, im_dir, name, rate, seq_length)
 
     if width is not None and height is not None and source.info.size != (width, height):
         log.warning("%s: imWidth x imHeight = %dx%d but frames are %dx%d",

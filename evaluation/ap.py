@@ -65,6 +65,31 @@ def voc_ap(recall: np.ndarray, precision: np.ndarray) -> float:
     return float(np.sum((mrec[steps + 1] - mrec[steps]) * mpre[steps + 1]))
 
 
+def _true_positives(per_frame: Mapping[Any, np.ndarray], gts: Mapping[Any, np.ndarray],
+                    iou: float, inclusive: bool) -> np.ndarray:
+    """Every detection, best score first (ties in frame order), and whether it is a true
+    positive: the first detection to reach ``iou`` with a GT box not matched yet."""
+    records: list[tuple[float, int, Any, int]] = []  # (score, order, frame, row)
+    for frame, rows in per_frame.items():
+        for i, score in enumerate(rows[:, 4]):
+            records.append((float(score), len(records), frame, i))
+    records.sort(key=lambda r: (-r[0], r[1]))
+    # IoU of each detection with its frame's GT, computed once per frame.
+    pad = np.array([0.0, 0.0, 1.0, 1.0]) if inclusive else np.zeros(4)
+    overlaps = {f: iou_matrix(per_frame[f][:, :4] + pad, gts[f] + pad) for f in per_frame}
+    matched = {f: np.zeros(len(gts[f]), dtype=bool) for f in per_frame}
+    is_tp = np.zeros(len(records), dtype=bool)
+    for k, (_, _, frame, i) in enumerate(records):
+        if not len(gts[frame]):
+            continue  # no GT in this frame: a false positive
+        row = overlaps[frame][i]
+        best = int(np.argmax(row))
+        if row[best] >= iou and not matched[frame][best]:
+            matched[frame][best] = True
+            is_tp[k] = True
+    return is_tp
+
+
 def average_precision(detections_by_frame: Mapping[Any, Any],
                       gt_by_frame: Mapping[Any, Any], iou: float = 0.5, *,
                       inclusive: bool = False) -> dict[str, Any]:
@@ -86,35 +111,12 @@ def average_precision(detections_by_frame: Mapping[Any, Any],
     frames = list(dict.fromkeys([*gt_by_frame.keys(), *detections_by_frame.keys()]))
     gts = {f: _gt_boxes(gt_by_frame.get(f, ())) for f in frames}
     n_gt = int(sum(len(g) for g in gts.values()))
-
-    records: list[tuple[float, int, Any, int]] = []  # (score, order, frame, row)
-    per_frame: dict[Any, np.ndarray] = {}
-    order = 0
-    for frame in frames:
-        rows = _detection_rows(detections_by_frame.get(frame, ()))
-        per_frame[frame] = rows
-        for i, score in enumerate(rows[:, 4]):
-            records.append((float(score), order, frame, i))
-            order += 1
-    records.sort(key=lambda r: (-r[0], r[1]))
-
-    # IoU of each detection with its frame's GT, computed once per frame.
-    pad = np.array([0.0, 0.0, 1.0, 1.0]) if inclusive else np.zeros(4)
-    overlaps = {f: iou_matrix(per_frame[f][:, :4] + pad, gts[f] + pad) for f in frames}
-    matched = {f: np.zeros(len(gts[f]), dtype=bool) for f in frames}
-    is_tp = np.zeros(len(records), dtype=bool)
-    for k, (_, _, frame, i) in enumerate(records):
-        if not len(gts[frame]):
-            continue  # no GT in this frame: a false positive
-        row = overlaps[frame][i]
-        best = int(np.argmax(row))
-        if row[best] >= iou and not matched[frame][best]:
-            matched[frame][best] = True
-            is_tp[k] = True
-
+    per_frame = {f: _detection_rows(detections_by_frame.get(f, ())) for f in frames}
+    is_tp = _true_positives(per_frame, gts, iou, inclusive)
+    records = len(is_tp)
     tp_cum, fp_cum = np.cumsum(is_tp), np.cumsum(~is_tp)
     tp, fp = int(is_tp.sum()), int((~is_tp).sum())
-    recall_curve = tp_cum / n_gt if n_gt else np.full(len(records), np.nan)
+    recall_curve = tp_cum / n_gt if n_gt else np.full(records, np.nan)
     precision_curve = tp_cum / (tp_cum + fp_cum)  # each point has >= 1 detection
     if n_gt == 0:
         ap = float("nan")

@@ -18,6 +18,7 @@ import signal
 import sys
 import time
 import traceback
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
@@ -118,34 +119,48 @@ def summary_line(summary: RunSummary, output: str | None) -> str:
             f"end: {summary['end_reason']}" + (f"; output in {output}" if output else ""))
 
 
+@dataclass(frozen=True)
+class WindowOptions:
+    """How a :class:`MainWindow` starts: ``realtime`` as ``--realtime``; ``continuous``
+    the initial *Run continuous*; ``detector_factory`` replaces
+    :func:`objecttracker.pipeline.runner.build_detector`; ``extra_sinks`` get every
+    result in the worker thread (tests); ``display_fps`` caps the views' redraws
+    (default: the screen's rate); ``screenshot`` is a PNG written when the window
+    closes; ``verbose`` prints each run's summary line on stderr."""
+
+    realtime: bool = False
+    continuous: bool = True
+    detector_factory: Callable[[Config], Detector] | None = None
+    extra_sinks: Sequence[Callable[[FrameResult], None]] = ()
+    display_fps: float | None = None
+    screenshot: str | Path | None = None
+    verbose: bool = False
+
+
 class MainWindow(QMainWindow):
     """Input, Output, Network and Tracker views, the two run buttons and the settings.
 
     ``opened`` is a first run already built (:func:`objecttracker.gui.worker.open_run`); without it
-    the window builds one from ``config``.  ``continuous`` is the initial state of
-    *Run continuous*.  ``extra_sinks`` receive every result in the worker thread
-    (tests), ``detector_factory`` replaces :func:`objecttracker.pipeline.runner.build_detector`.
-    ``screenshot`` is a PNG path written when the window closes.
+    the window builds one from ``config``; :class:`WindowOptions` says how it starts.
     """
 
-    def __init__(self, config: Config, *, realtime: bool = False, continuous: bool = True,
-                 opened: OpenedRun | None = None,
-                 detector_factory: Callable[[Config], Detector] | None = None,
-                 extra_sinks: Sequence[Callable[[FrameResult], None]] = (),
-                 display_fps: float | None = None, screenshot: str | Path | None = None,
-                 verbose: bool = False) -> None:
+    def __init__(self, config: Config, *, opened: OpenedRun | None = None,
+                 options: WindowOptions = WindowOptions(), **changes: Any) -> None:
+        """``options`` with ``changes`` to its fields."""
         super().__init__()
+        options = replace(options, **changes)
+        screenshot, display_fps = options.screenshot, options.display_fps
         self.config = config
-        self.realtime = realtime
+        self.realtime = options.realtime
         self.exit_status = EXIT_OK  # final once the window has closed
         self.crashed = False  # an exception escaped a slot (set by run_gui's hook)
         self._signal_status: int | None = None
         self.screenshot_path = Path(screenshot) if screenshot else None
-        self.verbose = verbose  # print each run's summary line on stderr (command line)
+        self.verbose = options.verbose  # print each run's summary line on stderr (command line)
         self.stop_reason = "stopped"
         self.runs_started = 0
-        self._detector_factory = detector_factory
-        self._extra_sinks = list(extra_sinks)
+        self._detector_factory = options.detector_factory
+        self._extra_sinks = list(options.extra_sinks)
         self._closed = False
         self._seq = -1
         self._views_behind = False  # a view skipped for its rate waits for a tick
@@ -166,7 +181,7 @@ class MainWindow(QMainWindow):
         self._stopping_since: float | None = None
 
         self.setWindowTitle("objecttracker")
-        self._build_widgets(continuous)
+        self._build_widgets(options.continuous)
         self._build_menu()
         self.resize(1280, 900)
 

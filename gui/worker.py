@@ -21,7 +21,7 @@ import threading
 import time
 import traceback
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Callable, Sequence, cast
 
 import numpy as np
@@ -321,6 +321,23 @@ class _Controls:
         self.pipeline = pipeline
 
 
+@dataclass(frozen=True)
+class WorkerOptions:
+    """How a :class:`PipelineWorker` runs: ``realtime`` as ``--realtime``; ``continuous``
+    the initial *Run continuous*; ``detector_factory`` replaces
+    :func:`objecttracker.pipeline.runner.build_detector`; ``extra_sinks`` get every
+    result in the worker thread after the writer; ``start_frame`` > 1 seeks there;
+    ``realtime_playback`` plays a file at its frame rate; ``paused`` starts paused."""
+
+    realtime: bool = False
+    continuous: bool = True
+    detector_factory: Callable[[Config], Detector] | None = None
+    extra_sinks: Sequence[Callable[[FrameResult], None]] = ()
+    start_frame: int = 1
+    realtime_playback: bool = False
+    paused: bool = False
+
+
 class PipelineWorker:
     """One run of the pipeline on its own thread, commanded from the GUI thread.
 
@@ -331,25 +348,23 @@ class PipelineWorker:
     worker thread (tests record results with it).
     """
 
-    def __init__(self, config: Config, *, realtime: bool = False, continuous: bool = True,
-                 opened: OpenedRun | None = None,
-                 detector_factory: Callable[[Config], Detector] | None = None,
-                 extra_sinks: Sequence[Callable[[FrameResult], None]] = (),
-                 start_frame: int = 1, realtime_playback: bool = False,
-                 paused: bool = False) -> None:
+    def __init__(self, config: Config, *, opened: OpenedRun | None = None,
+                 options: WorkerOptions = WorkerOptions(), **changes: Any) -> None:
+        """``options`` with ``changes`` to its fields."""
+        options = replace(options, **changes)
         self.config = config
-        self.realtime = realtime
-        self.start_frame = start_frame
+        self.realtime = options.realtime
+        self.start_frame = options.start_frame
         self.mailbox = Mailbox()
         self.summary: RunSummary | None = None
         self.error: str | None = None
         self.error_is_user = False
         self._opened = opened
-        self._detector_factory = detector_factory
-        self._extra_sinks = list(extra_sinks)
+        self._detector_factory = options.detector_factory
+        self._extra_sinks = list(options.extra_sinks)
         self._lock = threading.Lock()
-        self._controls = _Controls(continuous, paused=paused,
-                                   realtime_playback=realtime_playback)
+        self._controls = _Controls(options.continuous, paused=options.paused,
+                                   realtime_playback=options.realtime_playback)
         self._thread = threading.Thread(target=self._body, name=THREAD_NAME, daemon=True)
 
     # -- commands (any thread) ---------------------------------------------------------

@@ -99,14 +99,9 @@ class DetectionsFileDetector(Detector):
         class_filter: set[int] | None = None,
         confidence: float = 0.0,
         nms: float = 1.0,
-        input_size: int | None = None,
-        backend: str = "onnxruntime",
-        threads: int = 0,
     ) -> None:
-        """Read ``model`` (the det.txt path); see :func:`objecttracker.network.registry.create_detector`.
-
-        ``input_size``, ``backend`` and ``threads`` do not apply and are ignored.
-        """
+        """Read ``model`` (the det.txt path); see :func:`objecttracker.network.registry.create_detector`
+        (the input size and backend settings do not apply)."""
         self.path = Path(model).expanduser()
         self.confidence = float(confidence)
         self.nms_threshold = float(nms)

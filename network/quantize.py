@@ -37,6 +37,7 @@ import logging
 import os
 import sys
 import tempfile
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
@@ -180,63 +181,92 @@ def _reader(input_name: str, images: list[Path], blob) -> Any:
 
 
 # ----------------------------------------------------------------------- quantization
-def quantize(model: str | Path, out: str | Path, *, calibration: str | Path | None = None,
-             arch: str = "yolox", max_images: int = DEFAULT_MAX_IMAGES,
-             input_size: int | None = None, ops: str = "conv", method: str = "minmax",
-             per_channel: bool = True) -> dict[str, Any]:
-    """Quantize ``model`` to int8 into ``out``; returns what was done (for the summary line).
+@dataclass(frozen=True)
+class QuantizeOptions:
+    """How to quantize: dynamic without ``calibration`` images, static QDQ with them
+    (``arch`` preprocesses them at ``input_size``; at most ``max_images``), ``ops``
+    ``conv`` or ``all``, calibration ``method`` minmax, percentile or entropy."""
 
-    Dynamic without ``calibration``, static QDQ with it (see the module docstring).
-    Raises :class:`UserError` for anything the user can fix.
-    """
-    from onnxruntime.quantization import (CalibrationMethod, QuantFormat, QuantType,
-                                          quantize_dynamic, quantize_static)
+    calibration: str | Path | None = None
+    arch: str = "yolox"
+    max_images: int = DEFAULT_MAX_IMAGES
+    input_size: int | None = None
+    ops: str = "conv"
+    method: str = "minmax"
+    per_channel: bool = True
 
-    model, out = Path(model).expanduser(), Path(out).expanduser()
-    source = _load_onnx(model)
+
+CALIBRATION_METHODS = ("minmax", "percentile", "entropy")
+
+
+def _check_request(model: Path, out: Path, options: QuantizeOptions) -> None:
     if out.resolve() == model.resolve():
         raise UserError(f"output {out} is the input model; choose another file")
     if out.is_dir():
         raise UserError(f"output {out} is a folder; give a file name such as "
                         f"{out / (model.stem + '_int8.onnx')}")
-    if ops not in ("conv", "all"):
-        raise UserError(f"--ops must be conv or all, got {ops!r}")
+    if options.ops not in ("conv", "all"):
+        raise UserError(f"--ops must be conv or all, got {options.ops!r}")
+    if options.method not in CALIBRATION_METHODS:
+        raise UserError(f"--method must be one of {', '.join(CALIBRATION_METHODS)}, "
+                        f"got {options.method!r}")
+    if options.max_images < 1:
+        raise UserError(f"--max-images must be at least 1, got {options.max_images}")
+
+
+def _quantize_static(prepared: Path, out: Path, model: Path, input_name: str,
+                     images: list[Path], options: QuantizeOptions) -> None:
+    from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
+
     methods = {"minmax": CalibrationMethod.MinMax, "percentile": CalibrationMethod.Percentile,
                "entropy": CalibrationMethod.Entropy}
-    if method not in methods:
-        raise UserError(f"--method must be one of {', '.join(methods)}, got {method!r}")
-    if max_images < 1:
-        raise UserError(f"--max-images must be at least 1, got {max_images}")
-    input_name = _graph_input(source)
-    images = calibration_images(calibration, max_images) if calibration is not None else []
-    out.parent.mkdir(parents=True, exist_ok=True)
+    blob = preprocessor(options.arch, model, options.input_size)
+    try:
+        quantize_static(
+            prepared, out, _reader(input_name, images, blob),
+            quant_format=QuantFormat.QDQ, per_channel=options.per_channel,
+            activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
+            calibrate_method=methods[options.method],
+            op_types_to_quantize=list(WEIGHT_OPS) if options.ops == "conv" else None,
+            extra_options={"ActivationSymmetric": False, "WeightSymmetric": True})
+    finally:
+        blob.close()
 
+
+def quantize(model: str | Path, out: str | Path, options: QuantizeOptions = QuantizeOptions(),
+             **changes: Any) -> dict[str, Any]:
+    """Quantize ``model`` to int8 into ``out``; returns what was done (for the summary line).
+
+    ``options`` with ``changes`` to its fields (``quantize(m, o, calibration=folder)``);
+    dynamic without calibration images, static QDQ with them (see the module
+    docstring).  Raises :class:`UserError` for anything the user can fix.
+    """
+    from onnxruntime.quantization import QuantType, quantize_dynamic
+
+    options = replace(options, **changes)
+    model, out = Path(model).expanduser(), Path(out).expanduser()
+    source = _load_onnx(model)
+    _check_request(model, out, options)
+    input_name = _graph_input(source)
+    images = calibration_images(options.calibration, options.max_images) \
+        if options.calibration is not None else []
+    out.parent.mkdir(parents=True, exist_ok=True)
     info: dict[str, Any] = {"model": str(model), "out": str(out),
                             "mode": "static" if images else "dynamic",
-                            "per_channel": per_channel, "opset_from": _opset(source)}
+                            "per_channel": options.per_channel, "opset_from": _opset(source)}
     with tempfile.TemporaryDirectory(prefix="objecttracker-quantize-") as work:
         prepared = _prepare(source, Path(work))
         try:
             if not images:
                 excluded = dynamic_exclusions(source)
                 quantize_dynamic(prepared, out, weight_type=QuantType.QUInt8,
-                                 per_channel=per_channel, op_types_to_quantize=list(WEIGHT_OPS),
-                                 nodes_to_exclude=excluded)
+                                 per_channel=options.per_channel,
+                                 op_types_to_quantize=list(WEIGHT_OPS), nodes_to_exclude=excluded)
                 info["excluded"] = len(excluded)
             else:
-                blob = preprocessor(arch, model, input_size)
-                try:
-                    quantize_static(
-                        prepared, out, _reader(input_name, images, blob),
-                        quant_format=QuantFormat.QDQ, per_channel=per_channel,
-                        activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
-                        calibrate_method=methods[method],
-                        op_types_to_quantize=list(WEIGHT_OPS) if ops == "conv" else None,
-                        extra_options={"ActivationSymmetric": False, "WeightSymmetric": True})
-                finally:
-                    blob.close()
-                info.update(images=len(images), calibration=str(calibration), method=method,
-                            ops=ops, arch=arch)
+                _quantize_static(prepared, out, model, input_name, images, options)
+                info.update(images=len(images), calibration=str(options.calibration),
+                            method=options.method, ops=options.ops, arch=options.arch)
         except UserError:
             raise
         except Exception as exc:

@@ -14,8 +14,8 @@ Two kinds of classes can be registered:
   ``auto`` the layout picks the decoder) and builds ``cls(backend, match, labels=,
   class_filter=, confidence=, nms=)``.
 * any other :class:`~objecttracker.network.base.Detector` (e.g. the detections-file replayer), built
-  as ``cls(model_path, *, labels, class_filter, confidence, nms, input_size, backend,
-  threads)``; it may list the backends it accepts in a ``backends`` attribute.
+  as ``cls(model_path, *, labels, class_filter, confidence, nms)``; it may list the
+  backends it accepts in a ``backends`` attribute.
 """
 
 from __future__ import annotations
@@ -170,9 +170,6 @@ def create_detector(settings: DetectorSettings) -> Detector:
             class_filter=class_filter,
             confidence=confidence,
             nms=nms,
-            input_size=input_size,
-            backend=backend,
-            threads=settings.backend.threads,
         )
     return _create_decoder(cls, path, settings, labels, class_filter)
 

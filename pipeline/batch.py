@@ -46,7 +46,7 @@ import sys
 import tarfile
 import tempfile
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
@@ -375,31 +375,46 @@ class BatchOutcome:
         return {name: sum(r.outcome == name for r in self.results) for name in OUTCOMES}
 
 
-def run_batch(sources: Sequence[BatchSource], config: Config, output: Path, *,
-              workers: int | None = None, ray: str | None = None,
-              threads: int | None = None, force: bool = False, ship: bool = False,
-              signals: StopSignals | None = None, progress: bool = True) -> BatchOutcome:
-    """Run every source of ``sources`` into ``output/NAME``; write ``batch.yml`` and
-    ``batch.csv``; a source's failure is its row, not an exception.
+@dataclass(frozen=True)
+class BatchOptions:
+    """How a batch runs: ``workers`` processes (default: one per core, at most one per
+    source) or ``ray`` (an address, ``auto`` or ``local``), ``threads`` inference threads
+    per run (default: the cores shared out), ``force`` re-runs complete sources, ``ship``
+    sends the model with each job and brings each output back as an archive (for
+    workers that do not share the driver's file system)."""
 
-    ``ship``: for workers that do not share the driver's file system: the model's bytes
-    travel with each job, and each run's output comes back as an archive that the
-    driver publishes in ``output/NAME``.
-    """
-    results: dict[str, SourceResult] = {}
+    workers: int | None = None
+    ray: str | None = None
+    threads: int | None = None
+    force: bool = False
+    ship: bool = False
+
+
+def _not_complete(sources: Sequence[BatchSource], config: Config, output: Path,
+                  force: bool) -> tuple[dict[str, SourceResult], list[BatchSource]]:
+    """The sources already complete in ``output`` (their skipped rows) and the rest."""
+    skipped: dict[str, SourceResult] = {}
     todo = []
     for source in sources:
         out = output / source.name
         if not force and is_complete(out, config.with_overrides(
                 {"Source.Path": source.path, "Logger.Path": str(out)}, origin=PROG)):
-            results[source.name] = SourceResult(
+            skipped[source.name] = SourceResult(
                 source.name, source.path, str(out), SKIPPED,
                 "complete already (--force runs it again)")
         else:
             todo.append(source)
+    return skipped, todo
+
+
+def _plan_jobs(todo: list[BatchSource], config: Config, output: Path,
+               options: BatchOptions) -> tuple[list[SourceJob], BatchOptions, str]:
+    """One job per source; the options with workers and threads resolved; the backend's
+    name for the report."""
     cores = usable_cores()
-    workers = max(1, min(workers or cores, len(todo) or 1))
-    on_ray = ray is not None or ray_initialised()
+    workers = max(1, min(options.workers or cores, len(todo) or 1))
+    on_ray = options.ray is not None or ray_initialised()
+    threads = options.threads
     if threads is None:
         threads = 1 if on_ray else max(1, cores // workers)
     values = dict(config.flat())
@@ -408,11 +423,23 @@ def run_batch(sources: Sequence[BatchSource], config: Config, output: Path, *,
         values["Network.Threads"] = threads  # one worker alone keeps the auto choice
         if not network.workers:
             values["Network.Workers"] = 1  # the pool shares the cores out already
-    model = _read_model(network.model) if ship and todo else None
-    jobs = [SourceJob(source, str(output / source.name), values, config.source, model, ship)
-            for source in todo]
-    backend = f"ray ({ray or 'initialised'})" if on_ray else \
+    model = _read_model(network.model) if options.ship and todo else None
+    jobs = [SourceJob(source, str(output / source.name), values, config.source, model,
+                      options.ship) for source in todo]
+    backend = f"ray ({options.ray or 'initialised'})" if on_ray else \
         f"process pool ({workers} worker{'s' if workers > 1 else ''})"
+    return jobs, replace(options, workers=workers, threads=threads), backend
+
+
+def run_batch(sources: Sequence[BatchSource], config: Config, output: Path,
+              options: BatchOptions = BatchOptions(), *, signals: StopSignals | None = None,
+              progress: bool = True, **changes: Any) -> BatchOutcome:
+    """Run every source of ``sources`` into ``output/NAME``; write ``batch.yml`` and
+    ``batch.csv``; a source's failure is its row, not an exception.  ``changes`` are
+    fields of :class:`BatchOptions` (``run_batch(..., workers=2)``)."""
+    options = replace(options, **changes)
+    results, todo = _not_complete(sources, config, output, options.force)
+    jobs, options, backend = _plan_jobs(todo, config, output, options)
     try:
         output.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -426,8 +453,8 @@ def run_batch(sources: Sequence[BatchSource], config: Config, output: Path, *,
     started = time.monotonic()
     interrupted = None
     try:
-        for result in run_jobs(run_source, jobs, workers=workers, ray=ray, threads=threads,
-                               signals=signals, on_error=_failed):
+        for result in run_jobs(run_source, jobs, workers=options.workers, ray=options.ray,
+                               threads=options.threads, signals=signals, on_error=_failed):
             _publish(result)
             results[result.name] = result
             frames += result.frames_out
@@ -538,9 +565,10 @@ def main(argv: Sequence[str], signals: StopSignals) -> int:
     if not sources:
         raise UserError("no sources: the lists and folders given hold none")
     signals.check()
-    outcome = run_batch(sources, config, Path(args.output), workers=args.workers,
-                        ray=args.ray, threads=args.threads, force=args.force, ship=args.ship,
-                        signals=signals, progress=not args.no_progress)
+    options = BatchOptions(workers=args.workers, ray=args.ray, threads=args.threads,
+                           force=args.force, ship=args.ship)
+    outcome = run_batch(sources, config, Path(args.output), options, signals=signals,
+                        progress=not args.no_progress)
     counts = ", ".join(f"{n} {name}" for name, n in outcome.counts().items() if n)
     print(f"objecttracker: batch of {len(sources)} sources ({counts}) in "
           f"{outcome.seconds:.1f} s on {outcome.backend}"

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from typing import Any, Iterable, Mapping, Sequence
 
 import cv2
@@ -219,6 +219,19 @@ def thumbnail(frame: np.ndarray) -> np.ndarray:
     return cv2.resize(grey, THUMBNAIL_SIZE, interpolation=cv2.INTER_AREA).astype(np.float32)
 
 
+@dataclass(frozen=True)
+class PlanLimits:
+    """The adaptive scheduler's thresholds (``Tracker.Adaptive.*``; see
+    :class:`AdaptivePolicy` for what each one triggers)."""
+
+    border_threshold: float = 10.0
+    border_fraction: float = 0.1
+    overlap_iou: float = 0.05
+    motion_limit: float = 1.0
+    confirm_interval: int = 2
+    uncertainty_limit: float = 0.5
+
+
 class AdaptivePolicy(SchedulingPolicy):
     """``adaptive``: detect when bridging without a detection is about to go wrong.
 
@@ -264,20 +277,20 @@ class AdaptivePolicy(SchedulingPolicy):
     needs_change = True
     plans = True
 
-    def __init__(self, max_interval: int = 6, border_threshold: float = 10.0,
-                 border_fraction: float = 0.1, target_fps: float | None = None, *,
-                 overlap_iou: float = 0.05, motion_limit: float = 1.0,
-                 confirm_interval: int = 2, uncertainty_limit: float = 0.5) -> None:
-        if max_interval < 1 or confirm_interval < 1:
+    def __init__(self, max_interval: int = 6, target_fps: float | None = None,
+                 limits: PlanLimits | None = None, **changes: Any) -> None:
+        """``limits`` (default :class:`PlanLimits`) with ``changes`` to its fields."""
+        limits = replace(limits or PlanLimits(), **changes)
+        if max_interval < 1 or limits.confirm_interval < 1:
             raise ValueError("max_interval and confirm_interval must be at least 1")
         self.max_interval = max_interval
-        self.border_threshold = border_threshold
-        self.border_fraction = border_fraction
         self.target_fps = target_fps
-        self.overlap_iou = overlap_iou
-        self.motion_limit = motion_limit
-        self.confirm_interval = confirm_interval
-        self.uncertainty_limit = uncertainty_limit
+        self.border_threshold = limits.border_threshold
+        self.border_fraction = limits.border_fraction
+        self.overlap_iou = limits.overlap_iou
+        self.motion_limit = limits.motion_limit
+        self.confirm_interval = limits.confirm_interval
+        self.uncertainty_limit = limits.uncertainty_limit
 
     def min_interval(self, obs: Observation) -> int:
         """The shortest detection interval the throughput budget allows (1 without one)."""

@@ -17,7 +17,7 @@ from typing import Callable
 
 from objecttracker.core.errors import ConfigError
 from objecttracker.pipeline.policies import (AdaptivePolicy, IntervalPolicy, LatencyFirstPolicy,
-                                             NetworkFreePolicy, SchedulingPolicy)
+                                             NetworkFreePolicy, PlanLimits, SchedulingPolicy)
 from objecttracker.pipeline.settings import Settings
 
 
@@ -100,12 +100,11 @@ def make_policy(settings: Settings, *, live: bool,
 
 def _adaptive(settings: Settings) -> SchedulingPolicy:
     adaptive = settings.tracker.adaptive
-    return AdaptivePolicy(
-        max_interval=adaptive.max_interval, border_threshold=adaptive.border_threshold,
-        border_fraction=adaptive.border_fraction, target_fps=settings.tracker.target_fps,
+    return AdaptivePolicy(adaptive.max_interval, settings.tracker.target_fps, PlanLimits(
+        border_threshold=adaptive.border_threshold, border_fraction=adaptive.border_fraction,
         overlap_iou=adaptive.overlap_iou, motion_limit=adaptive.motion_limit,
         confirm_interval=adaptive.confirm_interval,
-        uncertainty_limit=adaptive.uncertainty_limit)
+        uncertainty_limit=adaptive.uncertainty_limit))
 
 
 register(SchedulerSpec(

@@ -209,3 +209,32 @@ def test_no_module_reads_the_config_by_string_key_outside_config_py() -> None:
                     and ast.unparse(node.value).lower().endswith(("config", "cfg", "settings")):
                 reads.append(f"{path.relative_to(REPO_ROOT)}:{node.lineno}: {ast.unparse(node)}")
     assert not reads, "\n".join(reads)
+
+
+#: Functions that lay out Qt widgets one by one (the window's panels, the timeline
+#: widget's constructor): long by nature, and exempt from the length limit.
+WIDGET_BUILDERS = {("gui/app.py", "_build_widgets"), ("gui/app.py", "_build_settings"),
+                   ("gui/timeline.py", "__init__")}
+MAX_FUNCTION_LINES, MAX_PARAMETERS = 60, 7
+
+
+def test_no_shipped_function_is_longer_than_60_lines_or_takes_more_than_7_parameters() -> None:
+    """Long functions and long parameter lists are where settings and steps hide: split
+    them, or pass one typed object.  ``self``/``cls`` is not counted; ``*args`` and
+    ``**changes`` (keyword changes to such an object) count as one each."""
+    wrong = []
+    for path in shipped_modules().values():
+        where = str(path.relative_to(REPO_ROOT))
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            args = node.args
+            names = [a.arg for a in args.posonlyargs + args.args + args.kwonlyargs]
+            count = len(names) - (names[:1] in (["self"], ["cls"])) + bool(args.vararg) \
+                + bool(args.kwarg)
+            lines = node.end_lineno - node.lineno + 1  # type: ignore[operator]
+            if lines > MAX_FUNCTION_LINES and (where, node.name) not in WIDGET_BUILDERS:
+                wrong.append(f"{where}:{node.lineno} {node.name}: {lines} lines")
+            if count > MAX_PARAMETERS:
+                wrong.append(f"{where}:{node.lineno} {node.name}: {count} parameters")
+    assert not wrong, "\n".join(wrong)

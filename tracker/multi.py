@@ -283,10 +283,36 @@ class MultiObjectTracker:
         low = [d for d in detections if d.score < self.high_score]
         cue = self._appearance(frame, high + low)
         looks = {id(d): cue[i] for i, d in enumerate(high + low)} if cue is not None else {}
+        matched, new = self._associate(frame, high, low, looks if cue is not None else None)
+        if cue is not None:
+            self._learn_looks(matched, high + low, looks)
+        refreshed = {id(t) for t, _ in matched}
+        for track, det in matched:
+            self._refresh(track, frame, det, confirm_new)
+        kept: list[_Track] = []
+        for track in self._tracks:
+            if id(track) not in refreshed:
+                if track.state is TrackState.TENTATIVE or track.frames_unseen > self.max_age:
+                    continue
+                track.state, track.visual, track.seed = TrackState.LOST, None, None
+            kept.append(track)
+        for j in new:
+            kept.append(self._start(frame, high[j], confirm_new, looks.get(id(high[j]))))
+        self._tracks = kept
+        self._first_detections = False
+        self.lost_in_last_frame = self.weak_in_last_frame = 0
+        return self.tracks
+
+    def _associate(self, frame: np.ndarray, high: list[Detection], low: list[Detection],
+                   looks: dict[int, np.ndarray] | None
+                   ) -> tuple[list[tuple[_Track, Detection]], list[int]]:
+        """Steps 1-3 of the module docstring: the (track, detection) pairs, and the
+        indices into ``high`` of the detections that start new tracks.  ``looks``: each
+        detection's descriptor by ``id`` (``None``: no appearance cue)."""
         blank = np.zeros(appearance.DESCRIPTOR_SIZE, np.float32)
 
         def similar(tracks: list[_Track], dets: list[Detection]) -> np.ndarray | None:
-            if cue is None or not tracks or not dets:
+            if looks is None or not tracks or not dets:
                 return None
             known = np.array([t.descriptor if t.descriptor is not None else blank
                               for t in tracks])
@@ -310,7 +336,7 @@ class MultiObjectTracker:
             matched += [(remaining[t], far[d]) for t, d in pairs_far]
             new = [new[j] for j in new_far]
             remaining = [remaining[i] for i in left_far]
-        if self.reid_similarity > 0 and cue is not None and remaining and new:
+        if self.reid_similarity > 0 and looks is not None and remaining and new:
             unplaced = [high[j] for j in new]
             found = reidentify(remaining, unplaced, [looks[id(d)] for d in unplaced],
                                self.reid_similarity, frame.shape[1], frame.shape[0])
@@ -321,31 +347,20 @@ class MultiObjectTracker:
         candidates = [t for t in remaining if t.state is TrackState.CONFIRMED]
         pairs_low, _, _ = assign(candidates, low, self.low_iou_threshold)
         matched += [(candidates[t], low[d]) for t, d in pairs_low]
-        if cue is not None:
-            alone = {id(d) for d, single in zip(high + low, _isolated([d.box for d in high + low]))
-                     if single}
-            for track, det in matched:
-                if id(det) in alone:
-                    look = looks[id(det)]
-                    track.descriptor = look if track.descriptor is None else \
-                        APPEARANCE_MEMORY * track.descriptor + (1 - APPEARANCE_MEMORY) * look
+        return matched, new
 
-        refreshed = {id(t) for t, _ in matched}
+    @staticmethod
+    def _learn_looks(matched: list[tuple[_Track, Detection]], detections: list[Detection],
+                     looks: dict[int, np.ndarray]) -> None:
+        """A matched track's appearance moves towards its detection's, from detections
+        standing alone only (overlapping boxes mix two people's colours)."""
+        alone = {id(d) for d, single in zip(detections, _isolated([d.box for d in detections]))
+                 if single}
         for track, det in matched:
-            self._refresh(track, frame, det, confirm_new)
-        kept: list[_Track] = []
-        for track in self._tracks:
-            if id(track) not in refreshed:
-                if track.state is TrackState.TENTATIVE or track.frames_unseen > self.max_age:
-                    continue
-                track.state, track.visual, track.seed = TrackState.LOST, None, None
-            kept.append(track)
-        for j in new:
-            kept.append(self._start(frame, high[j], confirm_new, looks.get(id(high[j]))))
-        self._tracks = kept
-        self._first_detections = False
-        self.lost_in_last_frame = self.weak_in_last_frame = 0
-        return self.tracks
+            if id(det) in alone:
+                look = looks[id(det)]
+                track.descriptor = look if track.descriptor is None else \
+                    APPEARANCE_MEMORY * track.descriptor + (1 - APPEARANCE_MEMORY) * look
 
     def _start(self, frame: np.ndarray, det: Detection, confirm: bool = False,
                look: np.ndarray | None = None) -> _Track:
