@@ -24,8 +24,7 @@ Ground truth conventions (``gt/gt.txt``):
 
 The benchmark is told by the sequence name (``MOT16-``/``MOT17-``/``MOT20-``), else by
 the GT file (9 columns: MOT16+ style, else MOT15), or forced with ``benchmark=``.
-Frames are dictionaries ``{frame: (N, 6) array [id, x, y, w, h, score]}``, the form of
-:func:`objecttracker.evaluation.metrics.load_mot`.
+Frames are dictionaries ``{frame: (N, 6) array [id, x, y, w, h, score]}``.
 """
 
 from __future__ import annotations
@@ -253,12 +252,6 @@ def _by_frame(frame_column: np.ndarray, table: np.ndarray) -> Frames:
     frames, table = frames[order], table[order]
     keys, starts = np.unique(frames, return_index=True)
     return {int(k): part for k, part in zip(keys, np.split(table, starts[1:]))}
-
-
-def results_from_objects(objects_by_frame: dict[int, list]) -> Frames:
-    """Pipeline output (``TrackedObject`` lists) as frames ``[id, x, y, w, h, score]``."""
-    return {frame: np.array([[o.id, *o.box, o.score] for o in objs], dtype=float)
-            .reshape(-1, 6) for frame, objs in objects_by_frame.items()}
 
 
 # --------------------------------------------------------------------------- devkit filter

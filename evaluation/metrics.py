@@ -60,17 +60,6 @@ def _motmetrics() -> Any:
     return require("motmetrics", "CLEAR/ID metrics")
 
 
-def load_mot(path: str | Path) -> dict[int, np.ndarray]:
-    """MOT rows by frame: ``{frame: array of [id, x, y, w, h, score]}``."""
-    data = np.loadtxt(path, delimiter=",", ndmin=2)
-    if data.size == 0:
-        return {}
-    frames: dict[int, np.ndarray] = {}
-    for frame in np.unique(data[:, 0]).astype(int):
-        frames[int(frame)] = data[data[:, 0] == frame][:, 1:7]
-    return frames
-
-
 def accumulate(gt: dict[int, np.ndarray], hyp: dict[int, np.ndarray],
                iou_threshold: float = 0.5) -> mm.MOTAccumulator:
     """A motmetrics accumulator over every GT or hypothesis frame."""

@@ -13,19 +13,16 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING, ClassVar, Sequence
 
 import cv2
 import numpy as np
 
 from objecttracker.core.types import Detection
-from objecttracker.network.backends import BACKENDS, load_error
+from objecttracker.network.backends import BACKENDS
 from objecttracker.network.base import Detector
 
 if TYPE_CHECKING:
-    import onnxruntime as ort
-
     from objecttracker.network.backends import InferenceBackend
     from objecttracker.network.layouts import LayoutMatch
 
@@ -87,26 +84,6 @@ def nms(
     # Sort explicitly: the batched variant's order across classes is not guaranteed.
     return keep[np.argsort(-np.asarray(scores)[keep], kind="stable")]
 
-
-
-
-def onnx_session(model: str | Path, threads: int = 0) -> ort.InferenceSession:
-    """Open ``model`` with onnxruntime on the CPU provider (for tools outside the zoo).
-
-    ``threads`` sets ``intra_op_num_threads`` (0 keeps onnxruntime's default). A file
-    onnxruntime cannot load becomes a one-line :class:`UserError` with the short
-    reason, because it is almost always a wrong path or a non-ONNX file.
-    """
-    import onnxruntime as ort
-
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = int(threads)
-    try:
-        return ort.InferenceSession(
-            str(model), sess_options=options, providers=["CPUExecutionProvider"]
-        )
-    except Exception as exc:  # onnxruntime raises its own pybind exception types
-        raise load_error(model, exc) from None
 
 
 # -- pre-processing --------------------------------------------------------------------

@@ -133,12 +133,6 @@ class DelayedRealTimeBuffer:
 
     # -- state shared with observers -------------------------------------------------
     @property
-    def aborted(self) -> str | None:
-        """The reason the buffer was aborted, or ``None``."""
-        with self._cond:
-            return self._aborted
-
-    @property
     def end_reason(self) -> str:
         with self._cond:
             return self._aborted or self._end_reason

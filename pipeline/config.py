@@ -262,8 +262,9 @@ SCHEMA: tuple[Key, ...] = (
     Key("Logger.FrameFiles", (bool,), True, "write one YAML file per frame (frames/000001.yml)"),
     Key("GUI.Enabled", (bool,), True, "show the GUI when a display is available"),
     Key("Watchdog.Seconds", (int, float), 60,
-        "stop with an error naming the stuck stage when no frame comes out for this "
-        "long (0: never)", **_range(0, 86_400)),
+        "stop with an error naming the stage and the frame when one stage has worked "
+        "on one frame this long (waiting for input or for a paused source does not "
+        "count; 0: never)", **_range(0, 86_400)),
 )
 
 KEYS: dict[str, Key] = {key.name: key for key in SCHEMA}

@@ -81,11 +81,6 @@ class StopSignals:
             self.first = signum
 
     @property
-    def received(self) -> bool:
-        """Whether a stop signal has arrived."""
-        return self.first is not None
-
-    @property
     def hurried(self) -> bool:
         """A second signal arrived: the user wants the stop to be quick."""
         return self.count >= 2
