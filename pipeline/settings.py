@@ -11,9 +11,10 @@ same set, so neither can gain a setting the other lacks.
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass, fields, is_dataclass
-from typing import Any, Iterator, Mapping, get_type_hints
+from typing import Any, Mapping, get_type_hints
 
 Path_ = str | int  # Source.Path: a path or URL, or a camera device index
 
@@ -144,12 +145,16 @@ def field_name(part: str) -> str:
     return _SPELLED.get(part) or re.sub(r"(?<!^)(?=[A-Z])", "_", part).lower()
 
 
-def _parts(cls: type, prefix: str) -> Iterator[tuple[str, str, Any]]:
-    """``(field name, dotted key, type)`` of each field of section ``cls``."""
+@functools.lru_cache(maxsize=None)
+def _parts(cls: type, prefix: str) -> tuple[tuple[str, str, Any], ...]:
+    """``(field name, dotted key, type)`` of each field of section ``cls``; worked out
+    once per section (resolving the annotations is most of building a Settings)."""
     hints = get_type_hints(cls)
+    parts = []
     for f in fields(cls):
         part = _KEY_PART.get(f.name) or "".join(w.capitalize() for w in f.name.split("_"))
-        yield f.name, f"{prefix}{part}", hints[f.name]
+        parts.append((f.name, f"{prefix}{part}", hints[f.name]))
+    return tuple(parts)
 
 
 def key_names(cls: type = Settings, prefix: str = "") -> list[str]:
