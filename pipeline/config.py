@@ -28,6 +28,7 @@ from objecttracker.network.backends import (BACKENDS, OPENCV_BACKENDS, OPENCV_TA
                                             BackendSettings)
 from objecttracker.network.profiles import resolved_thresholds
 from objecttracker.network.registry import DetectorSettings
+from objecttracker.pipeline.policies import PlanLimits
 from objecttracker.pipeline.schedulers import scheduler_help, scheduler_names, scheduler_spec
 from objecttracker.pipeline.settings import Settings, from_values
 from objecttracker.tracker.multi import TrackerSettings
@@ -44,6 +45,8 @@ MAX_YAML_DEPTH = 32  # nesting of a config file or --set value (the schema needs
 NAME_MAX = 255  # bytes in one path component (Linux file systems)
 #: The multi-object tracker's own defaults: the ``Tracker.*`` keys it reads take them.
 TRACKING = TrackerSettings()
+#: The adaptive scheduler's own thresholds: the ``Tracker.Adaptive.*`` defaults.
+PLANNING = PlanLimits()
 PATH_MAX = 4096  # bytes in a whole path
 
 
@@ -166,23 +169,23 @@ SCHEMA: tuple[Key, ...] = (
     Key("Tracker.Adaptive.MaxInterval", (int,), 6,
         "adaptive scheduler: longest run of frames without a detection",
         **_range(1, MAX_GAP, integer=True)),
-    Key("Tracker.Adaptive.BorderThreshold", (int, float), 10.0,
+    Key("Tracker.Adaptive.BorderThreshold", (int, float), PLANNING.border_threshold,
         "adaptive: detect when the mean grey-level change in the border band (where new "
         "objects enter) since the last detection reaches this",
         **_range(0, 255, open_low=True)),
-    Key("Tracker.Adaptive.OverlapIou", (int, float), 0.05,
+    Key("Tracker.Adaptive.OverlapIou", (int, float), PLANNING.overlap_iou,
         "adaptive: detect before two tracks come to overlap this much (IoU) more than "
         "they do at a detection", _fraction, "a number in (0, 1]"),
-    Key("Tracker.Adaptive.MotionLimit", (int, float), 1.0,
+    Key("Tracker.Adaptive.MotionLimit", (int, float), PLANNING.motion_limit,
         "adaptive: detect before a track has moved this many box widths since its "
         "detection", **_range(0, 100, open_low=True)),
-    Key("Tracker.Adaptive.UncertaintyLimit", (int, float), 0.5,
+    Key("Tracker.Adaptive.UncertaintyLimit", (int, float), PLANNING.uncertainty_limit,
         "adaptive: detect before the motion model's uncertainty of a track's position "
         "reaches this many box widths", **_range(0, 100, open_low=True)),
-    Key("Tracker.Adaptive.ConfirmInterval", (int,), 2,
+    Key("Tracker.Adaptive.ConfirmInterval", (int,), PLANNING.confirm_interval,
         "adaptive: frames a new (tentative) track waits for the detection that confirms it",
         **_range(1, MAX_GAP, integer=True)),
-    Key("Tracker.Adaptive.BorderFraction", (int, float), 0.1,
+    Key("Tracker.Adaptive.BorderFraction", (int, float), PLANNING.border_fraction,
         "adaptive: width of the border band as a fraction of the frame side",
         lambda v: 0 < v <= 0.5, "a number in (0, 0.5]"),
     Key("Tracker.TargetFps", (int, float), None,
