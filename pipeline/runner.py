@@ -220,11 +220,6 @@ class RunParts:
     source: FrameSource
     detectors: list[Detector]
 
-    def close(self) -> None:
-        self.source.close()
-        for detector in self.detectors:
-            detector.close()
-
 
 def open_parts(config: Config, *, realtime: bool = False, source: FrameSource | None = None,
                detector: Detector | None = None,

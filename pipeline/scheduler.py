@@ -65,11 +65,6 @@ class Scheduler:
 
     # -- what the buffer reads -------------------------------------------------------
     @property
-    def anchor(self) -> int | None:
-        """The key frame the schedule counts from (``None`` before the first)."""
-        return self._anchor
-
-    @property
     def track_ms(self) -> float | None:
         """The running mean of tracking one frame, in ms (``None`` before the first)."""
         return _ms(self._track_seconds)
