@@ -144,17 +144,17 @@ def _short(exc: BaseException, limit: int = 120) -> str:
 
 # ----------------------------------------------------------------------- data
 def load_data(pets_step: int) -> dict[str, Any]:
-    from objecttracker.evaluation.ap import iter_frames, load_gt
+    from objecttracker.evaluation.ap import iter_frames, person_boxes
 
     if not (TUD / "img1").is_dir():
         raise BenchError(f"TUD-Campus frames not found: {TUD / 'img1'} (../shared holds them)")
     data: dict[str, Any] = {}
     tud = list(iter_frames(TUD))
-    data["tud"] = (tud, load_gt(TUD / "gt" / "gt.txt", frames=[f for f, _ in tud]))
+    data["tud"] = (tud, person_boxes(TUD / "gt" / "gt.txt", frames=[f for f, _ in tud]))
     data["frame"] = tud[0][1]
     if PETS_VIDEO.is_file() and PETS_GT.is_file():
         pets = list(iter_frames(PETS_VIDEO, step=pets_step))
-        data["pets"] = (pets, load_gt(PETS_GT, frames=[f for f, _ in pets]))
+        data["pets"] = (pets, person_boxes(PETS_GT, frames=[f for f, _ in pets]))
     return data
 
 

@@ -136,28 +136,28 @@ def average_precision(detections_by_frame: Mapping[Any, Any],
     }
 
 
-def load_gt(path: str | Path, frames: Iterable[int] | None = None,
-            min_visibility: float | None = None) -> dict[int, np.ndarray]:
-    """Pedestrian GT boxes by frame from a MOTChallenge ``gt.txt``: ``{frame: (M, 4)}``.
+def person_boxes(path: str | Path, frames: Iterable[int] | None = None,
+                 min_visibility: float | None = None) -> dict[int, np.ndarray]:
+    """The scored pedestrian boxes of a MOTChallenge ``gt.txt`` by frame: ``{frame: (M, 4)}``.
 
-    MOT15 rows are ``frame, id, x, y, w, h, conf, wx, wy, wz`` and all pedestrians.
-    For MOT16+ files (9 columns: ``..., conf, class, visibility``) only rows with
-    ``conf`` != 0 and class 1 (pedestrian) are kept, and ``min_visibility`` may drop
+    Read by :func:`objecttracker.evaluation.datasets.load_gt` and kept as tracking
+    scores them (:func:`~objecttracker.evaluation.datasets.scored_rows`: a 9-column
+    MOT16+ file keeps ``conf`` != 0 and class 1); ``min_visibility`` may also drop
     occluded ones. ``frames`` restricts the result to those frames (each present,
     possibly with no boxes), e.g. every 5th frame of a long sequence.
     """
-    data = np.loadtxt(path, delimiter=",", ndmin=2)
-    if data.size and data.shape[1] == 9:
-        keep = (data[:, 6] != 0) & (data[:, 7] == 1)
+    from objecttracker.evaluation.datasets import guess_benchmark, load_gt, scored_rows
+
+    benchmark = guess_benchmark("", Path(path))
+    gt = load_gt(path, benchmark)
+    wanted = sorted(set(frames)) if frames is not None else sorted(gt)
+    by_frame = {}
+    for frame in wanted:
+        rows = gt.get(frame, np.zeros((0, 8)))
+        keep = scored_rows(rows, benchmark)
         if min_visibility is not None:
-            keep &= data[:, 8] >= min_visibility
-        data = data[keep]
-    wanted = sorted(set(frames)) if frames is not None else \
-        sorted(np.unique(data[:, 0]).astype(int).tolist()) if data.size else []
-    by_frame = {int(f): np.zeros((0, 4)) for f in wanted}
-    if data.size:
-        for f in by_frame:
-            by_frame[f] = data[data[:, 0] == f][:, 2:6].astype(np.float64)
+            keep &= rows[:, 7] >= min_visibility
+        by_frame[int(frame)] = rows[keep][:, 1:5].astype(np.float64)
     return by_frame
 
 

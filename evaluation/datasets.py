@@ -227,14 +227,28 @@ def _rows(path: str | Path) -> np.ndarray:
 
 
 def load_gt(path: str | Path, benchmark: str = "MOT15") -> Frames:
-    """GT rows by frame as ``[id, x, y, w, h, conf, class]`` (class 1 for MOT15)."""
+    """GT rows by frame as ``[id, x, y, w, h, conf, class, visibility]``.
+
+    The one reader of ``gt.txt``: MOT15 rows get class 1 and visibility 1; which rows
+    are scored is :func:`scored_rows`'s choice, for tracking and detection AP alike.
+    """
     data = _rows(path)
     if data.shape[1] < 7:
         raise UserError(f"{path}: ground truth needs at least 7 columns, has {data.shape[1]}")
     mot15 = benchmark == "MOT15" or data.shape[1] < 8
     classes = np.ones(len(data)) if mot15 else data[:, 7]
-    table = np.column_stack([data[:, 1:7], classes])
+    visibility = data[:, 8] if not mot15 and data.shape[1] > 8 else np.ones(len(data))
+    table = np.column_stack([data[:, 1:7], classes, visibility])
     return _by_frame(data[:, 0], table)
+
+
+def scored_rows(gt_rows: np.ndarray, benchmark: str) -> np.ndarray:
+    """Which of one frame's :func:`load_gt` rows count: ``conf`` != 0 and, beyond MOT15,
+    class 1 (pedestrian) only, as the devkit and TrackEval score them."""
+    keep = gt_rows[:, 5] != 0
+    if benchmark != "MOT15":
+        keep &= gt_rows[:, 6] == PEDESTRIAN
+    return keep
 
 
 def load_results(path: str | Path) -> Frames:
@@ -271,7 +285,7 @@ def prepare(gt: Frames, hyp: Frames, benchmark: str = "MOT15",
     out_gt: Frames = {}
     out_hyp: Frames = {}
     for frame in frames:
-        g = gt.get(frame, np.zeros((0, 7)))
+        g = gt.get(frame, np.zeros((0, 8)))
         h = hyp.get(frame, np.zeros((0, 6)))
         if filtered and len(g) and len(h):
             scores = iou_matrix(g[:, 1:5], h[:, 1:5])
@@ -281,10 +295,7 @@ def prepare(gt: Frames, hyp: Frames, benchmark: str = "MOT15",
             rows, cols = rows[matched], cols[matched]
             remove = cols[np.isin(g[rows, 6], distractors)]
             h = np.delete(h, remove, axis=0)
-        keep = g[:, 5] != 0
-        if filtered:
-            keep &= g[:, 6] == PEDESTRIAN
-        out_gt[frame] = g[keep][:, :6]
+        out_gt[frame] = g[scored_rows(g, benchmark)][:, :6]
         out_hyp[frame] = h
     return out_gt, out_hyp
 

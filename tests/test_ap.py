@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from objecttracker.evaluation.ap import (WHOLE_CURVE_FLOOR, above, average_precision, collect_detections,
-                           detector_ap, iter_frames, load_gt, voc_ap)
+                           detector_ap, iter_frames, person_boxes, voc_ap)
+from objecttracker.evaluation.datasets import load_gt, prepare
 from objecttracker.core.types import Detection
 from objecttracker.network.registry import DetectorSettings, create_detector
 from tests.conftest import shared_path
@@ -137,19 +138,22 @@ def test_voc_ap_envelope() -> None:
     assert voc_ap(recall, precision) == pytest.approx(0.25 + 1 / 6)
 
 
-def test_load_gt_frames(tmp_path) -> None:
+def test_person_boxes_are_the_rows_tracking_scores(tmp_path) -> None:
+    """AP and MOTA read one GT the same way: the boxes AP scores are ``prepare``'s."""
     path = tmp_path / "gt.txt"
     path.write_text("1,1,10,20,30,40,1,-1,-1,-1\n1,2,0,0,5,5,1,-1,-1,-1\n3,1,1,2,3,4,1,-1,-1,-1\n")
-    gt = load_gt(path)
+    gt = person_boxes(path)
     assert sorted(gt) == [1, 3] and gt[1].shape == (2, 4)
     assert np.allclose(gt[3], [[1, 2, 3, 4]])
-    assert sorted(load_gt(path, frames=[2, 3])) == [2, 3]
-    assert load_gt(path, frames=[2, 3])[2].shape == (0, 4)
+    assert sorted(person_boxes(path, frames=[2, 3])) == [2, 3]
+    assert person_boxes(path, frames=[2, 3])[2].shape == (0, 4)
     mot16 = tmp_path / "gt16.txt"  # frame,id,x,y,w,h,conf,class,visibility
     mot16.write_text("1,1,0,0,5,5,1,1,0.9\n1,2,0,0,5,5,0,1,1.0\n1,3,0,0,5,5,1,3,1.0\n"
                      "1,4,9,9,5,5,1,1,0.1\n")
-    assert len(load_gt(mot16)[1]) == 2
-    assert len(load_gt(mot16, min_visibility=0.5)[1]) == 1
+    assert len(person_boxes(mot16)[1]) == 2
+    assert len(person_boxes(mot16, min_visibility=0.5)[1]) == 1
+    scored, _ = prepare(load_gt(mot16, "MOT17"), {}, "MOT17")
+    assert np.array_equal(person_boxes(mot16)[1], scored[1][:, 1:5])
 
 
 # --------------------------------------------------------------------------- real detectors
@@ -188,7 +192,7 @@ def _tud_detections(architecture: str, backend: str, confidence: float) -> dict[
 @pytest.fixture(scope="module")
 def tud_gt() -> dict[int, np.ndarray]:
     path = shared_path("data", "mot15", "TUD-Campus", "gt", "gt.txt")
-    return load_gt(path, frames=range(1, TUD_FRAMES + 1))
+    return person_boxes(path, frames=range(1, TUD_FRAMES + 1))
 
 
 @pytest.fixture(scope="module", params=[(a, b) for a in REFERENCE for b in BACKENDS],
@@ -238,7 +242,7 @@ def test_public_detections_ap() -> None:
     detector = create_detector(DetectorSettings.of(sequence / "det" / "det.txt", "detections-file",
                                                    confidence=0.0, nms=1.0, input_size=None,
                                                    classes=[], dataset="COCO"))
-    gt = load_gt(sequence / "gt" / "gt.txt")
+    gt = person_boxes(sequence / "gt" / "gt.txt")
     result = detector_ap(detector, ((f, None) for f in range(1, TUD_FRAMES + 1)), gt)
     assert result["tp"] + result["fp"] == 321
     assert 0.5 < result["ap"] <= 1.0

@@ -10,7 +10,7 @@ import numpy as np
 import onnx
 import pytest
 
-from objecttracker.evaluation.ap import detector_ap, iter_frames, load_gt
+from objecttracker.evaluation.ap import detector_ap, iter_frames, person_boxes
 from objecttracker.network.quantize import calibration_images, main, quantize
 from objecttracker.network.registry import DetectorSettings, create_detector
 from tests.conftest import shared_path
@@ -91,7 +91,7 @@ def test_int8_person_ap_close_to_float(quantized, mode: str) -> None:
     tud = shared_path("data", "mot15", "TUD-Campus")
     detector = _detector(path)
     try:
-        result = detector_ap(detector, iter_frames(tud), load_gt(tud / "gt" / "gt.txt"))
+        result = detector_ap(detector, iter_frames(tud), person_boxes(tud / "gt" / "gt.txt"))
     finally:
         detector.close()
     assert result["ap"] >= FLOAT_TUD_AP - 0.03, result["ap"]
