@@ -215,7 +215,7 @@ def run_pipeline_config(cfg: dict[str, Any], model: str) -> dict[str, Any]:
         latencies.append(result.latency_ms)
         rows.append(mot_rows(result))
 
-    from objecttracker.pipeline.buffer import StageStalled
+    from objecttracker.pipeline.watchdog import StageStalled
 
     try:
         summary = pipeline.run([sink])

@@ -21,9 +21,9 @@ are one :class:`DropRun` record (first and last index), so the buffer never hold
 than ``capacity`` images and ``2 * capacity + 1`` records, however long the tracker is
 blocked, and the tracker still hands out one dropped result per frame.
 
-The watchdog (:meth:`DelayedRealTimeBuffer.next_result` with a limit) knows what each
-stage is working on: it fires only when one stage has been on one frame longer than
-the limit, and names that stage and the frame.
+The buffer tells its :class:`~objecttracker.pipeline.watchdog.Watchdog` what each stage
+is working on; :meth:`DelayedRealTimeBuffer.next_result` with a limit raises when one
+stage has been on one frame longer than that, naming the stage and the frame.
 """
 
 from __future__ import annotations
@@ -39,13 +39,10 @@ from objecttracker.core.types import Detection
 from objecttracker.pipeline.policies import NETWORK_FREE, IntervalPolicy, SchedulingPolicy
 from objecttracker.pipeline.scheduler import QueueView, Scheduler
 from objecttracker.pipeline.slots import DropRun, FrameSlot
+from objecttracker.pipeline.watchdog import StageStalled, Watchdog
 from objecttracker.tracker.multi import TrackMotion
 
 NOTHING_YET = object()  # next_result: no result within ``wait_at_most``
-
-
-class StageStalled(RuntimeError):
-    """The watchdog saw a stage stuck on one frame; the message names it, in one line."""
 
 
 class Playback:
@@ -112,24 +109,18 @@ class DelayedRealTimeBuffer:
             QueueView(network_busy=self._network_busy, backlog=lambda: len(self._slots),
                       detect=self._pending_append))
         self._live = live
-        self._read_slack = read_slack
+        self._watchdog = Watchdog(read_slack)
         self._cond = threading.Condition()
         self._slots: deque[FrameSlot | DropRun] = deque()  # not yet taken by the tracker
         self._held = 0  # frames with an image not yet released by the tracker
         self._dropped_on_arrival = 0
         self._pending: deque[FrameSlot] = deque()  # key frames waiting for the network
-        # Key frames a network thread is detecting, with when it started (the watchdog).
-        self._detecting: dict[int, tuple[FrameSlot, float]] = {}
         self._playback = Playback()  # the GUI's transport: pause, step, pace
         self._ended = False
         self._end_reason = "end_of_stream"
         self._aborted: str | None = None
         self._results: deque[Any] = deque()  # tracker output, in frame order
         self._results_closed = False
-        # What each stage is working on, for the watchdog: (frame, since).
-        self._reading: tuple[int, float] | None = None
-        self._tracking: tuple[int, float] | None = None
-        self._awaiting: tuple[FrameSlot, float] | None = None  # tracker at a key frame
 
     # -- state shared with observers -------------------------------------------------
     @property
@@ -188,7 +179,7 @@ class DelayedRealTimeBuffer:
         """The camera starts reading frame ``index`` from the source, or (``None``) has
         it; the watchdog watches only the time spent inside the read."""
         with self._cond:
-            self._reading = None if index is None else (index, time.monotonic())
+            self._watchdog.reading(index, time.monotonic())
 
     def put(self, index: int, timestamp: float, image: np.ndarray,
             thumb: np.ndarray | None = None) -> bool:
@@ -198,7 +189,7 @@ class DelayedRealTimeBuffer:
         scene change.
         """
         with self._cond:
-            self._reading = None
+            self._watchdog.reading(None, 0.0)
             if not self._live:
                 while self._held >= self._capacity and self._aborted is None:
                     self._cond.wait()
@@ -226,14 +217,14 @@ class DelayedRealTimeBuffer:
     def finish(self, reason: str = "end_of_stream") -> None:
         """The source has no more frames; ``reason`` goes into the run's summary."""
         with self._cond:
-            self._reading = None
+            self._watchdog.reading(None, 0.0)
             self._ended = True
             self._end_reason = reason
             self._cond.notify_all()
 
     # -- what the scheduler reads (under the lock) --------------------------------------
     def _network_busy(self) -> bool:
-        return len(self._detecting) >= self._network_workers or bool(self._pending)
+        return self._watchdog.detecting >= self._network_workers or bool(self._pending)
 
     def _pending_append(self, slot: FrameSlot) -> None:
         self._pending.append(slot)
@@ -252,7 +243,7 @@ class DelayedRealTimeBuffer:
                     return None
                 if self._pending:
                     slot = self._pending.popleft()
-                    self._detecting[slot.index] = (slot, time.monotonic())
+                    self._watchdog.detecting_started(slot, time.monotonic())
                     return slot
                 if self._ended and not self._slots:
                     # Only once the tracker has taken every frame: until then a tracker
@@ -273,7 +264,7 @@ class DelayedRealTimeBuffer:
             slot.detection_error = error
             slot.detection_seconds = seconds
             slot.detection_done = True
-            self._detecting.pop(slot.index, None)
+            self._watchdog.detecting_done(slot)
             if error is None:
                 self._scheduler.detection_cost(seconds)
             if self._scheduler.acts_on(NETWORK_FREE) and not self._pending:
@@ -321,7 +312,7 @@ class DelayedRealTimeBuffer:
         """
         waited_for_input = 0.0
         with self._cond:
-            self._tracking = None
+            self._watchdog.tracking(None, 0.0)
             while True:
                 if self._aborted is not None:
                     return None, waited_for_input, 0
@@ -339,11 +330,9 @@ class DelayedRealTimeBuffer:
                     if not head.key or head.detection_done:
                         self._slots.popleft()
                         self._scheduler.took(head)
-                        self._awaiting = None
-                        self._tracking = (head.index, time.monotonic())
+                        self._watchdog.tracking(head.index, time.monotonic())
                         return head, waited_for_input, len(self._slots)
-                    if self._awaiting is None or self._awaiting[0] is not head:
-                        self._awaiting = (head, time.monotonic())
+                    self._watchdog.awaiting(head, time.monotonic())
                     self._cond.wait()
                     continue
                 if self._ended:
@@ -359,7 +348,7 @@ class DelayedRealTimeBuffer:
                 self._held -= 1
             slot.image = None
             slot.thumb = None
-            self._tracking = None
+            self._watchdog.tracking(None, 0.0)
             self._cond.notify_all()
 
     def report_tracking(self, seconds: float, regime: str, alarm: str | None = None) -> None:
@@ -402,7 +391,7 @@ class DelayedRealTimeBuffer:
     def close_output(self) -> None:
         """The tracker has emitted its last result."""
         with self._cond:
-            self._tracking = None
+            self._watchdog.tracking(None, 0.0)
             self._results_closed = True
             self._cond.notify_all()
 
@@ -427,7 +416,7 @@ class DelayedRealTimeBuffer:
                     return NOTHING_YET
                 wake = give_up
                 if watchdog is not None:
-                    stalled, deadline = self._stall(now, watchdog)
+                    stalled, deadline = self._stalled(now, watchdog)
                     if stalled is not None:
                         raise StageStalled(stalled)
                     wake = deadline if wake is None else min(wake, deadline)
@@ -436,32 +425,15 @@ class DelayedRealTimeBuffer:
             self._cond.notify_all()
             return result
 
-    def _stall(self, now: float, limit: float) -> tuple[str | None, float]:
-        """The stuck stage's one-line report, or ``None`` and when to look again."""
-        watched: list[tuple[float, float, str]] = []  # (since, allowed seconds, what)
-        for slot, since in self._detecting.values():
-            waiter = " (the tracker waits for it)" if self._slots and \
-                self._slots[0] is slot else ""
-            watched.append((since, limit, "the network stage has been "
-                            f"detecting frame {slot.index} for {{age:.1f}} s{waiter}"))
-        if self._tracking is not None:
-            frame, since = self._tracking
-            watched.append((since, limit, f"the tracker stage has been tracking frame {frame} "
-                            "for {age:.1f} s"))
-        if self._reading is not None:
-            frame, since = self._reading
-            watched.append((since, limit + self._read_slack, "the camera stage has been "
-                            f"waiting {{age:.1f}} s for frame {frame} from the source"))
-        if self._awaiting is not None and self._awaiting[0].index not in self._detecting \
-                and all(job is not self._awaiting[0] for job in self._pending):
-            slot, since = self._awaiting  # a key frame no stage will ever detect: a bug
-            watched.append((since, limit, f"the tracker has waited {{age:.1f}} s for the "
-                            f"detections of frame {slot.index}, which no stage is working on"))
-        for since, allowed, what in watched:
-            if now - since >= allowed:
-                return (f"pipeline stalled: {what.format(age=now - since)} "
-                        f"(Watchdog.Seconds: {limit:g})"), now
-        return None, min((since + allowed for since, allowed, _ in watched), default=now + limit)
+    def _stalled(self, now: float, limit: float) -> tuple[str | None, float]:
+        return self._watchdog.stalled(now, limit, self._slots[0] if self._slots else None,
+                                      self._pending)
+
+    def stalled_stage(self, limit: float, now: float | None = None) -> str | None:
+        """The watchdog's report at ``now`` (default: the present) for ``limit``
+        seconds: the stage stuck on one frame, or ``None``."""
+        with self._cond:
+            return self._stalled(time.monotonic() if now is None else now, limit)[0]
 
     # -- everyone --------------------------------------------------------------------
     def abort(self, reason: str) -> None:

@@ -15,7 +15,7 @@ from objecttracker.core.errors import UserError
 from objecttracker.core.types import RunSummary
 from objecttracker.logger.progress import ProgressBar
 from objecttracker.pipeline.assembly import open_run
-from objecttracker.pipeline.buffer import StageStalled
+from objecttracker.pipeline.watchdog import StageStalled
 from objecttracker.pipeline.config import Config
 from objecttracker.pipeline.exits import EXIT_FAILED, EXIT_OK, EXIT_SIGINT
 from objecttracker.pipeline.signals import Interrupted, StopSignals

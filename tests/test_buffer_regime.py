@@ -9,7 +9,8 @@ from typing import Callable
 import numpy as np
 import pytest
 
-from objecttracker.pipeline.buffer import DelayedRealTimeBuffer, StageStalled
+from objecttracker.pipeline.buffer import DelayedRealTimeBuffer
+from objecttracker.pipeline.watchdog import StageStalled, Watchdog
 from objecttracker.pipeline.policies import IntervalPolicy, NetworkFreePolicy
 from objecttracker.pipeline.regime import Regime, RegimeController
 
@@ -197,7 +198,7 @@ def test_watchdog_names_each_network_thread_s_frame():
     first, second = buffer.next_detection_job(), buffer.next_detection_job()
     assert (first.index, second.index) == (1, 2)
     buffer.post_detections(first, [])
-    stalled, _ = buffer._stall(now=1e9, limit=0.1)
+    stalled = buffer.stalled_stage(limit=0.1, now=1e9)
     assert stalled is not None and "detecting frame 2 for" in stalled
 
 
@@ -253,8 +254,7 @@ def test_watchdog_stays_quiet_while_stages_only_wait():
     fill(buffer, 1, 1)
     buffer.post_detections(buffer.next_detection_job(), [])
     buffer.release(buffer.next_frame()[0])  # tracker done with frame 1, waits for frame 2
-    stalled, deadline = buffer._stall(now=1e9, limit=0.1)
-    assert stalled is None
+    assert buffer.stalled_stage(limit=0.1, now=1e9) is None
 
 
 def feed(controller: RegimeController, fps: float, seconds: float, start: float = 0.0) -> float:
@@ -353,3 +353,16 @@ def test_playback_paces_frames_steps_when_paused_and_never_bursts_after_a_stall(
     assert playback.step() and playback.turn(16.0) == 0.0 and playback.turn(16.0) is None
     playback.set(False, None)
     assert not playback.step() and playback.turn(17.0) == 0.0
+
+
+def test_watchdog_gives_a_read_the_source_s_frame_period_and_says_when_to_look_again():
+    """On its own, with explicit times: a read may take the limit plus the read slack;
+    before that the watchdog says when to look again; an idle camera is never stuck."""
+    watch = Watchdog(read_slack=0.5)
+    watch.reading(7, now=10.0)
+    assert watch.stalled(10.9, 1.0, None, ()) == (None, 11.5)
+    report, _ = watch.stalled(11.5, 1.0, None, ())
+    assert report == ("pipeline stalled: the camera stage has been waiting 1.5 s for frame 7 "
+                      "from the source (Watchdog.Seconds: 1)")
+    watch.reading(None, 0.0)
+    assert watch.stalled(100.0, 1.0, None, ()) == (None, 101.0)

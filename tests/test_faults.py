@@ -13,7 +13,7 @@ import pytest
 from objecttracker.camera.sources import open_source
 from objecttracker.logger.writers import RunWriter
 from objecttracker.core.types import FrameResult
-from objecttracker.pipeline.buffer import StageStalled
+from objecttracker.pipeline.watchdog import StageStalled
 from tests.faults import (Fault, FaultyDetector, FaultySource, faulty_sink,
                              faulty_visual_factory)
 from objecttracker.pipeline.runner import Pipeline, build_detector
