@@ -122,8 +122,7 @@ def run_case(name: str, frames: int | None) -> dict[str, Any]:
         sides: dict[int, int] = {}
 
         def sink(result) -> None:
-            if result.network:
-                side = result.network["input_size"]
+            if (side := result.input_side) is not None:
                 sides[side] = sides.get(side, 0) + 1
             hyp[result.index] = np.array([[o.id, *o.box, o.score] for o in result.objects],
                                          dtype=float).reshape(-1, 6)

@@ -58,9 +58,14 @@ class FrameResult:
     error: str | None = None
     schedule: str = ""  # the scheduler's reason to detect on this frame, or not to
     decisions: list[dict[str, Any]] = field(default_factory=list)  # policy inputs + outputs
-    network: dict[str, Any] | None = None  # key frame, InputSize auto: the side and why
     image: Any = field(default=None, repr=False)  # the frame, for display sinks; not logged
     captured_at: float = field(default=0.0, repr=False)  # monotonic capture time; not logged
+
+    @property
+    def input_side(self) -> int | None:
+        """The input side the frame was detected at (``Network.InputSize: auto``), from
+        its ``input_size`` decision; ``None`` otherwise."""
+        return next((d["input_side"] for d in self.decisions if "input_side" in d), None)
 
     def as_dict(self) -> dict[str, Any]:
         record: dict[str, Any] = {
@@ -81,8 +86,6 @@ class FrameResult:
                 self.error), "reason": self.schedule}
             if self.decisions:
                 record["schedule"]["decisions"] = self.decisions
-        if self.network:
-            record["network"] = self.network
         if self.drop_reason:
             record["drop_reason"] = self.drop_reason
         if self.error:

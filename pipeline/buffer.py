@@ -37,7 +37,7 @@ import numpy as np
 
 from objecttracker.core.types import Detection
 from objecttracker.pipeline.policies import NETWORK_FREE, IntervalPolicy, SchedulingPolicy
-from objecttracker.pipeline.scheduler import QueueView, Scheduler
+from objecttracker.pipeline.scheduler import InputSizing, QueueView, Scheduler
 from objecttracker.pipeline.slots import DropRun, FrameSlot
 from objecttracker.pipeline.watchdog import StageStalled, Watchdog
 from objecttracker.tracker.multi import TrackMotion
@@ -93,11 +93,14 @@ class DelayedRealTimeBuffer:
 
     ``policy`` decides the key frames (default: every frame); ``live`` selects dropping
     instead of blocking when full.  ``read_slack`` is how long, beyond the watchdog
-    limit, one source read may take (a live source's frame period).
+    limit, one source read may take (a live source's frame period).  ``sizing``: the
+    detector has several input sides (``Network.InputSize: auto``), one chosen per key
+    frame as a network thread takes it (:attr:`FrameSlot.input_side`).
     """
 
     def __init__(self, capacity: int, policy: SchedulingPolicy | None = None, *,
-                 live: bool = False, read_slack: float = 0.0, network_workers: int = 1) -> None:
+                 live: bool = False, read_slack: float = 0.0, network_workers: int = 1,
+                 sizing: InputSizing | None = None) -> None:
         if capacity < 2:
             raise ValueError("capacity must be at least 2")
         if network_workers < 1:
@@ -107,7 +110,7 @@ class DelayedRealTimeBuffer:
         self._scheduler = Scheduler(
             policy if policy is not None else IntervalPolicy(1, "every_frame"),
             QueueView(network_busy=self._network_busy, backlog=lambda: len(self._slots),
-                      detect=self._pending_append))
+                      detect=self._pending_append), sizing)
         self._live = live
         self._watchdog = Watchdog(read_slack)
         self._cond = threading.Condition()
@@ -244,6 +247,7 @@ class DelayedRealTimeBuffer:
                 if self._pending:
                     slot = self._pending.popleft()
                     self._watchdog.detecting_started(slot, time.monotonic())
+                    slot.input_side = self._scheduler.input_side(slot)
                     return slot
                 if self._ended and not self._slots:
                     # Only once the tracker has taken every frame: until then a tracker
@@ -266,7 +270,7 @@ class DelayedRealTimeBuffer:
             slot.detection_done = True
             self._watchdog.detecting_done(slot)
             if error is None:
-                self._scheduler.detection_cost(seconds)
+                self._scheduler.detection_cost(seconds, slot.input_side)
             if self._scheduler.acts_on(NETWORK_FREE) and not self._pending:
                 self._scheduler.network_free(self._untracked())
             self._cond.notify_all()

@@ -27,7 +27,10 @@ Decisions are asked for on *events*:
 * ``run_now``: the GUI's *Run now* (``requested``); *Run continuous* off is the
   ``paused`` flag of every observation.
 
-A policy is asked only for the events in its :attr:`SchedulingPolicy.events`.
+A policy is asked only for the events in its :attr:`SchedulingPolicy.events`.  One more
+event is not the policy's: ``input_size``, when a network thread takes a key frame with
+``Network.InputSize: auto``, is decided by :func:`decide_input_side` (which side, from
+the measured costs and the budget model), recorded and replayed the same way.
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ from objecttracker.tracker.multi import TrackMotion
 
 ARRIVAL, NETWORK_FREE, TRACKER_ALARM, RUN_NOW = "arrival", "network_free", "tracker_alarm", "run_now"
 KEY_FRAME = "key_frame"
+INPUT_SIZE = "input_size"
 #: The tracker's alarms (``Observation.alarm``): a visual tracker lost its track, or
 #: follows it with falling confidence.
 TRACK_LOST, TRACK_WEAK = "track_lost", "track_weak"
@@ -83,6 +87,13 @@ class Observation:
     plan_reason: str | None = None  # adaptive: why the plan chose that gap
     tracks: tuple[TrackMotion, ...] | None = None  # KEY_FRAME: the tracks after folding
     frame_size: tuple[int, int] | None = None  # KEY_FRAME: width, height
+    # INPUT_SIZE: the detector's sides, each one's running cost (ms, None: unmeasured),
+    # the model's own side, the frame period the budget keeps to and the live cap.
+    sides: tuple[int, ...] | None = None
+    side_ms: tuple[float | None, ...] | None = None
+    own_side: int | None = None
+    period_ms: float | None = None
+    max_latency_ms: float | None = None
 
     def as_record(self) -> dict[str, Any]:
         """The observation as a frame-file mapping (``None`` and ``False`` left out;
@@ -90,8 +101,9 @@ class Observation:
         record = {k: v for k, v in asdict(self).items() if v is not None and v is not False}
         if self.tracks is not None:
             record["tracks"] = [list(t) for t in self.tracks]
-        if self.frame_size is not None:
-            record["frame_size"] = list(self.frame_size)
+        for name in ("frame_size", "sides", "side_ms"):
+            if getattr(self, name) is not None:
+                record[name] = list(getattr(self, name))
         return record
 
     @classmethod
@@ -101,8 +113,9 @@ class Observation:
         values = {k: v for k, v in record.items() if k in names}
         if values.get("tracks") is not None:
             values["tracks"] = tuple(TrackMotion(*t) for t in values["tracks"])
-        if values.get("frame_size") is not None:
-            values["frame_size"] = tuple(values["frame_size"])
+        for name in ("frame_size", "sides", "side_ms"):
+            if values.get(name) is not None:
+                values[name] = tuple(values[name])
         values.setdefault("since_key", None)
         values.setdefault("detect_ms", None)
         values.setdefault("track_ms", None)
@@ -113,7 +126,8 @@ class Observation:
 @dataclass(frozen=True)
 class Decision:
     """Detect on the frame or not, and why (the reason goes into the frame file); a
-    plan (``KEY_FRAME``) gives the gap to the next key frame in ``next_in``.
+    plan (``KEY_FRAME``) gives the gap to the next key frame in ``next_in``, an
+    ``INPUT_SIZE`` decision the side to detect at in ``input_side``.
 
     ``anchor``: a key frame the schedule counts from (``since_key``, the plan, the
     border thumbnail).  An extra detection, such as one answering a tracker's alarm,
@@ -124,6 +138,7 @@ class Decision:
     reason: str
     next_in: int | None = None
     anchor: bool = True
+    input_side: int | None = None
 
     def as_record(self) -> dict[str, Any]:
         record: dict[str, Any] = {"detect": self.detect, "reason": self.reason}
@@ -131,13 +146,15 @@ class Decision:
             record["next_in"] = self.next_in
         if not self.anchor:
             record["anchor"] = False
+        if self.input_side is not None:
+            record["input_side"] = self.input_side
         return record
 
     @classmethod
     def from_record(cls, record: Mapping[str, Any]) -> Decision:
         """The inverse of :meth:`as_record` (the observation's keys ignored)."""
         return cls(record["detect"], record["reason"], record.get("next_in"),
-                   record.get("anchor", True))
+                   record.get("anchor", True), record.get("input_side"))
 
 
 def detection_budget_ms(period_ms: float, track_ms: float, gap: int) -> float:
@@ -439,8 +456,7 @@ def choose_input_size(sizes: Sequence[int], costs: Mapping[int, float | None],
     The largest side whose measured cost (running mean, ms) fits ``budget_ms``
     (``fits``); the smallest when none does (``over_budget``); the model's own side
     ``own_side`` without a budget (``no_budget``: a batch run without
-    ``Tracker.TargetFps`` has no frame rate to keep up with).  Pure, so a run's choices
-    replay from their records (:func:`replay_sizes`).
+    ``Tracker.TargetFps`` has no frame rate to keep up with).
     """
     if budget_ms is None:
         return own_side, "no_budget"
@@ -450,34 +466,41 @@ def choose_input_size(sizes: Sequence[int], costs: Mapping[int, float | None],
     return min(sizes), "over_budget"
 
 
-def replay_sizes(frames: Iterable[Mapping[str, Any]]) -> list[tuple[int, int, int]]:
-    """Re-choose every recorded input side (``network`` in the frame files); returns
-    ``(frame, recorded, replayed)`` for every choice that comes out differently."""
-    mismatches = []
-    for frame in frames:
-        record = frame.get("network")
-        if not record:
-            continue
-        costs = {int(k): v for k, v in (record.get("costs") or {}).items()}
-        replayed, _ = choose_input_size(record["sizes"], costs, record.get("budget_ms"),
-                                        record["own_side"])
-        if replayed != record["input_size"]:
-            mismatches.append((frame["frame"], record["input_size"], replayed))
-    return mismatches
+def input_budget_ms(obs: Observation) -> float | None:
+    """What the detection of ``obs.frame`` may cost (ms): :func:`detection_budget_ms`
+    over the frames since the previous key frame, within ``max_latency_ms`` when set;
+    ``None`` without a frame period."""
+    if obs.period_ms is None:
+        return None
+    budget = detection_budget_ms(obs.period_ms, obs.track_ms or 0.0, obs.since_key or 1)
+    if obs.max_latency_ms is not None:
+        budget = min(budget, obs.max_latency_ms)
+    return round(budget, 3)
+
+
+def decide_input_side(obs: Observation) -> Decision:
+    """The ``INPUT_SIZE`` decision: :func:`choose_input_size` on the observation's sides,
+    costs and :func:`input_budget_ms`.  Pure, so it replays from the record."""
+    sides = obs.sides or ()
+    side, reason = choose_input_size(sides, dict(zip(sides, obs.side_ms or ())),
+                                     input_budget_ms(obs), obs.own_side or sides[0])
+    return Decision(True, reason, input_side=side)
 
 
 def replay(policy: SchedulingPolicy,
            frames: Iterable[Mapping[str, Any]]) -> list[tuple[int, Decision, Decision]]:
-    """Feed every decision recorded in ``frames`` (frame-file mappings) to ``policy``.
+    """Feed every decision recorded in ``frames`` (frame-file mappings) to ``policy``
+    (``input_size`` ones to :func:`decide_input_side`).
 
     Returns ``(frame, recorded, replayed)`` for every decision where the two differ:
-    an empty list means the policy reproduces the run's schedule exactly.
+    an empty list means the run's schedule and input sides replay exactly.
     """
     mismatches = []
     for frame in frames:
         for record in (frame.get("schedule") or {}).get("decisions", ()):
             recorded = Decision.from_record(record)
-            replayed = policy.decide(Observation.from_record(record))
+            obs = Observation.from_record(record)
+            replayed = decide_input_side(obs) if obs.event == INPUT_SIZE else policy.decide(obs)
             if replayed != recorded:
                 mismatches.append((frame["frame"], recorded, replayed))
     return mismatches

@@ -7,7 +7,7 @@ scheduling policy was given and what it decided (:mod:`objecttracker.pipeline.po
 rebuilds the policy from the run's ``summary.yml`` (its configuration, whether it was
 live, the source's frame rate), feeds it every recorded observation — no frames, no
 threads, no clock — and reports the decisions that come out differently; with
-``Network.InputSize: auto`` it re-chooses every recorded input side as well.  With no
+``Network.InputSize: auto`` the recorded input-side decisions are among them.  With no
 ``--set`` that must be none (exit 0); with ``--set`` it shows how another policy or
 setting would have decided on the same observations.
 """
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -26,7 +26,7 @@ from objecttracker.core.errors import UserError
 from objecttracker.core.types import RunSummary
 from objecttracker.logger.folder import INCOMPLETE
 from objecttracker.pipeline.config import flat_keys, load_config, parse_override
-from objecttracker.pipeline.policies import Decision, SchedulingPolicy, replay, replay_sizes
+from objecttracker.pipeline.policies import INPUT_SIZE, Decision, SchedulingPolicy, replay
 from objecttracker.pipeline.schedulers import make_policy
 
 PROG = "objecttracker.pipeline.replay"
@@ -38,8 +38,7 @@ class ReplayReport:
 
     decisions: int
     mismatches: list[tuple[int, Decision, Decision]]  # (frame, recorded, replayed)
-    sizes: int = 0  # input sides chosen (Network.InputSize: auto)
-    size_mismatches: list[tuple[int, int, int]] = field(default_factory=list)
+    sizes: int = 0  # of the decisions, input sides chosen (Network.InputSize: auto)
 
 
 def policy_for_run(summary: RunSummary,
@@ -73,9 +72,9 @@ def replay_run(folder: str | Path, overrides: Mapping[str, Any] | None = None) -
     if not frames:
         raise UserError(f"{folder}: no frame files (run with Logger.FrameFiles: true)")
     policy = policy_for_run(summary, overrides)
-    count = sum(len((f.get("schedule") or {}).get("decisions", ())) for f in frames)
-    sizes = sum(1 for f in frames if f.get("network"))
-    return ReplayReport(count, replay(policy, frames), sizes, replay_sizes(frames))
+    records = [d for f in frames for d in (f.get("schedule") or {}).get("decisions", ())]
+    sizes = sum(1 for d in records if d.get("event") == INPUT_SIZE)
+    return ReplayReport(len(records), replay(policy, frames), sizes)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -92,14 +91,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     for frame, recorded, replayed in report.mismatches[:20]:
-        print(f"frame {frame}: recorded {recorded.detect} ({recorded.reason}), "
-              f"replayed {replayed.detect} ({replayed.reason})")
-    for frame, recorded_side, replayed_side in report.size_mismatches[:20]:
-        print(f"frame {frame}: input side recorded {recorded_side}, replayed {replayed_side}")
-    print(f"{report.decisions} decisions replayed, {len(report.mismatches)} differ")
-    if report.sizes:
-        print(f"{report.sizes} input sides replayed, {len(report.size_mismatches)} differ")
-    return 0 if not (report.mismatches or report.size_mismatches) or args.set else 1
+        print(f"frame {frame}: recorded {_said(recorded)}, replayed {_said(replayed)}")
+    of_sizes = f" ({report.sizes} of them input sides)" if report.sizes else ""
+    print(f"{report.decisions} decisions replayed{of_sizes}, {len(report.mismatches)} differ")
+    return 0 if not report.mismatches or args.set else 1
+
+
+def _said(decision: Decision) -> str:
+    if decision.input_side is not None:
+        return f"input side {decision.input_side} ({decision.reason})"
+    return f"{decision.detect} ({decision.reason})"
 
 
 if __name__ == "__main__":

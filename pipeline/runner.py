@@ -29,15 +29,16 @@ from objecttracker.network.base import Detector, sanitize_detections
 from objecttracker.network.common import NetworkDetector
 from objecttracker.network.ladder import AUTO_SIZE, SizeLadder, default_ladder
 from objecttracker.network.registry import create_detector
-from objecttracker.pipeline.buffer import NOTHING_YET, DelayedRealTimeBuffer, StageStalled
+from objecttracker.pipeline.buffer import NOTHING_YET, DelayedRealTimeBuffer
+from objecttracker.pipeline.watchdog import StageStalled
 from objecttracker.pipeline.config import (Config, check_run_settings, detector_settings,
                                            tracker_settings)
-from objecttracker.pipeline.policies import (TRACK_LOST, TRACK_WEAK, choose_input_size,
-                                             detection_budget_ms, thumbnail)
+from objecttracker.pipeline.policies import TRACK_LOST, TRACK_WEAK, thumbnail
+from objecttracker.pipeline.scheduler import InputSizing
 from objecttracker.pipeline.regime import Regime, RegimeController
 from objecttracker.pipeline.schedulers import make_policy, scheduler_spec
 from objecttracker.pipeline.signals import SIGNAL_POLL, Interrupted, StopSignals
-from objecttracker.pipeline.slots import FrameSlot, running_mean
+from objecttracker.pipeline.slots import FrameSlot
 from objecttracker.tracker.lookahead import LookaheadBridge
 from objecttracker.tracker.multi import MOTION_ONLY, MultiObjectTracker, VisualFactory
 from objecttracker.tracker.single import validate_tracker
@@ -197,12 +198,10 @@ class _Counters:
 
 @dataclass
 class _NetworkWorker:
-    """What one network thread owns: its detector, its counters and, with
-    ``Network.InputSize: auto``, its running cost (ms) per input side."""
+    """What one network thread owns: its detector and its counters."""
 
     detector: Detector
     counters: _Counters
-    size_costs: dict[int, float]
 
 
 def tracker_kind(config: Config) -> tuple[str, str]:
@@ -287,7 +286,7 @@ class Pipeline:
         self.keep_images = keep_images
         # From here on the pipeline owns the parts: close() releases them.
         self.source: FrameSource = parts.source
-        self._workers = [_NetworkWorker(d, _Counters(), {}) for d in parts.detectors]
+        self._workers = [_NetworkWorker(d, _Counters()) for d in parts.detectors]
         self.detector = self._workers[0].detector
         try:
             self.tracker_lib, self.tracker_type = tracker_kind(config)
@@ -302,10 +301,8 @@ class Pipeline:
             self.frame_period = 1.0 / info.fps if self.live and info.fps else 0.0
             self.buffer = DelayedRealTimeBuffer(settings.source.buffer_size, self.policy,
                                                 live=self.live, read_slack=self.frame_period,
-                                                network_workers=len(self._workers))
-            for worker in self._workers:
-                if worker.detector.input_sizes:
-                    worker.size_costs.update(self._calibrate_sizes(worker.detector))
+                                                network_workers=len(self._workers),
+                                                sizing=self._input_sizing())
         except BaseException:
             self.close()
             raise
@@ -363,6 +360,23 @@ class Pipeline:
         self.buffer.finish(reason)
 
     # -- input size (Network.InputSize: auto) ----------------------------------------
+    def _input_sizing(self) -> InputSizing | None:
+        """The detector's input sides, the budget's frame period (a live source's, else
+        ``1 / Tracker.TargetFps``; neither: no budget), a live run's latency cap and
+        each side's measured cost; ``None`` for a detector with one side."""
+        detector = self._workers[0].detector
+        sides = tuple(detector.input_sizes)
+        if not sides:
+            return None
+        target = self.settings.tracker.target_fps
+        period = self.frame_period * 1000.0 if self.live and self.frame_period \
+            else 1000.0 / target if target else None
+        return InputSizing(
+            sides, detector.own_side or sides[0],
+            None if period is None else round(period, 3),
+            float(self.settings.live.max_latency) if self.live else None,
+            self._calibrate_sizes(detector))
+
     def _calibrate_sizes(self, detector: Detector) -> dict[int, float]:
         """Each input side's cost in ms (a blank frame of the source's size, the
         second of two runs), the running means' starting points."""
@@ -376,55 +390,20 @@ class Pipeline:
             costs[side] = round((time.perf_counter() - started) * 1000.0, 3)
         return costs
 
-    def _detection_budget(self, slot: FrameSlot) -> float | None:
-        """What one detection may cost, in ms: one detection and ``gap - 1`` tracked
-        frames (``gap``: the frames since the previous key frame) fit ``gap`` frame
-        periods, the adaptive budget's model; a live run also keeps it within
-        ``Live.MaxLatency``.  The period is the source's in a live run, else
-        ``1 / Tracker.TargetFps``; neither: no budget."""
-        target = self.settings.tracker.target_fps
-        if self.live and self.frame_period:
-            period = self.frame_period * 1000.0
-        elif target:
-            period = 1000.0 / target
-        else:
-            return None
-        budget = detection_budget_ms(period, self.buffer.track_ms or 0.0, slot.gap or 1)
-        if self.live:
-            budget = min(budget, float(self.settings.live.max_latency))
-        return round(budget, 3)
-
-    def _choose_size(self, worker: _NetworkWorker, slot: FrameSlot) -> int | None:
-        """The input side for ``slot``'s detection (recorded on it); ``None``: one size."""
-        sizes = worker.detector.input_sizes
-        if not sizes:
-            return None
-        budget = self._detection_budget(slot)
-        own = worker.detector.own_side or sizes[0]
-        costs = {k: round(v, 3) for k, v in worker.size_costs.items()}  # as recorded
-        side, reason = choose_input_size(sizes, costs, budget, own)
-        slot.network = {"input_size": side, "reason": reason, "budget_ms": budget,
-                        "sizes": list(sizes), "own_side": own, "costs": costs}
-        return side
-
     def _network_body(self, worker: _NetworkWorker) -> None:
         """One network thread: detect the key frames the buffer hands it, with its own
         detector, until there are none."""
         while (slot := self.buffer.next_detection_job()) is not None:
             started = time.perf_counter()
-            side = None
             try:
                 height, width = slot.image.shape[:2]
-                side = self._choose_size(worker, slot)
                 detections = sanitize_detections(
-                    worker.detector.detect_at(slot.image, slot.index, side), width, height)
+                    worker.detector.detect_at(slot.image, slot.index, slot.input_side),
+                    width, height)
                 error = None
             except Exception as exc:  # noqa: BLE001 - one frame's failure, logged with it
                 detections, error = None, f"{type(exc).__name__}: {exc}"
             seconds = time.perf_counter() - started
-            if side is not None and error is None:
-                worker.size_costs[side] = running_mean(worker.size_costs.get(side),
-                                                       seconds * 1000.0)
             worker.counters.frames += 1
             worker.counters.busy_seconds += seconds
             self.buffer.post_detections(slot, detections, error, seconds)
@@ -524,7 +503,6 @@ class Pipeline:
         if slot.detection_error:
             self._detection_errors += 1
             self._first_detection_error = self._first_detection_error or slot.detection_error
-        result.network = slot.network
         if self.keep_images:
             result.image = slot.image
         return result

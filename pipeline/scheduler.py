@@ -10,20 +10,23 @@ on the frame.  It has no lock and no thread of its own: the buffer
 (:mod:`objecttracker.pipeline.buffer`) calls it under its lock and tells it what it
 needs of the queue (is the network busy, how long is the backlog) through
 :class:`QueueView`; a frame the policy picks is handed back to the buffer's network
-queue through :attr:`QueueView.detect`.
+queue through :attr:`QueueView.detect`.  With ``Network.InputSize: auto`` it also
+decides, when a network thread takes a key frame, the side to detect at
+(:class:`InputSizing`, :func:`~objecttracker.pipeline.policies.decide_input_side`), and
+keeps each side's running cost.
 """
 
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
-from typing import Any, Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 
-from objecttracker.pipeline.policies import (ARRIVAL, KEY_FRAME, NETWORK_FREE, RUN_NOW,
-                                             TRACKER_ALARM, Decision, Observation,
-                                             SchedulingPolicy)
+from objecttracker.pipeline.policies import (ARRIVAL, INPUT_SIZE, KEY_FRAME, NETWORK_FREE,
+                                             RUN_NOW, TRACKER_ALARM, Decision, Observation,
+                                             SchedulingPolicy, decide_input_side)
 from objecttracker.pipeline.slots import FrameSlot, running_mean
 from objecttracker.tracker.multi import TrackMotion
 
@@ -37,6 +40,19 @@ class QueueView:
     detect: Callable[[FrameSlot], None]
 
 
+@dataclass(frozen=True)
+class InputSizing:
+    """``Network.InputSize: auto``: the detector's input sides and its own, the frame
+    period (ms) a detection's budget keeps to (``None``: no budget), a live run's
+    latency cap, and each side's measured cost (ms) before the first detection."""
+
+    sides: tuple[int, ...]
+    own_side: int
+    period_ms: float | None
+    max_latency_ms: float | None
+    calibrated_ms: Mapping[int, float] = field(default_factory=dict)
+
+
 def _ms(seconds: float | None) -> float | None:
     return None if seconds is None else round(seconds * 1000.0, 3)
 
@@ -44,9 +60,12 @@ def _ms(seconds: float | None) -> float | None:
 class Scheduler:
     """Decides the key frames; see the module docstring.  Called under the buffer's lock."""
 
-    def __init__(self, policy: SchedulingPolicy, queue: QueueView) -> None:
+    def __init__(self, policy: SchedulingPolicy, queue: QueueView,
+                 sizing: InputSizing | None = None) -> None:
         self.policy = policy
         self._queue = queue
+        self._sizing = sizing
+        self._side_ms: dict[int, float] = dict(sizing.calibrated_ms) if sizing else {}
         # The last key frame that *anchors* the schedule (its plan, the frames since it);
         # an extra detection (Decision.anchor false) is detected without moving it.
         self._anchor: int | None = None
@@ -92,9 +111,31 @@ class Scheduler:
         if slot.key:
             self._taken_key = slot.index
 
-    def detection_cost(self, seconds: float) -> None:
-        """A detection finished in ``seconds`` (the running mean of its cost)."""
+    def detection_cost(self, seconds: float, side: int | None = None) -> None:
+        """A detection (at input ``side``) finished in ``seconds``: the running means
+        of its cost, and of that side's."""
         self._detect_seconds = running_mean(self._detect_seconds, seconds)
+        if side is not None:
+            self._side_ms[side] = running_mean(self._side_ms.get(side), seconds * 1000.0)
+
+    def input_side(self, slot: FrameSlot) -> int | None:
+        """A network thread takes key frame ``slot``: the input side to detect at
+        (``None``: the detector has one), decided and recorded as ``input_size``."""
+        sizing = self._sizing
+        if sizing is None:
+            return None
+        costs = tuple(None if self._side_ms.get(s) is None else round(self._side_ms[s], 3)
+                      for s in sizing.sides)
+        obs = Observation(
+            frame=slot.index, event=INPUT_SIZE, since_key=slot.gap,
+            network_busy=self._queue.network_busy(), backlog=self._queue.backlog(),
+            regime=self._regime, detect_ms=_ms(self._detect_seconds),
+            track_ms=_ms(self._track_seconds), sides=sizing.sides, side_ms=costs,
+            own_side=sizing.own_side, period_ms=sizing.period_ms,
+            max_latency_ms=sizing.max_latency_ms)
+        decision = decide_input_side(obs)
+        slot.decisions.append({**obs.as_record(), **decision.as_record()})
+        return decision.input_side
 
     def network_free(self, untracked: Iterable[FrameSlot]) -> None:
         """The network is free with nothing queued: a policy acting on ``network_free``

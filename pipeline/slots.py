@@ -32,7 +32,7 @@ class FrameSlot:
     thumb: np.ndarray | None = None  # for policies that measure scene change
     undecided: bool = False  # waiting for a planning policy's plan (see the buffer)
     gap: int | None = None  # key frame: frames since the previous one (None: the first)
-    network: dict[str, Any] | None = None  # key frame: the input side chosen, and why
+    input_side: int | None = None  # key frame, InputSize auto: the side it is detected at
 
     @property
     def schedule_reason(self) -> str:

@@ -4,6 +4,7 @@ the buffer's plan-then-decide order, and both on real frames end to end."""
 from __future__ import annotations
 
 import threading
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -13,9 +14,11 @@ import yaml
 from objecttracker.core.types import FrameResult
 from objecttracker.logger.writers import RunWriter
 from objecttracker.pipeline.buffer import DelayedRealTimeBuffer
-from objecttracker.pipeline.policies import (ARRIVAL, KEY_FRAME, PLAN_HORIZON, TRACKER_ALARM,
-                                             AdaptivePolicy, Decision, choose_input_size,
-                                             replay_sizes, thumbnail)
+from objecttracker.pipeline.policies import (ARRIVAL, INPUT_SIZE, KEY_FRAME, PLAN_HORIZON,
+                                             TRACKER_ALARM, AdaptivePolicy, Decision,
+                                             IntervalPolicy, Observation, choose_input_size,
+                                             decide_input_side, input_budget_ms, replay,
+                                             thumbnail)
 from objecttracker.pipeline.replay import replay_run
 from objecttracker.pipeline.runner import Pipeline, build_detector
 from objecttracker.tracker.geometry import iou_matrix
@@ -284,21 +287,42 @@ def test_input_side_is_the_largest_that_fits_the_budget():
 
 
 def test_input_size_auto_records_replayable_choices(tmp_path, tud_campus, yolox_model):
+    """Each key frame's input side is an ``input_size`` decision among the frame's
+    decisions, with every input (sides, costs, period, track cost, gap) recorded, and
+    it replays; a tampered record is caught."""
     config = make_config(tud_campus, yolox_model, **{
         "Network.InputSize": "auto", "Tracker.TargetFps": 30})
     writer = RunWriter(tmp_path)
     results: list[FrameResult] = []
     summary = Pipeline(config).run([results.append, writer.write_frame])
     writer.close(summary)
-    chosen = [r.network for r in results if r.source == "network"]
-    assert len(chosen) == summary["detections_run"] and all(chosen)
-    assert {c["input_size"] for c in chosen} <= {320, 416, 640}
-    assert all(c["sizes"] == [320, 416, 640] and c["budget_ms"] > 0 for c in chosen)
+    chosen = [next(d for d in r.decisions if d["event"] == INPUT_SIZE)
+              for r in results if r.source == "network"]
+    assert len(chosen) == summary["detections_run"]
+    assert {c["input_side"] for c in chosen} <= {320, 416, 640}
+    assert all(c["sides"] == [320, 416, 640] and c["period_ms"] == 33.333 for c in chosen)
+    assert [r.input_side for r in results if r.source == "network"] == \
+        [c["input_side"] for c in chosen]
     report = replay_run(tmp_path)
-    assert report.sizes == len(chosen) and report.size_mismatches == []
-    # A tampered record is caught: the replay re-chooses from the recorded costs.
-    frames = [{"frame": 1, "network": {**chosen[0], "input_size": 123}}]
-    assert replay_sizes(frames) == [(1, 123, chosen[0]["input_size"])]
+    assert report.sizes == len(chosen) and report.mismatches == []
+    tampered = {**chosen[0], "input_side": 123}
+    frames = [{"frame": 1, "schedule": {"decisions": [tampered]}}]
+    [(frame, recorded, replayed)] = replay(IntervalPolicy(1), frames)
+    assert (frame, recorded.input_side, replayed.input_side) == (1, 123, chosen[0]["input_side"])
+
+
+def test_the_input_side_budget_is_the_one_budget_model():
+    """``input_size`` decides from the recorded frame period, tracking cost and gap:
+    3 periods of 33.3 ms less 2 tracked frames of 5 ms leave 90 ms, within a live cap."""
+    base = Observation(frame=9, event=INPUT_SIZE, since_key=3, network_busy=False,
+                       backlog=0, regime="normal", detect_ms=None, track_ms=5.0,
+                       sides=(320, 416, 640), side_ms=(10.0, 20.0, 60.0), own_side=416,
+                       period_ms=33.333)
+    assert input_budget_ms(base) == 89.999
+    assert decide_input_side(base) == Decision(True, "fits", input_side=640)
+    capped = replace(base, max_latency_ms=40.0)
+    assert decide_input_side(capped) == Decision(True, "fits", input_side=416)
+    assert decide_input_side(replace(base, period_ms=None)).input_side == 416  # no budget
 
 
 def test_changing_the_input_side_between_detections_keeps_identities(tud_campus, yolox_model):

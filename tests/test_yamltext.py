@@ -41,11 +41,13 @@ def frame_records(tud_campus, yolox_model) -> list[dict]:
 
 
 def test_real_frame_records_take_the_fast_path_with_pyyaml_s_text(frame_records) -> None:
-    kinds = {"schedule": 0, "decisions": 0, "network": 0, "drop_reason": 0}
+    kinds = {"schedule": 0, "decisions": 0, "input_side": 0, "drop_reason": 0}
     for record in frame_records:
         assert block_yaml(record) == pyyaml(record), record["frame"]
+        decisions = record.get("schedule", {}).get("decisions", ())
         for key in kinds:
-            kinds[key] += key in record or key in record.get("schedule", {})
+            kinds[key] += key in record or key in record.get("schedule", {}) or \
+                any(key in d for d in decisions)
     assert all(kinds.values()), kinds  # every kind of record was among them
     assert yaml.safe_load(dump_yaml(frame_records[-1])) == frame_records[-1]
 
