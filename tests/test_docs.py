@@ -59,3 +59,13 @@ def test_the_protocol_tables_in_accuracy_md_are_the_generated_report_s() -> None
     page = table_rows((DOCS / "accuracy.md").read_text(encoding="utf-8"))
     start = page.index(report[0])
     assert page[start:start + len(report)] == report
+
+
+#: The reference pages (README and docs/*.md; generated result files excluded) are read
+#: whole by a new user: a budget keeps them a reference rather than a logbook.
+PAGES_BUDGET_BYTES = 80_000
+
+
+def test_the_reference_pages_fit_their_budget() -> None:
+    sizes = {page.name: len(page.read_bytes()) for page in PAGES}
+    assert sum(sizes.values()) <= PAGES_BUDGET_BYTES, sorted(sizes.items(), key=lambda i: -i[1])
