@@ -1,6 +1,6 @@
 # objecttracker configuration. Every key is documented in docs/configuration.md.
 # Relative paths in a config resolve against its folder (in this shipped one: the
-# current folder); asset:NAME is NAME in the asset cache (docs/usage.md). Override any
+# current folder); asset:NAME is NAME in the asset cache (docs/configuration.md). Override any
 # key on the command line with --set Section.Key=value (for example --set Tracker.Type=KCF).
 
 Source:
@@ -16,7 +16,7 @@ Network:
                        # | yolov5 | yolov8 | detections-file
   Model: asset:yolox_nano.onnx
   Backend: onnxruntime # onnxruntime | opencv (OpenCV DNN) | openvino (OpenVINO CPU); onnxruntime
-                       # runs the pipeline fastest on x86 (docs/detectors.md#backends)
+                       # is the default; measure yours: docs/detectors.md#backends
   Precision: f32       # f32 | bf16 (Backend openvino, on CPUs with bfloat16 units)
   Workers: 0           # network threads, each detecting its own frame; 0 = auto (one per
                        # core, at most 4, in batch runs with every_frame; else 1)
@@ -43,8 +43,8 @@ Tracker:
   Type: MEDIANFLOW     # KCF CSRT MOSSE MEDIANFLOW MIL TLD BOOSTING | CORRELATION (dlib) | NONE
   PsrThreshold: 7.0    # dlib: peak-to-side-lobe ratio under which a track fails
   Scheduler: interval  # buffer (thesis: detect when the network is free) | interval | every_frame | adaptive
-                       # (interval 4 stays the default: adaptive and InputSize auto measure
-                       # below it on PETS09-S2L1 and TUD-Campus, docs/performance.md#adaptive-and-auto)
+                       # (interval 4 is the default; adaptive and InputSize auto are opt-in,
+                       # measured in docs/performance.md#adaptive-and-auto)
   Interval: 4          # detect on every N-th frame with the interval scheduler
   Adaptive:            # Scheduler: adaptive (detect when the tracks need it, reasons in frame files)
     MaxInterval: 6     # longest run of frames without a detection

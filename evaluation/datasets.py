@@ -14,7 +14,8 @@ SEQ=PATH``), its ``imDir`` folder (``img1/``), a video beside ``seqinfo.ini``, o
 Ground truth conventions (``gt/gt.txt``):
 
 * **MOT15**: ``frame, id, x, y, w, h, conf, wx, wy, wz``; every row is a pedestrian.
-  Rows with ``conf`` 0 are ignored (as TrackEval does; MOT15 files have none).
+  Rows with ``conf`` 0 are ignored (as TrackEval does; PETS09-S2L1 has 174), for
+  tracking scores and detection AP alike (:func:`scored_rows`).
 * **MOT16/17/20**: ``frame, id, x, y, w, h, conf, class, visibility``. As the official
   devkit (and TrackEval's ``MotChallenge2DBox``): only class 1 (pedestrian) with
   ``conf`` != 0 is scored; in each frame the hypotheses are matched (Hungarian, IoU >=

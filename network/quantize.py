@@ -12,7 +12,7 @@ detector does it (the registered architecture's own ``preprocess``), and the mod
 written in QDQ format (``quantize_static``), which onnxruntime fuses into
 ``QLinearConv`` & co. at load time.
 
-Choices, each measured on YOLOX-nano (docs/detectors.md has the figures):
+Choices, each measured on YOLOX-nano (docs/results/detectors.md has the figures):
 
 - weights int8 **per channel** (per output channel of each Conv): per-tensor weights
   lose every detection of YOLOX-nano, whose depthwise convolutions have per-channel

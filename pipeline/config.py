@@ -174,8 +174,8 @@ SCHEMA: tuple[Key, ...] = (
         "objects enter) since the last detection reaches this",
         **_range(0, 255, open_low=True)),
     Key("Tracker.Adaptive.OverlapIou", (int, float), PLANNING.overlap_iou,
-        "adaptive: detect before two tracks come to overlap this much (IoU) more than "
-        "they do at a detection", _fraction, "a number in (0, 1]"),
+        "adaptive: the IoU at which two tracks touch; detect as they meet and as they "
+        "part", _fraction, "a number in (0, 1]"),
     Key("Tracker.Adaptive.MotionLimit", (int, float), PLANNING.motion_limit,
         "adaptive: detect before a track has moved this many box widths since its "
         "detection", **_range(0, 100, open_low=True)),

@@ -182,7 +182,7 @@ def test_openvino_bf16_keeps_the_detections(detectors, arch: str) -> None:
 def test_openvino_leaves_its_threads_unpinned(detectors) -> None:
     """OpenVINO pins a compiled model's threads from the first core on by default, so
     two network workers (or one beside the tracker thread) would share a core: every
-    OpenVINO detector runs unpinned (docs/detectors.md#backends has the cost)."""
+    OpenVINO detector runs unpinned (docs/detectors.md#backends says why)."""
     for arch in MODELS:
         compiled = detectors[arch, "openvino"].backend._compiled  # the plugin's own view
         assert compiled.get_property("ENABLE_CPU_PINNING") is False, arch

@@ -10,7 +10,7 @@ descriptors compare by the Bhattacharyya coefficient of their halves (1: the sam
 colours), which does not depend on the box's size.
 
 Its cost per box is measured by ``python -m bench.appearance``
-(docs/performance.md#appearance-cue): well under the 1 ms a box that the cue may cost.
+(docs/performance.md#appearance-cue-benchappearance): well under the 1 ms a box that the cue may cost.
 """
 
 from __future__ import annotations
