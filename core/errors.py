@@ -8,11 +8,54 @@ business: the command line prints it without a traceback and maps it to an exit 
 
 from __future__ import annotations
 
-__all__ = ["UserError", "ConfigError"]
+import re
+import reprlib
+from typing import Any
+
+__all__ = ["UserError", "ConfigError", "shown", "one_line", "MAX_LINE_BYTES"]
+
+#: The longest error line objecttracker prints (bytes of UTF-8), whatever the input.
+MAX_LINE_BYTES = 300
+_VALUE_CHARS = 60  # the most of one value an error message shows
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+
+class _Bounded(reprlib.Repr):
+    def repr_int(self, x: int, level: int) -> str:
+        if x.bit_length() > 200:  # past 60 digits, perhaps past Python's 4300-digit str limit
+            return f"<int of {x.bit_length()} bits>"
+        return super().repr_int(x, level)
+
+
+_REPR = _Bounded()
+_REPR.maxstring = _REPR.maxother = _VALUE_CHARS
+_REPR.maxlist = _REPR.maxtuple = _REPR.maxdict = _REPR.maxset = 6
+_REPR.maxlevel = 3
+
+
+def shown(value: Any) -> str:
+    """``repr(value)`` cut to a few dozen characters *while it is built*: a value from
+    the user (a 100 KB string, a list an alias bomb expanded to 2 GB) is never formatted
+    whole.  What every error message uses to show a value."""
+    return _REPR.repr(value)
+
+
+def one_line(text: str, limit: int = MAX_LINE_BYTES) -> str:
+    """``text`` as one line of at most ``limit`` UTF-8 bytes: control characters (a
+    newline in a path) escaped, the end cut with ``…``."""
+    text = _CONTROL.sub(lambda m: repr(m.group())[1:-1], text)
+    if len(text.encode("utf-8", "surrogateescape")) <= limit:
+        return text
+    cut = text.encode("utf-8", "surrogateescape")[:limit - 3].decode("utf-8", "ignore")
+    return cut + "…"
 
 
 class UserError(Exception):
-    """A problem with the user's input (file, model, setting), told in one line."""
+    """A problem with the user's input (file, model, setting), told in one line: the
+    message is made one line here, whoever raises, short enough that a program's
+    "prog: error: " prefix keeps the printed line within :data:`MAX_LINE_BYTES`."""
+
+    def __init__(self, message: object = "") -> None:
+        super().__init__(one_line(str(message), MAX_LINE_BYTES - 44))
 
 
 class ConfigError(UserError):
