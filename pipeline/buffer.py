@@ -28,6 +28,7 @@ stage has been on one frame longer than that, naming the stage and the frame.
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from collections import deque
@@ -39,7 +40,7 @@ from objecttracker.core.types import Detection
 from objecttracker.pipeline.policies import NETWORK_FREE, IntervalPolicy, SchedulingPolicy
 from objecttracker.pipeline.scheduler import InputSizing, QueueView, Scheduler
 from objecttracker.pipeline.slots import DropRun, FrameSlot
-from objecttracker.pipeline.watchdog import StageStalled, Watchdog
+from objecttracker.pipeline.watchdog import STOP_TICK, StageStalled, Watchdog
 from objecttracker.tracker.multi import TrackMotion
 
 NOTHING_YET = object()  # next_result: no result within ``wait_at_most``
@@ -438,6 +439,32 @@ class DelayedRealTimeBuffer:
         seconds: the stage stuck on one frame, or ``None``."""
         with self._cond:
             return self._stalled(time.monotonic() if now is None else now, limit)[0]
+
+    @contextlib.contextmanager
+    def stop_ticker(self) -> Iterator[None]:
+        """Run :meth:`watch_for_stops` on a thread of its own while the block runs."""
+        halt = threading.Event()
+        ticker = threading.Thread(target=self.watch_for_stops, args=(halt,),
+                                  name="stop-ticker", daemon=True)
+        ticker.start()
+        try:
+            yield
+        finally:
+            halt.set()
+            ticker.join()
+
+    def watch_for_stops(self, halt: threading.Event) -> None:
+        """The watchdog's stop ticker, until ``halt`` is set: tells the watchdog when
+        the process was stopped (:meth:`Watchdog.ticked`)."""
+        with self._cond:
+            self._watchdog.ticked(time.monotonic(), 0.0)
+        while True:
+            due = time.monotonic() + STOP_TICK
+            if halt.wait(STOP_TICK):
+                return
+            now = time.monotonic()
+            with self._cond:
+                self._watchdog.ticked(now, now - due)
 
     # -- everyone --------------------------------------------------------------------
     def abort(self, reason: str) -> None:

@@ -16,7 +16,7 @@ import os
 import threading
 import time
 import traceback
-from contextlib import ExitStack
+from contextlib import ExitStack, nullcontext
 from dataclasses import dataclass
 from typing import Callable
 
@@ -534,20 +534,8 @@ class Pipeline:
         try:
             for stage in stages:
                 stage.start()
-            while True:
-                # A stop signal is acted on here, between two frames (polled while the
-                # wait lasts), so a frame is either in every sink and counted, or in none.
-                if signals is not None:
-                    signals.check()
-                result = self.buffer.next_result(
-                    watchdog, SIGNAL_POLL if signals is not None else None)
-                if result is NOTHING_YET:
-                    continue
-                if result is None:
-                    break
-                for sink in sinks:
-                    sink(result)
-                self._frames_out += 1  # counted once every sink has it
+            with self.buffer.stop_ticker() if watchdog is not None else nullcontext():
+                self._consume(sinks, signals, watchdog)
         except BaseException as exc:
             interrupted = exc
             self.buffer.abort(str(exc) if isinstance(exc, (StageStalled, Interrupted))
@@ -567,6 +555,24 @@ class Pipeline:
                 raise RuntimeError(
                     f"{stage.name} thread failed: {stage.error}\n{stage.error_traceback}")
         return self.summary()
+
+    def _consume(self, sinks: list[ResultSink], signals: StopSignals | None,
+                 watchdog: float | None) -> None:
+        """Hand every result, in order, to every sink (the consumer's loop)."""
+        while True:
+            # A stop signal is acted on here, between two frames (polled while the wait
+            # lasts), so a frame is either in every sink and counted, or in none.
+            if signals is not None:
+                signals.check()
+            result = self.buffer.next_result(watchdog,
+                                             SIGNAL_POLL if signals is not None else None)
+            if result is NOTHING_YET:
+                continue
+            if result is None:
+                return
+            for sink in sinks:
+                sink(result)
+            self._frames_out += 1  # counted once every sink has it
 
     def _join(self, stages: list[_Stage], signals: StopSignals | None, stalled: bool) -> None:
         """Wait for the stages within the grace; name the ones left behind.

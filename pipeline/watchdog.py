@@ -7,6 +7,14 @@ input, for a free buffer place, or output held on purpose (the look-ahead) never
 counts.  One more case is a bug, reported as such: the tracker waits for a key frame's
 detections that no stage is working on or will take.
 
+A stopped process (``kill -STOP``, a suspended VM or laptop) is not a stalled stage:
+a ticker (:meth:`~objecttracker.pipeline.buffer.DelayedRealTimeBuffer.watch_for_stops`)
+reports every :data:`STOP_TICK`; a tick more than :data:`STOP_SLACK` late means the
+process did not run meanwhile, and every stage's work is taken to start that much
+later.  While the ticker is behind (the process has just been continued), no stall is
+reported.  A busy machine can delay a tick too: that makes the watchdog more lenient by
+as much, never stricter.
+
 No lock and no clock of its own: the buffer calls it under its lock, with the time.
 """
 
@@ -15,6 +23,9 @@ from __future__ import annotations
 from typing import Iterable
 
 from objecttracker.pipeline.slots import DropRun, FrameSlot
+
+STOP_TICK = 0.25  # seconds between two ticks of the stop ticker
+STOP_SLACK = 1.0  # a tick this much later than due: the process was stopped
 
 
 class StageStalled(RuntimeError):
@@ -30,6 +41,22 @@ class Watchdog:
         self._tracking: tuple[int, float] | None = None
         self._detecting: dict[int, tuple[FrameSlot, float]] = {}
         self._awaiting: tuple[FrameSlot, float] | None = None  # tracker at a key frame
+        self._last_tick: float | None = None  # None: no stop ticker runs
+
+    def ticked(self, now: float, late: float) -> None:
+        """The stop ticker ran at ``now``, ``late`` seconds after it was due; later than
+        :data:`STOP_SLACK`: the process was stopped, so each stage's work began ``late``
+        seconds later than its clock says."""
+        self._last_tick = now
+        if late <= STOP_SLACK:
+            return
+        if self._reading is not None:
+            self._reading = (self._reading[0], self._reading[1] + late)
+        if self._tracking is not None:
+            self._tracking = (self._tracking[0], self._tracking[1] + late)
+        if self._awaiting is not None:
+            self._awaiting = (self._awaiting[0], self._awaiting[1] + late)
+        self._detecting = {i: (slot, since + late) for i, (slot, since) in self._detecting.items()}
 
     @property
     def detecting(self) -> int:
@@ -65,6 +92,8 @@ class Watchdog:
         ``head`` is the next record the tracker takes; ``queued`` the key frames
         waiting for a network thread.
         """
+        if self._last_tick is not None and now - self._last_tick > STOP_TICK + STOP_SLACK:
+            return None, now + STOP_TICK  # perhaps just continued: once the ticker has run
         watched = [(since, limit, "the network stage has been detecting frame "
                     f"{slot.index} for {{age:.1f}} s"
                     + (" (the tracker waits for it)" if head is slot else ""))

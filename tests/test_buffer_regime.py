@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import sys
 import threading
 from typing import Callable
@@ -10,6 +11,7 @@ import numpy as np
 import pytest
 
 from objecttracker.pipeline.buffer import DelayedRealTimeBuffer
+from objecttracker.pipeline.slots import FrameSlot
 from objecttracker.pipeline.watchdog import StageStalled, Watchdog
 from objecttracker.pipeline.policies import IntervalPolicy, NetworkFreePolicy
 from objecttracker.pipeline.regime import Regime, RegimeController
@@ -366,3 +368,19 @@ def test_watchdog_gives_a_read_the_source_s_frame_period_and_says_when_to_look_a
                       "from the source (Watchdog.Seconds: 1)")
     watch.reading(None, 0.0)
     assert watch.stalled(100.0, 1.0, None, ()) == (None, 101.0)
+
+
+def test_a_stopped_process_is_not_a_stalled_stage():
+    """With explicit times: the network has detected frame 2 for 65 s of the clock, 60 of
+    them with the process stopped (a tick 60 s late): no stall; a tick on time does not
+    excuse a real one.  Until the ticker has run after a gap, nothing is reported."""
+    slot = FrameSlot(2, 0.0, 0.0, None)
+    watch = Watchdog()
+    watch.ticked(0.0, 0.0)
+    watch.detecting_started(slot, now=0.0)
+    assert watch.stalled(65.0, 5.0, None, ())[0] is None  # ticker behind: perhaps continued
+    watch.ticked(65.0, late=60.25)
+    assert watch.stalled(65.0, 5.0, None, ())[0] is None  # 4.75 s of work, 60.25 s stopped
+    watch.ticked(65.75, late=0.0)
+    report, _ = watch.stalled(66.0, 5.0, None, ())  # 5.75 s of work: a stall
+    assert re.search(r"detecting frame 2 for 5\.\d s", report or ""), report

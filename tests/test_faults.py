@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import errno
 import re
+import signal
 import subprocess
 import sys
 import threading
+import time
 
 import pytest
 
@@ -183,3 +185,28 @@ def test_cli_reports_a_stall_in_one_line(tmp_path, tud_campus, yolox_model):
     assert len(lines) == 1 and "network stage" in lines[0] and "Traceback" not in proc.stderr
     assert proc.stderr.strip() == lines[0]  # nothing else: no second summary line
     assert "stalled" in (tmp_path / "out" / "summary.yml").read_text()
+
+
+def test_a_stopped_and_continued_process_is_not_a_stall(tmp_path, tud_campus, yolox_model):
+    """``kill -STOP`` past the watchdog's limit, then ``-CONT`` (a paused VM): the run
+    goes on to the end of the source instead of reporting a stalled stage.  CSRT keeps
+    the tracker working on nearly every frame, so the stop lands while a stage works."""
+    from tests.test_cli import frame_files, model_args, read_yaml, start_cli
+
+    out = tmp_path / "out"
+    proc = start_cli("--no-gui", "--output", str(out), *model_args(), "--source",
+                     str(tud_campus), "--realtime", "--set", "Watchdog.Seconds=1",
+                     "--set", "Tracker.Type=CSRT")
+    try:
+        while proc.poll() is None and frame_files(out) < 10:
+            time.sleep(0.02)
+        assert proc.poll() is None, proc.communicate()[1]
+        proc.send_signal(signal.SIGSTOP)
+        time.sleep(3)  # three times the watchdog's limit, stopped
+        proc.send_signal(signal.SIGCONT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    summary = read_yaml(out / "summary.yml")
+    assert summary["end_reason"] == "end_of_stream" and summary["frames_out"] == TUD_FRAMES
