@@ -12,7 +12,7 @@ import re
 import reprlib
 from typing import Any
 
-__all__ = ["UserError", "ConfigError", "shown", "one_line", "MAX_LINE_BYTES"]
+__all__ = ["UserError", "ConfigError", "shown", "printable", "one_line", "MAX_LINE_BYTES"]
 
 #: The longest error line objecttracker prints (bytes of UTF-8), whatever the input.
 MAX_LINE_BYTES = 300
@@ -39,14 +39,29 @@ def shown(value: Any) -> str:
     return _REPR.repr(value)
 
 
+def printable(text: str) -> str:
+    """``text`` with what UTF-8 cannot hold written as backslash escapes: a path that is
+    not UTF-8 (Python keeps its byte ``0xff`` as the surrogate ``\\udcff``) shows as
+    ``\\xff``.  Text that is UTF-8 already comes back as it is (the common case, one
+    check)."""
+    try:
+        text.encode("utf-8")
+        return text
+    except UnicodeEncodeError:
+        pass
+    try:
+        return text.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
+    except UnicodeEncodeError:  # a lone surrogate that is no escaped byte
+        return text.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
 def one_line(text: str, limit: int = MAX_LINE_BYTES) -> str:
     """``text`` as one line of at most ``limit`` UTF-8 bytes: control characters (a
-    newline in a path) escaped, the end cut with ``…``."""
-    text = _CONTROL.sub(lambda m: repr(m.group())[1:-1], text)
-    if len(text.encode("utf-8", "surrogateescape")) <= limit:
+    newline in a path) and bytes that are not UTF-8 escaped, the end cut with ``…``."""
+    text = _CONTROL.sub(lambda m: repr(m.group())[1:-1], printable(text))
+    if len(text.encode("utf-8")) <= limit:
         return text
-    cut = text.encode("utf-8", "surrogateescape")[:limit - 3].decode("utf-8", "ignore")
-    return cut + "…"
+    return text.encode("utf-8")[:limit - 3].decode("utf-8", "ignore") + "…"
 
 
 class UserError(Exception):

@@ -36,7 +36,7 @@ from typing import Any, Mapping
 
 import yaml
 
-from objecttracker.core.errors import UserError
+from objecttracker.core.errors import UserError, printable
 from objecttracker.logger.yamltext import block_yaml
 
 RESULTS, SUMMARY, FRAMES, LOCK = "results.txt", "summary.yml", "frames", ".objecttracker.lock"
@@ -48,14 +48,23 @@ SNAPSHOT_FILES = "frame_" + "[0-9]" * 6 + ".png"
 INCOMPLETE = "incomplete"  # end_reason of a run that has not finished (or was killed)
 
 
+def _utf8(text: str) -> bytes:
+    """``text`` as UTF-8 bytes, :func:`printable` when it holds what UTF-8 cannot."""
+    try:
+        return text.encode("utf-8")
+    except UnicodeEncodeError:
+        return printable(text).encode("utf-8")
+
+
 def write_atomic(path: Path, data: str | bytes) -> None:
     """Write ``data`` (text as UTF-8, or bytes) to ``path`` so that readers see the old
-    file or the whole new one."""
+    file or the whole new one.  Text is :func:`printable` first: a run over a path that
+    is not UTF-8 still writes its files."""
     tmp = path.with_name(f".{path.name}.tmp")
+    payload = data if isinstance(data, bytes) else _utf8(data)
     try:
-        with (open(tmp, "wb") if isinstance(data, bytes)
-              else open(tmp, "w", encoding="utf-8")) as handle:
-            handle.write(data)
+        with open(tmp, "wb") as handle:
+            handle.write(payload)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -68,13 +77,28 @@ def write_atomic(path: Path, data: str | bytes) -> None:
 SAFE_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 
 
+class _Dumper(SAFE_DUMPER):  # type: ignore[misc, valid-type]
+    """:data:`SAFE_DUMPER` whose strings are :func:`printable`: libyaml cannot encode a
+    path that is not UTF-8 (``UnicodeEncodeError`` after the whole run), and the
+    pure-Python emitter would write it as ``"\\uDCFF"``, which reads back as that
+    surrogate.  Every other string is represented as by :data:`SAFE_DUMPER`."""
+
+
+def _represent_str(dumper: yaml.representer.SafeRepresenter, data: str) -> yaml.Node:
+    return dumper.represent_str(data if data.isascii() else printable(data))
+
+
+_Dumper.add_representer(str, _represent_str)
+
+
 def dump_yaml(record: Mapping[str, Any]) -> str:
     """``record`` as safe YAML text, keys in their given order: PyYAML's text, written
     directly for the plain values frame records hold (:mod:`objecttracker.logger.yamltext`,
     several times faster than PyYAML with libyaml: ``python -m bench.writer``), by PyYAML
-    for anything else."""
+    for anything else.  The one place YAML text is made: a string that is not UTF-8 (a
+    path's undecodable bytes) is written with backslash escapes (:func:`printable`)."""
     record = dict(record)
-    return block_yaml(record) or yaml.dump(record, Dumper=SAFE_DUMPER, sort_keys=False)
+    return block_yaml(record) or yaml.dump(record, Dumper=_Dumper, sort_keys=False)
 
 
 def write_yaml(path: Path, record: Mapping[str, Any]) -> None:
@@ -150,6 +174,10 @@ class OutputFolder:
         wanted = [(RESULTS, False), (RESULTS_PART, False), (SUMMARY, False)]
         if self.frame_files:
             wanted.append((FRAMES, True))
+        for name in (FRAMES, SNAPSHOTS):  # folders whose files begin() clears
+            if (self.path / name).is_symlink():
+                raise UserError(f"cannot write output in {self.path}: {name} is a symlink "
+                                "(a run clears and writes only a folder of its own)")
         for name, is_dir in wanted:
             target = self.path / name
             if (target.exists() or target.is_symlink()) and target.is_dir() != is_dir:
