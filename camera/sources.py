@@ -16,14 +16,24 @@ video file whose decoder stops before the end of the container's duration (trunc
 
 Digits in file names and device indices are ASCII digits only: a name with other digits
 (``frame_²³.jpg``, ``٠١٢.jpg``) sorts as text.
+
+Every file is checked to be a regular file before anything reads it (a FIFO would block,
+``/dev/zero`` never ends), a folder is listed in one place (:func:`_list_entries`: a
+dangling symlink among the frames is a frame that fails, never a silently shorter
+sequence), and OpenCV never sees a path it cannot take (a name that is not UTF-8 goes
+as ``/proc/self/fd/N``) nor prints its own log lines while a capture opens.
 """
 
 from __future__ import annotations
 
 import abc
 import configparser
+import contextlib
+import errno
 import logging
+import os
 import re
+import stat
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -33,7 +43,7 @@ import cv2
 import numpy as np
 
 from objecttracker.core.assets import missing_asset_hint
-from objecttracker.core.errors import UserError
+from objecttracker.core.errors import UserError, one_line, shown
 
 log = logging.getLogger(__name__)
 
@@ -55,7 +65,12 @@ MAX_DEVICE_INDEX: int = 9999
 #: A video may end this long before its container's duration and still be complete.
 END_TOLERANCE_MS: float = 500.0
 
+#: The longest file name (bytes) when the file system does not say (Linux's NAME_MAX).
+NAME_MAX: int = 255
+
 _PRINTF_RE = re.compile(r"%0?[0-9]*d")
+#: One token of a printf pattern's name: ``%%``, a ``%[0][width]d`` field, or a stray ``%``.
+_PATTERN_TOKEN = re.compile(r"%(?:(%)|(0?)([0-9]*)d)?")
 _NATURAL_RE = re.compile(r"([0-9]+)")
 
 
@@ -121,6 +136,129 @@ def _is_number(text: str) -> bool:
 
 def _valid_fps(value: float | None) -> bool:
     return value is not None and MIN_FPS <= value <= MAX_FPS
+
+
+def _warn(message: str) -> None:
+    """Log a warning about the user's input as one line (a path may hold a newline)."""
+    log.warning("%s", one_line(message))
+
+
+# --------------------------------------------------------------------------- files
+
+
+def _file_type(mode: int) -> str:
+    """What a file that is not a regular file is, for an error message."""
+    for test, name in ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"),
+                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                       (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return name
+    return "a special file"
+
+
+def _why_not_opened(path: Path, exc: OSError) -> str:
+    """Why ``path`` could not be opened or looked up, in words: a symlink loop and a
+    dangling symlink are named as such (``strerror`` says 'Too many levels of symbolic
+    links' / 'No such file or directory')."""
+    if exc.errno == errno.ELOOP:
+        return "symlink loop"
+    if exc.errno == errno.ENOENT and os.path.islink(path):
+        return f"dangling symlink (to {shown(os.readlink(path))})"
+    return exc.strerror or str(exc)
+
+
+def _stat_source(path: Path) -> os.stat_result | None:
+    """``path``'s status, following symlinks, without opening it; ``None`` when nothing is
+    there (neither a file nor a symlink: the caller may read it as a pattern).  A symlink
+    loop, a dangling symlink or a path that cannot be looked up is a one-line
+    :class:`UserError`."""
+    try:
+        return os.stat(path)
+    except (FileNotFoundError, NotADirectoryError) as exc:
+        if os.path.islink(path):
+            raise UserError(f"path does not exist: {path}: {_why_not_opened(path, exc)}") \
+                from None
+        return None
+    except OSError as exc:
+        raise UserError(f"cannot open source {path}: {_why_not_opened(path, exc)}") from None
+    except ValueError:  # a NUL byte (a library caller; the config refuses it first)
+        raise UserError(f"source path contains a NUL byte: {shown(str(path))}") from None
+
+
+def _open_regular(path: Path, what: str, error: type[UserError] = UserError) -> int:
+    """A read-only descriptor of ``path``, which must be a regular file, else ``error``
+    naming it.  Opened non-blocking and checked with ``fstat`` before a byte is read: a
+    FIFO neither blocks the open nor the run, a device is never read, and the file
+    checked is the file read."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError as exc:
+        raise error(f"cannot read {what} {path}: {_why_not_opened(path, exc)}") from None
+    except ValueError:
+        raise error(f"cannot read {what} {shown(str(path))}: a NUL byte in the name") from None
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        raise error(f"{what} {path} is not a regular file ({_file_type(mode)})")
+    return fd
+
+
+def _list_entries(folder: Path, extensions: frozenset[str]) -> list[Path]:
+    """Every entry of ``folder`` with one of ``extensions`` (lower case) except folders,
+    in natural order: the one place a folder of frames (or of videos) is listed.
+
+    An entry that is no readable regular file (a dangling symlink, a FIFO, a file
+    without read permission) stays in the list and fails when its turn comes
+    (:func:`_imread`, :func:`_open_video_file`): dropping it would renumber every later
+    frame.  A folder with an image-like name is not an image.
+    """
+    try:
+        with os.scandir(folder) as entries:
+            found = [Path(entry.path) for entry in entries
+                     if Path(entry.name).suffix.lower() in extensions and not entry.is_dir()]
+    except OSError as exc:
+        raise UserError(f"cannot list folder {folder}: {_why_not_opened(folder, exc)}") \
+            from None
+    return sorted(found, key=_natural_key)
+
+
+def _opencv_can_take(text: str) -> bool:
+    """Whether OpenCV's Python binding can take ``text`` as a path or URL: it must be
+    UTF-8 (an undecodable byte in a file name, kept by Python as a surrogate escape,
+    crashes ``cv2.VideoCapture``)."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
+@contextlib.contextmanager
+def _opencv_silenced() -> Iterator[None]:
+    """OpenCV's own logging off (``[ERROR:0@…]`` lines of a backend refusing a file or
+    device) for the duration, restored after: an input OpenCV cannot open is reported
+    in our one line only.  The level is process-wide; it is off only while a capture
+    opens.  Left as it is when someone asked for OpenCV's diagnostics
+    (``OPENCV_LOG_LEVEL=INFO`` or more verbose)."""
+    logging_api = cv2.utils.logging
+    previous = logging_api.getLogLevel()
+    if previous >= logging_api.LOG_LEVEL_INFO:
+        yield
+        return
+    logging_api.setLogLevel(logging_api.LOG_LEVEL_SILENT)
+    try:
+        yield
+    finally:
+        logging_api.setLogLevel(previous)
+
+
+def _capture_with_first(*args: object) -> tuple[cv2.VideoCapture, np.ndarray | None]:
+    """``cv2.VideoCapture(*args)`` and its first frame (``None`` when it delivers none),
+    opened with OpenCV's logging silenced: how every capture is opened."""
+    with _opencv_silenced():
+        capture = cv2.VideoCapture(*args)
+        first = _first_frame(capture) if capture.isOpened() else None
+    return capture, first
 
 
 class FrameSource(abc.ABC):
@@ -262,9 +400,12 @@ class ImageListSource(FrameSource):
 
 
 def _imread(path: Path) -> np.ndarray:
-    """Decode one image as BGR, raising :class:`SourceReadError` naming it on failure."""
+    """Decode one image as BGR, raising :class:`SourceReadError` naming it on failure
+    (also when it is no regular file: a dangling symlink, a FIFO, a device)."""
+    fd = _open_regular(path, "image", SourceReadError)
     try:
-        data = np.fromfile(str(path), dtype=np.uint8)
+        with open(fd, "rb") as handle:
+            data = np.fromfile(handle, dtype=np.uint8)
     except OSError as exc:
         raise SourceReadError(f"cannot read image {path}: {exc.strerror or exc}") from None
     try:
@@ -299,15 +440,17 @@ def open_source(
     * a string with a printf pattern such as ``%06d``: numbered image sequence starting
       at 0 or 1 and ending at the first missing number;
     * a single image file: a one-frame image source;
-    * any other file: video.
+    * any other regular file: video.
 
     ``fps`` overrides the detected frame rate for every kind. Raises a one-line
-    :class:`UserError` naming the input when it cannot deliver a first frame.
+    :class:`UserError` naming the input when it cannot deliver a first frame, and before
+    reading anything when it is neither a folder nor a regular file (a FIFO, a device,
+    a symlink loop).
     """
     if fps is not None and not _valid_fps(fps):
         raise UserError(f"fps must be from {MIN_FPS:g} to {MAX_FPS:g}, got {fps}")
     if isinstance(spec, bool):
-        raise UserError(f"not a frame source: {spec!r}")
+        raise UserError(f"not a frame source: {shown(spec)}")
     if isinstance(spec, int):
         return _open_device(spec, fps)
     if isinstance(spec, Path):
@@ -323,19 +466,22 @@ def open_source(
         return _open_stream(text, fps, stream_timeout_ms)
 
     path = Path(text).expanduser()
-    if path.is_dir():
+    status = _stat_source(path)
+    if status is None:
+        if _PRINTF_RE.search(path.name):
+            return _open_pattern(path, fps)
+        raise UserError(f"path does not exist: {path}{missing_asset_hint(path)}")
+    if stat.S_ISDIR(status.st_mode):
         if (path / "seqinfo.ini").is_file():
             return _open_mot(path, fps)
         return _open_folder(path, fps)
-    if path.is_file():
-        if path.name == "seqinfo.ini":
-            return _open_mot(path.parent, fps)
-        if path.suffix.lower() in IMAGE_EXTENSIONS:
-            return ImageListSource([path], "images", f"image {path}", fps)
-        return _open_video(path, fps)
-    if _PRINTF_RE.search(path.name):
-        return _open_pattern(path, fps)
-    raise UserError(f"path does not exist: {path}{missing_asset_hint(path)}")
+    if not stat.S_ISREG(status.st_mode):
+        raise UserError(f"source {path} is not a regular file ({_file_type(status.st_mode)})")
+    if path.name == "seqinfo.ini":
+        return _open_mot(path.parent, fps)
+    if path.suffix.lower() in IMAGE_EXTENSIONS:
+        return ImageListSource([path], "images", f"image {path}", fps)
+    return _open_video_file(path, fps, kind="video", description=f"video {path}")
 
 
 def _capture_fps(capture: cv2.VideoCapture) -> float | None:
@@ -355,40 +501,42 @@ def _first_frame(capture: cv2.VideoCapture) -> np.ndarray | None:
     return _to_bgr(frame)
 
 
-def _read_video(path: Path) -> tuple[cv2.VideoCapture, np.ndarray]:
-    """Open a video file and read its first frame, or raise 'not a readable video'."""
-    capture = cv2.VideoCapture(str(path))
-    first = _first_frame(capture) if capture.isOpened() else None
+def _open_video_file(path: Path, fps: float | None, *, kind: str,
+                     description: str) -> CaptureSource:
+    """The one way a video file is opened, given directly or beside a MOT
+    ``seqinfo.ini``: a regular file (checked before OpenCV reads a byte), its first frame
+    read, and the frame count of its header as the length it is expected to have, so a
+    truncated file ends the run as truncated (:meth:`CaptureSource.read`) whichever way
+    it came.  ``fps``: the rate to report (``None``: the header's).  A path that is not
+    UTF-8 reaches OpenCV as ``/proc/self/fd/N`` of the file checked."""
+    fd = _open_regular(path, "video")
+    try:
+        name = str(path) if _opencv_can_take(str(path)) else f"/proc/self/fd/{fd}"
+        capture, first = _capture_with_first(name)
+    finally:
+        os.close(fd)  # OpenCV holds its own descriptor
     if first is None:
         capture.release()
         raise UserError(f"not a readable video: {path}")
-    return capture, first
-
-
-def _open_video(path: Path, fps: float | None) -> FrameSource:
-    capture, first = _read_video(path)
-    info = SourceInfo(
-        kind="video",
-        description=f"video {path}",
-        fps=fps if fps is not None else _capture_fps(capture),
-        frame_count=_capture_count(capture),
-        size=_size_of(first),
-        is_live=False,
-    )
-    return CaptureSource(capture, info, first, expected=info.frame_count)
+    count = _capture_count(capture)
+    info = SourceInfo(kind=kind, description=description,
+                      fps=fps if fps is not None else _capture_fps(capture),
+                      frame_count=count, size=_size_of(first), is_live=False)
+    return CaptureSource(capture, info, first, expected=count)
 
 
 def _open_device(index: int, fps: float | None) -> FrameSource:
     if not 0 <= index <= MAX_DEVICE_INDEX:  # OpenCV takes a C int, and none is that high
         raise UserError(f"cannot open camera device {index}")
-    return _live_source(cv2.VideoCapture(index), "device", f"camera device {index}", fps,
+    return _live_source((index,), "device", f"camera device {index}", fps,
                         f"cannot open camera device {index}")
 
 
-def _live_source(capture: cv2.VideoCapture, kind: str, description: str,
+def _live_source(args: tuple[object, ...], kind: str, description: str,
                  fps: float | None, error: str) -> FrameSource:
-    """A live source from an opened capture, or ``UserError(error)`` with no first frame."""
-    first = _first_frame(capture) if capture.isOpened() else None
+    """A live source from ``cv2.VideoCapture(*args)``, or ``UserError(error)`` when it
+    delivers no first frame."""
+    capture, first = _capture_with_first(*args)
     if first is None:
         capture.release()
         raise UserError(error)
@@ -405,41 +553,94 @@ def _open_stream(url: str, fps: float | None, timeout_ms: int) -> FrameSource:
     retry without the timeouts when FFmpeg refuses the URL: an untimed retry is what
     could hang on a silent host.
     """
+    if not _opencv_can_take(url):
+        raise UserError(f"cannot open stream {url}: the URL is not valid UTF-8")
     params = [
         cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, int(timeout_ms),
         cv2.CAP_PROP_READ_TIMEOUT_MSEC, int(timeout_ms),
     ]
+    error = f"cannot open stream {url}"
     try:
-        capture = cv2.VideoCapture(url, cv2.CAP_FFMPEG, params)
+        return _live_source((url, cv2.CAP_FFMPEG, params), "stream", f"stream {url}", fps,
+                            error)
     except (cv2.error, TypeError):  # no FFmpeg backend: any other, still with the timeouts
-        capture = cv2.VideoCapture(url, cv2.CAP_ANY, params)
-    return _live_source(capture, "stream", f"stream {url}", fps, f"cannot open stream {url}")
-
-
-def _list_images(folder: Path, extensions: frozenset[str]) -> list[Path]:
-    files = [p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in extensions]
-    return sorted(files, key=_natural_key)
+        return _live_source((url, cv2.CAP_ANY, params), "stream", f"stream {url}", fps,
+                            error)
 
 
 def _open_folder(folder: Path, fps: float | None) -> FrameSource:
-    files = _list_images(folder, IMAGE_EXTENSIONS)
+    files = _list_entries(folder, IMAGE_EXTENSIONS)
     if not files:
         raise UserError(f"no images in folder {folder}")
     return ImageListSource(files, "images", f"image folder {folder}", fps)
 
 
-def _open_pattern(pattern: Path, fps: float | None) -> FrameSource:
-    """A printf-numbered sequence: start at 0 or 1, stop at the first missing number."""
-    text = str(pattern)
+@dataclass(frozen=True)
+class _Pattern:
+    """A printf image pattern's file name, parsed: ``prefix``, one ``%[0][width]d``
+    field, ``suffix`` (``%%`` read as ``%``), in the folder ``parent`` (taken as it is)."""
+
+    parent: Path
+    prefix: str
+    zero: bool
+    width: int
+    suffix: str
+
+    def path(self, number: int) -> Path:
+        digits = f"{number:0{self.width}d}" if self.zero else f"{number:{self.width}d}"
+        return self.parent / f"{self.prefix}{digits}{self.suffix}"
+
+
+def _parse_pattern(pattern: Path) -> _Pattern:
+    """``pattern``'s name as a :class:`_Pattern`, or a one-line :class:`UserError`.
+
+    Parsed here rather than formatted with Python's ``%`` (which also takes ``%s``,
+    ``%.300d``, ``%(key)d``), and the field width checked before any name is made: a
+    name longer than the file system allows (``%0300d``) is refused at once, as is
+    ``%0999999999d``, which ``%`` would spend seconds and gigabytes formatting.
+    """
+    name = pattern.name
+    pieces = [""]  # the text before the field, then the text after it
+    field: tuple[bool, str] | None = None
+    position = 0
+    for token in _PATTERN_TOKEN.finditer(name):
+        pieces[-1] += name[position:token.start()]
+        position = token.end()
+        if token.group(1):  # %%: a literal %
+            pieces[-1] += "%"
+        elif token.group(0) == "%" or field is not None:  # a % of no field, a 2nd field
+            raise UserError(f"bad image pattern (one %d-style field expected): {pattern}")
+        else:
+            field = (token.group(2) == "0", token.group(3))
+            pieces.append("")
+    pieces[-1] += name[position:]
+    if field is None:
+        raise UserError(f"bad image pattern (one %d-style field expected): {pattern}")
+    prefix, suffix = pieces
+    zero, digits = field
     try:
-        name_of = lambda i: Path(text % i)  # noqa: E731
-        name_of(0)
-    except (TypeError, ValueError):
-        raise UserError(f"bad image pattern (one %d-style field expected): {pattern}") from None
-    start = 0 if name_of(0).is_file() else 1
+        name_max = os.pathconf(pattern.parent, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        name_max = NAME_MAX
+    shown_width = digits.lstrip("0") or "0"
+    width = int(shown_width) if len(shown_width) <= 6 else 10 ** 6  # never a huge int
+    if len(os.fsencode(prefix + suffix)) + max(width, 1) > name_max:
+        raise UserError(f"bad image pattern {pattern}: a field width of {shown_width} makes "
+                        f"file names longer than {name_max} bytes (the file system's limit)")
+    return _Pattern(pattern.parent, prefix, zero, width, suffix)
+
+
+def _open_pattern(pattern: Path, fps: float | None) -> FrameSource:
+    """A printf-numbered sequence: start at 0 or 1, stop at the first missing number.
+
+    A number whose entry exists but is no readable image (a dangling symlink, a FIFO)
+    belongs to the sequence and fails when its turn comes, as in a folder.
+    """
+    parsed = _parse_pattern(pattern)
+    start = 0 if os.path.lexists(parsed.path(0)) else 1
     files: list[Path] = []
     index = start
-    while (candidate := name_of(index)).is_file():
+    while os.path.lexists(candidate := parsed.path(index)):
         files.append(candidate)
         index += 1
     if not files:
@@ -452,10 +653,10 @@ def _seqinfo_int(section: configparser.SectionProxy, key: str, ini: Path) -> int
     if raw is None or not raw.strip():
         return None
     if not _is_number(raw.strip()):
-        raise UserError(f"malformed {ini}: {key}={raw!r} is not an integer")
+        raise UserError(f"malformed {ini}: {key}={shown(raw)} is not an integer")
     value = int(raw.strip())
     if value <= 0:
-        raise UserError(f"malformed {ini}: {key}={raw!r} must be positive")
+        raise UserError(f"malformed {ini}: {key}={shown(raw)} must be positive")
     return value
 
 
@@ -476,26 +677,23 @@ def _read_seqinfo(ini: Path) -> configparser.SectionProxy:
 
 
 def _open_mot_video(seq_dir: Path, im_dir: str, name: str, rate: float | None,
-                    seq_length: int | None) -> FrameSource:
-    """A MOT sequence folder without its image folder: the video beside ``seqinfo.ini``."""
-    videos = sorted(
-        (p for p in seq_dir.iterdir() if p.is_file() and p.suffix.lower() in VIDEO_EXTENSIONS),
-        key=_natural_key,
-    )
+                    seq_length: int | None, ini: Path) -> FrameSource:
+    """A MOT sequence folder without its image folder: the video beside ``seqinfo.ini``,
+    opened as a video given directly is (:func:`_open_video_file`: a cut-off file ends
+    the run as truncated).  A ``seqLength`` that disagrees with the video's own count
+    is a warning, as it is beside an image folder: the file's frames are what is run."""
+    videos = _list_entries(seq_dir, VIDEO_EXTENSIONS)
     if not videos:
         raise UserError(f"MOT sequence {seq_dir} has no {im_dir}/ folder and no video")
     if len(videos) > 1:
-        log.warning("%s: several videos, using %s", seq_dir, videos[0].name)
-    capture, first = _read_video(videos[0])
-    info = SourceInfo(
-        kind="mot",
-        description=f"MOT sequence {name} ({videos[0]})",
-        fps=rate,
-        frame_count=seq_length if seq_length is not None else _capture_count(capture),
-        size=_size_of(first),
-        is_live=False,
-    )
-    return CaptureSource(capture, info, first)
+        _warn(f"{seq_dir}: several videos, using {videos[0].name}")
+    source = _open_video_file(videos[0], rate, kind="mot",
+                              description=f"MOT sequence {name} ({videos[0]})")
+    count = source.info.frame_count
+    if seq_length is not None and count is not None and count != seq_length:
+        _warn(f"{ini}: seqLength={seq_length} but the video {videos[0].name} has "
+              f"{count} frames")
+    return source
 
 
 def _open_mot(seq_dir: Path, fps: float | None) -> FrameSource:
@@ -508,7 +706,7 @@ def _open_mot(seq_dir: Path, fps: float | None) -> FrameSource:
     except ValueError:
         frame_rate = None
     if not _valid_fps(frame_rate):
-        raise UserError(f"malformed {ini}: frameRate={raw_rate!r} must be a number from "
+        raise UserError(f"malformed {ini}: frameRate={shown(raw_rate)} must be a number from "
                         f"{MIN_FPS:g} to {MAX_FPS:g}")
     seq_length = _seqinfo_int(section, "seqLength", ini)
     width = _seqinfo_int(section, "imWidth", ini)
@@ -523,19 +721,19 @@ def _open_mot(seq_dir: Path, fps: float | None) -> FrameSource:
     frames_dir = seq_dir / im_dir
     source: FrameSource
     if frames_dir.is_dir():
-        files = _list_images(frames_dir, frozenset({im_ext}))
+        files = _list_entries(frames_dir, frozenset({im_ext}))
         if not files:
             raise UserError(f"no images in folder {frames_dir} (imExt {im_ext})")
         if seq_length is not None and len(files) != seq_length:
-            log.warning("%s: seqLength=%d but %d %s files in %s",
-                        ini, seq_length, len(files), im_ext, frames_dir)
+            _warn(f"{ini}: seqLength={seq_length} but {len(files)} {im_ext} files in "
+                  f"{frames_dir}")
         source = ImageListSource(files, "mot", f"MOT sequence {name} ({seq_dir})", rate)
     else:
-        source = _open_mot_video(seq_dir, im_dir, name, rate, seq_length)
+        source = _open_mot_video(seq_dir, im_dir, name, rate, seq_length, ini)
 
     if width is not None and height is not None and source.info.size != (width, height):
-        log.warning("%s: imWidth x imHeight = %dx%d but frames are %dx%d",
-                    ini, width, height, *source.info.size)  # type: ignore[misc]
+        _warn(f"{ini}: imWidth x imHeight = {width}x{height} but frames are "
+              f"{source.info.size[0]}x{source.info.size[1]}")  # type: ignore[index]
     return source
 
 
