@@ -70,10 +70,10 @@ class Sequence:
 
     def require_source(self) -> Path:
         if self.source is None:
-            raise UserError(
-                f"sequence {self.name}: no frames found (no {self.folder}/img1/, no video "
-                f"beside {self.folder}/seqinfo.ini); place the video there, or pass "
-                f"--video-dir DIR holding {self.name}.avi, or --source {self.name}=PATH")
+            raise UserError(  # the remedy before the path, which may be long
+                f"sequence {self.name}: no frames found: pass --video-dir DIR holding "
+                f"{self.name}.avi or --source {self.name}=PATH, or place img1/ or a video "
+                f"beside {self.folder}/seqinfo.ini")
         return self.source
 
     def require_gt(self) -> Path:
@@ -108,8 +108,11 @@ def guess_benchmark(name: str, gt_path: Path | None) -> str:
         if name.upper().startswith(bench + "-"):
             return bench
     if gt_path is not None and gt_path.is_file():
-        with gt_path.open(encoding="utf-8") as handle:
-            first = next((line for line in handle if line.strip()), "")
+        try:  # a peek only: an unreadable or binary file is load_gt's to report
+            with gt_path.open(encoding="utf-8", errors="replace") as handle:
+                first = next((line for line in handle if line.strip()), "")
+        except OSError:
+            first = ""
         if len(first.split(",")) == 9:
             return "MOT17"
     return "MOT15"
@@ -217,14 +220,26 @@ def _one_mot17_variant(found: list[Sequence]) -> list[Sequence]:
 
 # --------------------------------------------------------------------------- files
 
-def _rows(path: str | Path) -> np.ndarray:
+def _rows(path: str | Path, what: str) -> np.ndarray:
+    """The validated rows of a MOTChallenge text file (``what``: ``ground truth``,
+    ``results``) as a float ``(N, >=7)`` array; an empty file is no rows, ``(0, 7)``.
+
+    The one reader of ``gt.txt`` and results files.  Their rows have the layout of a
+    ``det.txt`` (``frame, id, x, y, w, h, conf, ...``), so they are checked by the same
+    reader: a row that is short, not numbers, non-finite, with a frame number that is not
+    an integer >= 1 or a negative size is a :class:`UserError` naming the file and line
+    (scoring it would silently change the numbers: a negative width is a box no
+    hypothesis matches, frame 5.5 is counted as 5).
+    """
+    from objecttracker.network.detections_file import read_mot_detections
+
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"{what} not found: {path}")
     try:
-        data = np.loadtxt(path, delimiter=",", ndmin=2)
-    except OSError as exc:
-        raise UserError(f"cannot read {path}: {exc}") from None
-    except ValueError as exc:
-        raise UserError(f"malformed MOTChallenge file {path}: {exc}") from None
-    return data if data.size else np.zeros((0, 10))
+        return read_mot_detections(path)
+    except UserError as exc:
+        raise UserError(f"{what}: {exc}") from None
 
 
 def load_gt(path: str | Path, benchmark: str = "MOT15") -> Frames:
@@ -233,9 +248,7 @@ def load_gt(path: str | Path, benchmark: str = "MOT15") -> Frames:
     The one reader of ``gt.txt``: MOT15 rows get class 1 and visibility 1; which rows
     are scored is :func:`scored_rows`'s choice, for tracking and detection AP alike.
     """
-    data = _rows(path)
-    if data.shape[1] < 7:
-        raise UserError(f"{path}: ground truth needs at least 7 columns, has {data.shape[1]}")
+    data = _rows(path, "ground truth")
     mot15 = benchmark == "MOT15" or data.shape[1] < 8
     classes = np.ones(len(data)) if mot15 else data[:, 7]
     visibility = data[:, 8] if not mot15 and data.shape[1] > 8 else np.ones(len(data))
@@ -254,11 +267,8 @@ def scored_rows(gt_rows: np.ndarray, benchmark: str) -> np.ndarray:
 
 def load_results(path: str | Path) -> Frames:
     """Tracker output by frame as ``[id, x, y, w, h, score]`` (MOTChallenge rows)."""
-    data = _rows(path)
-    if data.shape[1] < 6:
-        raise UserError(f"{path}: results need at least 6 columns, has {data.shape[1]}")
-    scores = data[:, 6] if data.shape[1] > 6 else np.ones(len(data))
-    return _by_frame(data[:, 0], np.column_stack([data[:, 1:6], scores]))
+    data = _rows(path, "results")
+    return _by_frame(data[:, 0], data[:, 1:7])
 
 
 def _by_frame(frame_column: np.ndarray, table: np.ndarray) -> Frames:

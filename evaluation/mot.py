@@ -118,10 +118,13 @@ def run_sequence(seq: Sequence, config: Config, *, realtime: bool = False,
                      latencies)
 
 
-def evaluate_sequence(seq: Sequence, hyp: Frames, last_frame: int | None = None) -> SequenceScore:
+def evaluate_sequence(seq: Sequence, hyp: Frames, last_frame: int | None = None, *,
+                      gt: Frames | None = None) -> SequenceScore:
     """Score one sequence's output against its GT (devkit filtering), on frames
-    1..seqLength, or 1..``last_frame`` (a run limited by ``Source.MaxFrames``)."""
-    gt = load_gt(seq.require_gt(), seq.benchmark)
+    1..seqLength, or 1..``last_frame`` (a run limited by ``Source.MaxFrames``).
+    ``gt``: the sequence's :func:`load_gt` frames when already read (else read here)."""
+    if gt is None:
+        gt = load_gt(seq.require_gt(), seq.benchmark)
     frames = sequence_frames(seq, gt, hyp)
     if last_frame is not None:
         frames = [f for f in frames if f <= last_frame]
@@ -141,10 +144,11 @@ def _read_summary(results_file: Path) -> dict[str, Any]:
     for candidate in (results_file.with_suffix(".summary.yml"),
                       results_file.parent / "summary.yml"):
         if candidate.is_file():
-            try:
-                return yaml.safe_load(candidate.read_text(encoding="utf-8")) or {}
-            except yaml.YAMLError:
+            try:  # optional metadata (speed, MaxFrames): an unusable summary is none
+                summary = yaml.safe_load(candidate.read_text(encoding="utf-8"))
+            except (OSError, UnicodeDecodeError, yaml.YAMLError):
                 return {}
+            return summary if isinstance(summary, dict) else {}
     return {}
 
 
@@ -259,12 +263,17 @@ def evaluate(sequences: list[Sequence], config: Config, output: Path, *,
     speeds: dict[str, list[dict[str, float]]] = {"offline": [], "realtime": []}
     latencies: dict[str, list[float]] = {"offline": [], "realtime": []}
     rows: dict[str, dict[str, dict[str, float]]] = {"offline": {}, "realtime": {}}
-    for seq in sequences:
+    # every input file is read (and so checked) before anything runs or is written
+    gts = [load_gt(seq.gt_path, seq.benchmark) if seq.gt_path is not None else None
+           for seq in sequences]
+    given = [find_results(results_dir, seq) for seq in sequences] if results_dir else []
+    given_hyps = [load_results(path) for path in given]
+    for index, (seq, gt) in enumerate(zip(sequences, gts)):
         modes = [("offline", False)] + ([("realtime", True)] if realtime else [])
         for mode, live in modes:
             if results_dir is not None:
-                path = find_results(results_dir, seq)
-                hyp, summary = load_results(path), _read_summary(path)
+                path = given[index]
+                hyp, summary = given_hyps[index], _read_summary(path)
                 run_speed = speed(summary) if summary else {}
                 run_lat: list[float] = []
                 # a run of ours limited by Source.MaxFrames is scored on its frames only
@@ -278,11 +287,11 @@ def evaluate(sequences: list[Sequence], config: Config, output: Path, *,
                                    label=" (real-time)" if live else "")
                 hyp, run_speed, run_lat = run.results, run.speed, run.latencies_ms
                 last = run.frames if config.settings.source.max_frames else None
-            if seq.gt_path is None:
+            if gt is None:
                 print(f"mot: {seq.name}: no gt/gt.txt, results written but not scored",
                       file=sys.stderr)
                 continue
-            score = evaluate_sequence(seq, hyp, last)
+            score = evaluate_sequence(seq, hyp, last, gt=gt)
             scores[mode].append(score)
             speeds[mode].append(run_speed)
             latencies[mode].extend(run_lat)

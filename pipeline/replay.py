@@ -9,12 +9,16 @@ live, the source's frame rate), feeds it every recorded observation — no frame
 threads, no clock — and reports the decisions that come out differently; with
 ``Network.InputSize: auto`` the recorded input-side decisions are among them.  With no
 ``--set`` that must be none (exit 0); with ``--set`` it shows how another policy or
-setting would have decided on the same observations.
+setting would have decided on the same observations.  A damaged folder (a frame file
+missing or beyond the run's ``frames_out``, a summary or frame file that is not the
+mapping it should be) is exit 2 and one line naming the file.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,14 +26,16 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
-from objecttracker.core.errors import UserError
+from objecttracker.core.errors import UserError, shown
 from objecttracker.core.types import RunSummary
-from objecttracker.logger.folder import INCOMPLETE
-from objecttracker.pipeline.config import flat_keys, load_config, parse_override
-from objecttracker.pipeline.policies import INPUT_SIZE, Decision, SchedulingPolicy, replay
+from objecttracker.logger.folder import FRAMES, INCOMPLETE, SUMMARY
+from objecttracker.pipeline.config import check_yaml_depth, flat_keys, load_config, parse_override
+from objecttracker.pipeline.policies import (INPUT_SIZE, Decision, Observation, SchedulingPolicy,
+                                             replay)
 from objecttracker.pipeline.schedulers import make_policy
 
 PROG = "objecttracker.pipeline.replay"
+FRAME_NAME = re.compile(r"[0-9]{6,}\.yml")  # RunWriter's f"{index:06d}.yml"
 
 
 @dataclass
@@ -41,37 +47,133 @@ class ReplayReport:
     sizes: int = 0  # of the decisions, input sides chosen (Network.InputSize: auto)
 
 
-def policy_for_run(summary: RunSummary,
-                   overrides: Mapping[str, Any] | None = None) -> SchedulingPolicy:
-    """The policy a run used, from its summary (``overrides`` change settings first)."""
-    config = load_config(None).with_overrides(flat_keys(summary["config"]),
-                                               origin="summary.yml")
+def policy_for_run(summary: RunSummary, overrides: Mapping[str, Any] | None = None, *,
+                   origin: str = SUMMARY) -> SchedulingPolicy:
+    """The policy a run used, from its summary (``overrides`` change settings first;
+    ``origin``: the summary's path, for errors in its configuration)."""
+    config = load_config(None).with_overrides(flat_keys(summary["config"]), origin=origin)
     if overrides:
         config = config.with_overrides(overrides)
     return make_policy(config.settings, live=bool(summary["live"]),
                        source_fps=summary.get("source_fps"))
 
 
+def read_record(path: Path) -> dict[str, Any]:
+    """The mapping a run's YAML file (``summary.yml``, a frame file) holds.
+
+    Whatever is wrong with it (missing, unreadable, not UTF-8, invalid or too deeply
+    nested YAML, not a mapping) is one :class:`UserError` line naming the file: a
+    replay reads files a person may have edited or damaged.
+    """
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise UserError(f"{path}: not a UTF-8 text file") from None
+    except OSError as exc:
+        raise UserError(f"cannot read {path}: {exc.strerror or exc}") from None
+    try:
+        check_yaml_depth(text, str(path))
+        record = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" line {mark.line + 1}:" if mark is not None else ""
+        raise UserError(f"{path}:{where} invalid YAML: "
+                        f"{getattr(exc, 'problem', None) or exc}") from None
+    if not isinstance(record, dict):
+        raise UserError(f"{path}: expected a mapping, got {type(record).__name__}")
+    return record
+
+
+def _check_summary(path: Path, summary: Mapping[str, Any]) -> int:
+    """``summary``'s ``frames_out`` after checking what a replay takes from it."""
+    if summary.get("end_reason") == INCOMPLETE:
+        raise UserError(f"{path.parent}: its run did not finish (summary.yml says "
+                        "incomplete); run it again")
+    if not isinstance(summary.get("config"), dict):
+        raise UserError(f"{path}: no 'config' mapping (the run's configuration)")
+    if not isinstance(summary.get("live"), bool):
+        raise UserError(f"{path}: 'live' must be true or false, got {shown(summary.get('live'))}")
+    fps = summary.get("source_fps")
+    if fps is not None and (isinstance(fps, bool) or not isinstance(fps, (int, float))
+                            or not math.isfinite(fps)):
+        raise UserError(f"{path}: 'source_fps' must be a number, got {shown(fps)}")
+    frames_out = summary.get("frames_out")
+    if isinstance(frames_out, bool) or not isinstance(frames_out, int) or frames_out < 0:
+        raise UserError(f"{path}: 'frames_out' must be a frame count, got {shown(frames_out)}")
+    return frames_out
+
+
+def _check_frame(path: Path, record: Mapping[str, Any]) -> None:
+    """Refuse a frame file whose frame number or schedule a replay cannot use."""
+    if isinstance(record.get("frame"), bool) or record.get("frame") != int(path.stem):
+        raise UserError(f"{path}: 'frame' must be {int(path.stem)}, got "
+                        f"{shown(record.get('frame'))}")
+    schedule = record.get("schedule") or {}
+    decisions = schedule.get("decisions", []) if isinstance(schedule, dict) else None
+    if not isinstance(decisions, list):
+        raise UserError(f"{path}: 'schedule' must be a mapping with a 'decisions' list")
+    for number, decision in enumerate(decisions, start=1):
+        try:
+            Decision.from_record(decision)
+            Observation.from_record(decision)
+        except (AttributeError, KeyError, TypeError, ValueError) as exc:
+            raise UserError(f"{path}: schedule decision {number} is malformed "
+                            f"({type(exc).__name__}: {exc})") from None
+
+
+def frame_paths(folder: Path) -> dict[int, Path]:
+    """The frame files in ``folder/frames`` (``000001.yml``, 7 digits past 999999) by
+    frame number."""
+    return {int(path.stem): path for path in (folder / FRAMES).glob("*.yml")
+            if FRAME_NAME.fullmatch(path.name)}
+
+
+def _check_complete(folder: Path, numbers: Sequence[int], frames_out: int) -> None:
+    """Refuse a run whose frame files are not the ``frames_out`` consecutive frames it
+    wrote (``summary.yml``): a file removed, or one from elsewhere."""
+    present = sorted(numbers)
+    if len(present) == frames_out and present[-1] - present[0] + 1 == frames_out:
+        return  # whole: frames 1..frames_out, or the block from where a GUI seek began
+    expected = range(1, frames_out + 1)
+    missing = sorted(set(expected) - set(present))
+    if missing:
+        raise UserError(f"{folder}: {len(missing)} of the run's {frames_out} frame files "
+                        f"missing (first: {FRAMES}/{missing[0]:06d}.yml)")
+    extra = sorted(set(present) - set(expected))
+    raise UserError(f"{folder}: {len(extra)} frame file(s) beyond the run's {frames_out} "
+                    f"frames (first: {FRAMES}/{extra[0]:06d}.yml)")
+
+
 def load_frames(folder: Path) -> list[dict[str, Any]]:
-    """The frame files of a run's output folder, in frame order."""
-    return [yaml.safe_load(path.read_text(encoding="utf-8"))
-            for path in sorted((folder / "frames").glob("[0-9]" * 6 + ".yml"))]
+    """The frame files of a run's output folder, in frame order (each checked: see
+    :func:`read_record`)."""
+    records = []
+    for _, path in sorted(frame_paths(Path(folder)).items()):
+        record = read_record(path)
+        _check_frame(path, record)
+        records.append(record)
+    return records
 
 
 def replay_run(folder: str | Path, overrides: Mapping[str, Any] | None = None) -> ReplayReport:
-    """Replay the run written into ``folder`` (``summary.yml`` and ``frames/``)."""
+    """Replay the run written into ``folder`` (``summary.yml`` and ``frames/``).
+
+    The run must be whole: its summary readable and finished, and a frame file for
+    each of its ``frames_out`` frames (else :class:`UserError`): a replay of part of
+    a run would report on decisions it never saw as if they agreed.
+    """
     folder = Path(folder)
-    try:
-        summary = yaml.safe_load((folder / "summary.yml").read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise UserError(f"{folder}: not a run's output folder ({exc.strerror or exc})") from None
-    if summary.get("end_reason") == INCOMPLETE:
-        raise UserError(f"{folder}: its run did not finish (summary.yml says incomplete); "
-                        "run it again")
-    frames = load_frames(folder)
-    if not frames:
+    summary_path = folder / SUMMARY
+    if not summary_path.is_file():
+        raise UserError(f"{folder}: not a run's output folder (no {SUMMARY})")
+    summary = read_record(summary_path)
+    frames_out = _check_summary(summary_path, summary)
+    numbers = list(frame_paths(folder))
+    if not numbers:
         raise UserError(f"{folder}: no frame files (run with Logger.FrameFiles: true)")
-    policy = policy_for_run(summary, overrides)
+    _check_complete(folder, numbers, frames_out)
+    frames = load_frames(folder)
+    policy = policy_for_run(summary, overrides, origin=str(summary_path))
     records = [d for f in frames for d in (f.get("schedule") or {}).get("decisions", ())]
     sizes = sum(1 for d in records if d.get("event") == INPUT_SIZE)
     return ReplayReport(len(records), replay(policy, frames), sizes)
