@@ -21,7 +21,8 @@ frame, ``OUT/frames/NNNNNN.yml``, the MOTChallenge rows in ``OUT/results.txt`` a
 run summary in ``OUT/summary.yml``.  With ``GUI.Enabled``, a display and no
 ``--no-gui`` it shows the PyQt5 window (:mod:`objecttracker.gui.app`); otherwise it runs
 headless, and then nothing from Qt is imported.  Exit status: 0 done, 2 bad input (one
-line on stderr), 130 interrupted (Ctrl-C), 143 terminated (SIGTERM), 1 internal error, a
+line on stderr), 130 interrupted (Ctrl-C), 143 terminated (SIGTERM), 129 hung up
+(SIGHUP: the terminal closed; stopped as cleanly as SIGTERM), 1 internal error, a
 source that failed mid-run (corrupt image, truncated video: the frames before it are
 written) or a run whose every detection failed.  One run owns its output folder
 (:mod:`objecttracker.logger.folder`); signals stop it cleanly
@@ -131,8 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
                "see 'objecttracker batch --help'\n"
                "  objecttracker fetch-assets --from DIR   # the default model and demo "
                "video into the asset cache\n"
-               "Exit status: 0 ok, 2 bad input, 130 Ctrl-C, 143 SIGTERM, 1 internal error\n"
-               "or source failed mid-run.",
+               "Exit status: 0 ok, 2 bad input, 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP\n"
+               "(terminal closed), 1 internal error or source failed mid-run.",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("config", nargs="?", default=None,
                         help="configuration file (default: the shipped objecttracker.yml)")
@@ -282,6 +283,32 @@ def main(argv: Sequence[str] | None = None, *, exiting: bool = False) -> int:
             return EXIT_SIGINT
 
 
+class _LossyStream:
+    """A text stream (``sys.stderr``, ``sys.stdout``) whose writes never fail: what the
+    other end no longer takes is dropped.  A closed terminal (SIGHUP, then ``EIO`` on
+    every write) or a reader that left a pipe (``EPIPE``) must not turn a run that
+    stopped cleanly, its output written, into a traceback and exit status 1: the
+    report line goes nowhere, the status stays the run's."""
+
+    def __init__(self, stream: Any) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except OSError:
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except OSError:
+            pass
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)  # isatty, fileno, encoding, ...
+
+
 def cli() -> NoReturn:
     """Console entry point: :func:`main`, then end the process at once.
 
@@ -289,8 +316,10 @@ def cli() -> NoReturn:
     shutdown (``os._exit`` after flushing stdout and stderr): the shutdown resets the
     signal handlers, so a late second Ctrl-C would kill the process by its signal, and
     it would stop a pipeline thread abandoned inside OpenCV in C++ code, which aborts
-    the process (``terminate called without an active exception``).
+    the process (``terminate called without an active exception``).  Its report lines
+    cannot fail it (:class:`_LossyStream`).
     """
+    sys.stdout, sys.stderr = _LossyStream(sys.stdout), _LossyStream(sys.stderr)
     status = main(exiting=True)
     sys.stdout.flush()
     sys.stderr.flush()

@@ -116,6 +116,7 @@ class RunSummary(TypedDict, total=False):
     end_reason: str
     live: bool
     source_fps: float | None
+    source_identity: dict[str, Any] | None  # what the source's files were (batch resume)
     policy: str
     regime_enabled: bool
     source: str

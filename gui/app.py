@@ -39,8 +39,8 @@ from objecttracker.logger.folder import RECORDING, SNAPSHOTS
 from objecttracker.network.backends import BACKENDS
 from objecttracker.network.base import Detector
 from objecttracker.pipeline.config import KEYS, Config, score_thresholds
-from objecttracker.pipeline.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGINT,
-                                          EXIT_SIGTERM)
+from objecttracker.pipeline.exits import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
+from objecttracker.pipeline.signals import STOP_SIGNALS
 from objecttracker.pipeline.schedulers import scheduler_names
 
 #: Seconds to wait for a stopped pipeline's threads (a stream read may block for 5 s).
@@ -692,9 +692,7 @@ class MainWindow(QMainWindow):
     def _tick(self, force_status: bool = False) -> None:
         """Timer slot: act on signals, then show the newest snapshot if it is new."""
         if self.pending_signal is not None and not self._closed:
-            interrupted = self.pending_signal == signal.SIGINT
-            self.stop_reason = "interrupted" if interrupted else "terminated"
-            self._signal_status = EXIT_SIGINT if interrupted else EXIT_SIGTERM
+            self.stop_reason, self._signal_status = STOP_SIGNALS[self.pending_signal]
             self.pending_signal = None
             self.close()
             return
@@ -908,7 +906,7 @@ def run_gui(config: Config, args: Any) -> int:
         window.crashed = True
         QTimer.singleShot(0, window.close)
 
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {sig: signal.signal(sig, on_signal) for sig in STOP_SIGNALS}
     previous_hook, sys.excepthook = sys.excepthook, on_exception
     try:
         window.show()

@@ -26,12 +26,23 @@ with ``--ship`` the workers need to see only the sources (streams, say): the mod
 with each job and each output comes back to the driver, which publishes it in
 ``DIR/NAME``.
 
+``DIR`` follows the output-folder contract of a single run
+(:mod:`objecttracker.logger.folder`): the batch's driver holds its lock from start to end,
+so a second batch (or a single run) into ``DIR`` is refused at once, exit 2, and no
+source runs twice.
+
 A source whose folder already holds a complete run (``end_reason: end_of_stream``) of
-the same configuration is skipped; ``--force`` runs it again.  A failing source is
-reported and the others go on.  Exit status: 0 when every source succeeded or was
-skipped, 1 when any failed, 2 for a bad command line or configuration, 130 / 143 when
-interrupted (the running sources stop cleanly, the finished ones stay complete, and
-``batch.yml`` lists what ran).
+the same configuration *and the same source* is skipped; ``--force`` runs it again.
+"The same source" compares what the source is, not only its path: the size and
+modification time of a video, or of every file of an image folder or MOT sequence
+(:func:`~objecttracker.pipeline.headless.source_identity`, recorded in ``summary.yml``), so
+a source that changed since is run again.  A failing source is reported and the others
+go on.  Exit status: 0 when every source succeeded or was skipped, 1 when any failed, 2
+for a bad command line or configuration (or ``DIR`` in use), 130 / 143 / 129 when
+interrupted by Ctrl-C, SIGTERM or SIGHUP (the running sources stop cleanly, the finished
+ones stay complete, and ``batch.yml`` lists what ran).  Workers die with the driver,
+even when it is killed (its running sources' folders then say ``incomplete``: a rerun
+redoes them).
 """
 
 from __future__ import annotations
@@ -48,13 +59,14 @@ import tempfile
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
 import yaml
 
 from objecttracker.camera.sources import IMAGE_EXTENSIONS, VIDEO_EXTENSIONS
-from objecttracker.core.errors import UserError
-from objecttracker.logger.folder import SUMMARY, OutputFolder, write_atomic, write_yaml
+from objecttracker.core.errors import UserError, shown
+from objecttracker.logger.folder import (LOCK, RESULTS, RESULTS_PART, SUMMARY, OutputFolder,
+                                         write_atomic, write_yaml)
 from objecttracker.logger.progress import ProgressBar
 from objecttracker.pipeline.config import (DEFAULT_CONFIG, Config, flat_keys, is_device_index,
                                            load_with_overrides)
@@ -64,6 +76,9 @@ from objecttracker.pipeline.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, 
 from objecttracker.pipeline.runner import usable_cores
 from objecttracker.pipeline.signals import STOP_SIGNALS, Interrupted, StopSignals
 
+if TYPE_CHECKING:  # the run's modules load in the workers (and on resume), not for --help
+    from objecttracker.pipeline.headless import Identity
+
 PROG = "objecttracker batch"
 LIST_SUFFIXES = (".txt", ".lst")
 SKIPPED, NOT_RUN = "skipped", "not run"
@@ -72,6 +87,10 @@ STOP_STATUSES = tuple(status for _, status in STOP_SIGNALS.values())
 #: Settings a finished run may differ in and still count as the same run.
 RUN_INDEPENDENT = ("Network.Threads", "Network.Workers", "Logger.Path")
 REPORTS = ("batch.yml", "batch.csv")  # the batch's own files in DIR: no source's name
+#: Names no source's folder may take: the reports, and the files that claiming ``DIR``
+#: as an output folder checks (a source folder named ``summary.yml`` would make the next
+#: batch's claim fail).
+RESERVED = (*REPORTS, RESULTS, RESULTS_PART, SUMMARY, LOCK)
 
 
 @dataclass(frozen=True)
@@ -204,7 +223,7 @@ def expand_sources(items: Iterable[str], base: Path | None = None) -> list[Batch
     base = base or Path.cwd()
     paths = list(dict.fromkeys(source for item in items
                                for source in _expand(item, base, listed=False)))
-    taken = set(REPORTS)
+    taken = set(RESERVED)
     sources = []
     for path in paths:
         base = name = _name(path)
@@ -219,8 +238,9 @@ def expand_sources(items: Iterable[str], base: Path | None = None) -> list[Batch
 
 # -- one source, in a worker -----------------------------------------------------------------
 
-def is_complete(out: Path, config: Config) -> bool:
-    """Whether ``out`` holds a finished run of ``config`` (to skip on resume)."""
+def is_complete(out: Path, config: Config, identity: Identity | None) -> bool:
+    """Whether ``out`` holds a finished run of ``config`` over the source as it is now,
+    ``identity`` (:func:`~objecttracker.pipeline.headless.source_identity`): to skip on resume."""
     try:
         summary = yaml.safe_load((out / SUMMARY).read_text(encoding="utf-8"))
     except (OSError, yaml.YAMLError):
@@ -234,6 +254,8 @@ def is_complete(out: Path, config: Config) -> bool:
             return False  # e.g. every detection failed: a failed run, run it again
     except (KeyError, TypeError, AttributeError):
         return False  # not a summary this version writes
+    if summary.get("source_identity") != identity:
+        return False  # the source changed since (or an older summary, which lacks it)
     recorded = flat_keys(summary.get("config") or {})
     wanted = config.flat()
     return all(recorded.get(key) == value for key, value in wanted.items()
@@ -393,12 +415,15 @@ class BatchOptions:
 def _not_complete(sources: Sequence[BatchSource], config: Config, output: Path,
                   force: bool) -> tuple[dict[str, SourceResult], list[BatchSource]]:
     """The sources already complete in ``output`` (their skipped rows) and the rest."""
+    from objecttracker.pipeline.headless import source_identity
+
     skipped: dict[str, SourceResult] = {}
     todo = []
     for source in sources:
         out = output / source.name
         if not force and is_complete(out, config.with_overrides(
-                {"Source.Path": source.path, "Logger.Path": str(out)}, origin=PROG)):
+                {"Source.Path": source.path, "Logger.Path": str(out)}, origin=PROG),
+                source_identity(source.path)):
             skipped[source.name] = SourceResult(
                 source.name, source.path, str(out), SKIPPED,
                 "complete already (--force runs it again)")
@@ -436,15 +461,27 @@ def run_batch(sources: Sequence[BatchSource], config: Config, output: Path,
               progress: bool = True, **changes: Any) -> BatchOutcome:
     """Run every source of ``sources`` into ``output/NAME``; write ``batch.yml`` and
     ``batch.csv``; a source's failure is its row, not an exception.  ``changes`` are
-    fields of :class:`BatchOptions` (``run_batch(..., workers=2)``)."""
+    fields of :class:`BatchOptions` (``run_batch(..., workers=2)``).
+
+    ``output`` is claimed first, as a single run claims its folder
+    (:class:`~objecttracker.logger.folder.OutputFolder`: created, locked, checked), and
+    held until the report is written: a second batch into it raises the one-line
+    :class:`UserError` "output folder ... is in use by another objecttracker run"
+    before it looks at any source."""
     options = replace(options, **changes)
+    claim = OutputFolder(output, frame_files=False)  # never begun: only the lock
+    try:
+        return _run_claimed(sources, config, output, options, signals, progress)
+    finally:
+        claim.release()  # a folder it created and left empty (bad input) is removed
+
+
+def _run_claimed(sources: Sequence[BatchSource], config: Config, output: Path,
+                 options: BatchOptions, signals: StopSignals | None,
+                 progress: bool) -> BatchOutcome:
+    """:func:`run_batch` once ``output`` is claimed."""
     results, todo = _not_complete(sources, config, output, options.force)
     jobs, options, backend = _plan_jobs(todo, config, output, options)
-    try:
-        output.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"cannot write output folder {output}: {exc.strerror or exc}") \
-            from None
     bar = ProgressBar(len(sources), enabled=progress, desc="batch", unit="source")
     for skipped in results.values():
         bar.update(count=1)
@@ -516,7 +553,8 @@ def _write_report(outcome: BatchOutcome, output: Path) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog=PROG, description=__doc__.split("\n\n")[0],
                            epilog="Exit status: 0 every source succeeded (or was skipped), "
-                                  "1 a source failed, 2 bad input, 130 / 143 interrupted.")
+                                  "1 a source failed, 2 bad input or DIR in use, 130 / 143 "
+                                  "/ 129 interrupted (Ctrl-C / SIGTERM / SIGHUP).")
     parser.add_argument("sources", nargs="+", metavar="SOURCE",
                         help="video, image folder, MOT sequence or dataset folder, folder "
                              "of videos, URL, device, or a .txt/.lst list of these")
@@ -549,7 +587,7 @@ def _positive_int(text: str) -> int:
     except ValueError:
         value = 0
     if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {shown(text)}")
     return value
 
 

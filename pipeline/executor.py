@@ -7,14 +7,17 @@ other jobs.  A job is a picklable
 value; ``function(job)`` runs it in a worker and returns a picklable result.
 
 * **Pool** (default): spawned worker processes (no forked threads), ``workers`` of them.
-  Idle workers ignore SIGINT; a job that wants a clean stop installs
+  Idle workers ignore the terminal's SIGINT and SIGHUP (the driver relays a stop); a
+  job that wants a clean stop installs
   :class:`~objecttracker.pipeline.signals.StopSignals` itself (:func:`interruptible`).
+  A worker dies with its driver, SIGKILL included (:func:`_die_with`): no orphan goes
+  on writing into a folder that a rerun wants.
 * **Ray** (``ray``: ``auto`` joins a running cluster, ``local`` starts a private one,
   else an address such as ``ray://head:10001``; an already initialised Ray is used as it
   is): one task per job with ``threads`` CPUs.  Workers import this repository: every
   node needs it, its virtual environment and the data at the same paths.
 
-On Ctrl-C / SIGTERM in the driver (:class:`~objecttracker.pipeline.signals.Interrupted` from the
+On Ctrl-C / SIGTERM / SIGHUP in the driver (:class:`~objecttracker.pipeline.signals.Interrupted` from the
 driver's ``signals``, checked while it waits, or ``KeyboardInterrupt``) no new job starts, the running jobs are asked to
 stop (SIGINT to the pool's workers, ``ray.cancel`` on Ray) and are waited for, their
 results are kept, and the interrupt is re-raised with :attr:`Interrupt.results`.
@@ -22,21 +25,33 @@ results are kept, and the interrupt is re-raised with :attr:`Interrupt.results`.
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import os
 import signal
 import sys
+import threading
+import time
+from contextlib import contextmanager
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from multiprocessing import active_children, get_context
 from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence, TypeVar
 
-from objecttracker.core.errors import UserError
+from objecttracker.core.errors import UserError, shown
 from objecttracker.core.extras import require
+from objecttracker.pipeline.exits import EXIT_FAILED
 from objecttracker.pipeline.signals import SIGNAL_POLL, Interrupted, StopSignals
 
 REPO = Path(__file__).resolve().parents[1]
 STOP_WAIT = 15.0  # seconds a cancelled Ray task gets to end before it is given up
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>: the signal a process gets when its parent dies
+ORPHAN_POLL = 0.5  # seconds between two looks at the parent, where prctl is missing
+#: The signals a terminal sends to its whole process group (Ctrl-C, closing it): the
+#: driver handles them and stops the running jobs itself, so pool processes ignore
+#: them while idle (a job takes them over: :func:`interruptible`).
+TERMINAL_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGHUP")
+                         if hasattr(signal, name))
 
 J = TypeVar("J")
 R = TypeVar("R")
@@ -58,12 +73,66 @@ class NotStarted(Exception):
 _STOPPING: Any = None  # in a pool worker: the driver's "stop" event
 
 
-def _init_worker(stopping: Any) -> None:
-    """Pool initializer: an idle worker must not die of the terminal's Ctrl-C, and a job
-    taken after an interrupt must not start."""
+def _init_worker(stopping: Any, driver: int) -> None:
+    """Pool initializer: an idle worker must not die of the terminal's Ctrl-C or
+    hang-up, a job taken after an interrupt must not start, and the worker must not
+    outlive ``driver`` (the pid of the process that runs the pool)."""
     global _STOPPING
     _STOPPING = stopping
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for signum in TERMINAL_SIGNALS:
+        signal.signal(signum, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):  # blocked since its start (see _run_pool)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, TERMINAL_SIGNALS)
+    _die_with(driver)
+
+
+@contextmanager
+def _terminal_signals_blocked() -> Iterator[None]:
+    """:data:`TERMINAL_SIGNALS` blocked in the calling thread (where POSIX), and so in
+    the processes it starts meanwhile; the previous mask comes back after."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, TERMINAL_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def _die_with(driver: int) -> None:
+    """End this process at once when ``driver``, its parent, ends, however it ends.
+
+    A driver killed with SIGKILL cannot stop its workers; left alone they would finish
+    their jobs (and those already queued to them) while a rerun starts, holding the
+    output folders it wants.  On Linux the kernel kills the worker (``prctl
+    PR_SET_PDEATHSIG``; it fires when the thread that started the worker ends: the one
+    iterating :func:`run_jobs`, which outlives every job); elsewhere a daemon thread
+    watches the parent pid.  A worker killed so leaves its folder ``incomplete``, which
+    the next run clears and redoes."""
+    if not _kill_on_parent_death():
+        threading.Thread(target=_watch_parent, args=(driver,), name="watch-driver",
+                         daemon=True).start()
+    if os.getppid() != driver:  # the driver ended before the line above took effect
+        os._exit(EXIT_FAILED)
+
+
+def _kill_on_parent_death() -> bool:
+    """Ask the Linux kernel for SIGKILL when the parent ends; whether it took."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
+    except (OSError, AttributeError):  # no libc symbols, no prctl
+        return False
+
+
+def _watch_parent(driver: int) -> None:
+    """End the process as soon as its parent is no longer ``driver`` (it was re-parented)."""
+    while os.getppid() == driver:
+        time.sleep(ORPHAN_POLL)
+    os._exit(EXIT_FAILED)
 
 
 def interruptible(function: Callable[[J, StopSignals], R]) -> Callable[[J], R]:
@@ -129,11 +198,18 @@ def _outcome(future: Future, job: Any, on_error: ErrorResult) -> Any:
 def _run_pool(function: Callable[[J], R], jobs: Sequence[J], workers: int,
               signals: StopSignals | None, on_error: ErrorResult) -> Iterator[R]:
     context = get_context("spawn")
-    stopping = context.Event()
-    pool = ProcessPoolExecutor(max_workers=max(1, min(workers, len(jobs))),
-                               mp_context=context, initializer=_init_worker,
-                               initargs=(stopping,))
-    job_of: dict[Future, J] = {pool.submit(function, job): job for job in jobs}
+    # The processes started here (the workers, in submit; multiprocessing's resource
+    # tracker, for the pool's locks) inherit a blocked mask: a Ctrl-C or hang-up sent
+    # to the process group meanwhile waits, instead of killing a worker before its
+    # initializer ignores it, or the tracker, which ignores only SIGINT and SIGTERM
+    # (the standard library then warns on stderr that it "died unexpectedly").  The
+    # driver gets its signals when it unblocks them.
+    with _terminal_signals_blocked():
+        stopping = context.Event()  # its lock starts the tracker
+        pool = ProcessPoolExecutor(max_workers=max(1, min(workers, len(jobs))),
+                                   mp_context=context, initializer=_init_worker,
+                                   initargs=(stopping, os.getpid()))
+        job_of: dict[Future, J] = {pool.submit(function, job): job for job in jobs}
     pending: set[Future] = set(job_of)
     done_results: list[R] = []
     try:
@@ -203,9 +279,11 @@ def _run_ray(function: Callable[[J], R], jobs: Sequence[J], address: str | None,
                      include_dashboard=False, log_to_driver=False,
                      logging_level=logging.WARNING)  # not Ray's "Connecting to ..." lines
         except (ConnectionError, RuntimeError, ValueError) as exc:
-            raise UserError(f"cannot join the Ray cluster {address!r}: "
+            raise UserError(f"cannot join the Ray cluster {shown(address)}: "
                             f"{' '.join(str(exc).split())[:200]}") from None
         started_here = True
+    if signals is not None:
+        signals.reinstall()  # ray.init replaced the SIGTERM handler with its own
     largest = max((node.get("Resources", {}).get("CPU", 0.0) for node in ray.nodes()
                    if node.get("Alive")), default=0.0)
     if threads > largest:

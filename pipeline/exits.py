@@ -10,8 +10,10 @@ import argparse
 from typing import NoReturn
 
 #: The command's exit statuses: done; failed (internal error, a source that broke
-#: mid-run, a stall, every detection failed); bad input; Ctrl-C; SIGTERM.
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_SIGINT, EXIT_SIGTERM = 0, 1, 2, 130, 143
+#: mid-run, a stall, every detection failed); bad input; then 128 + the signal that
+#: stopped the run cleanly: SIGHUP (the terminal closed), Ctrl-C, SIGTERM.
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_SIGHUP, EXIT_SIGINT, EXIT_SIGTERM = 129, 130, 143
 
 
 class OneLineParser(argparse.ArgumentParser):

@@ -1,4 +1,4 @@
-"""Ctrl-C and SIGTERM as one clean stop, wherever they arrive.
+"""Ctrl-C, SIGTERM and SIGHUP as one clean stop, wherever they arrive.
 
 Python runs a signal handler in the main thread between two bytecodes, so an exception
 raised from it can land anywhere: inside a model load (reported as a bad model), in the
@@ -14,8 +14,10 @@ it where it can stop cleanly, at :meth:`StopSignals.check`:
 - in the batch driver, polled the same way while it waits for its jobs.
 
 Every signal after the first makes the stop :attr:`StopSignals.hurried`: the stages get
-a shorter grace before they are abandoned.  The first signal decides the exit status
-(130 for SIGINT, 143 for SIGTERM).
+a shorter grace before they are abandoned.  The first signal decides the exit status,
+128 + its number: 130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP (the terminal was
+closed: a stop like SIGTERM, not the default action that kills the run mid-frame and
+leaves its folder ``incomplete``).
 """
 
 from __future__ import annotations
@@ -24,13 +26,15 @@ import signal
 import threading
 from types import FrameType
 
-from objecttracker.pipeline.exits import EXIT_SIGINT, EXIT_SIGTERM
+from objecttracker.pipeline.exits import EXIT_SIGHUP, EXIT_SIGINT, EXIT_SIGTERM
 
 SIGNAL_POLL = 0.1  # seconds between two checks while waiting
 
-#: The signals that stop a run, with the ``end_reason`` and exit status of each.
+#: The signals that stop a run, with the ``end_reason`` and exit status of each
+#: (SIGHUP where the platform has it).
 STOP_SIGNALS = {signal.SIGINT: ("interrupted", EXIT_SIGINT),
-                signal.SIGTERM: ("terminated", EXIT_SIGTERM)}
+                signal.SIGTERM: ("terminated", EXIT_SIGTERM)} | (
+    {signal.SIGHUP: ("hangup", EXIT_SIGHUP)} if hasattr(signal, "SIGHUP") else {})
 
 
 class Interrupted(BaseException):
@@ -44,7 +48,7 @@ class Interrupted(BaseException):
 
 
 class StopSignals:
-    """Handlers for SIGINT and SIGTERM while a run is set up, runs and finishes.
+    """Handlers for :data:`STOP_SIGNALS` while a run is set up, runs and finishes.
 
     Use as a context manager around the whole command; the previous handlers come back
     on exit, unless ``restore`` is false: a process about to end keeps these handlers
@@ -68,6 +72,14 @@ class StopSignals:
                 if not (self.respect_ignored and signal.getsignal(signum) is signal.SIG_IGN):
                     self._previous[signum] = signal.signal(signum, self._handle)
         return self
+
+    def reinstall(self) -> None:
+        """Take the handlers back from a library that replaced them (``ray.init`` puts
+        in its own SIGTERM handler, which prints a stack and exits 1): the signals this
+        object handles are again only recorded."""
+        if threading.current_thread() is threading.main_thread():
+            for signum in self._previous:
+                signal.signal(signum, self._handle)
 
     def __exit__(self, *exc: object) -> None:
         if self.restore:
