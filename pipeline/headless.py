@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from objecttracker.core.errors import UserError
+from objecttracker.core.errors import UserError, one_line
 from objecttracker.core.types import RunSummary
 from objecttracker.logger.progress import ProgressBar
 from objecttracker.pipeline.assembly import open_run
@@ -99,6 +99,10 @@ class RunOutcome:
     status: int
     summary: RunSummary
     line: str  # without the "objecttracker: " prefix
+
+    def __post_init__(self) -> None:
+        # One line, whatever a path in it holds (a newline in --output); long paths kept.
+        object.__setattr__(self, "line", one_line(self.line, limit=4096))
 
 
 def run_headless(config: Config, *, realtime: bool = False,

@@ -333,3 +333,14 @@ def test_paths_that_are_not_utf8_run_to_the_end(case_id: str, kind: str, tmp_pat
     assert summary["config"]["Logger"]["Path"].endswith("out\\xff")
     assert "\\udcff" not in text.lower()
     no_partial_files(out)
+
+
+def test_newline_in_the_output_path_keeps_the_report_one_line(tmp_path, tud_campus,
+                                                               yolox_model) -> None:
+    """The final report names the output folder: a newline in it is shown as ``\\n``."""
+    out = tmp_path / "o\nut"
+    proc = run_cli("--no-gui", "--source", str(tud_campus), "--output", str(out),
+                   *model_args(), "--set", "Source.MaxFrames=3")
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert proc.returncode == 0, proc.stderr
+    assert len(lines) == 1 and lines[0].endswith("output in " + str(tmp_path) + "/o\\nut")
