@@ -233,13 +233,7 @@ def _rows(path: str | Path, what: str) -> np.ndarray:
     """
     from objecttracker.network.detections_file import read_mot_detections
 
-    path = Path(path)
-    if not path.is_file():
-        raise UserError(f"{what} not found: {path}")
-    try:
-        return read_mot_detections(path)
-    except UserError as exc:
-        raise UserError(f"{what}: {exc}") from None
+    return read_mot_detections(path, what)
 
 
 def load_gt(path: str | Path, benchmark: str = "MOT15") -> Frames:

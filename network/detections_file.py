@@ -21,11 +21,13 @@ the frame index the pipeline passes (the frame image itself is not looked at).
 
 from __future__ import annotations
 
+import io
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from objecttracker.core.errors import UserError
+from objecttracker.core.errors import UserError, shown
 from objecttracker.core.types import Detection
 from objecttracker.network.base import Detector
 from objecttracker.network.common import nms as nms_indices
@@ -36,47 +38,76 @@ LABEL = "person"
 MIN_COLUMNS = 7  # frame, id, x, y, w, h, score
 
 
-def read_mot_detections(path: str | Path) -> np.ndarray:
-    """Rows of a MOT ``det.txt`` as a float ``(N, >=7)`` array; an empty file gives ``(0, 7)``.
+def read_mot_detections(path: str | Path, what: str = "detections file") -> np.ndarray:
+    """Rows of a MOTChallenge text file (``det.txt``, ``gt.txt``, results: ``what`` names
+    it in errors) as a float ``(N, >=7)`` array; an empty file gives ``(0, 7)``.
 
-    Every problem (missing file, not text, a short or non-numeric row, a frame number
-    below 1, a negative size) is one :class:`UserError` line naming the file and row.
+    Every problem (missing file, not text, a short or non-numeric row, a value that is
+    not finite, a frame number that is not an integer >= 1, a negative size) is one
+    :class:`UserError` line naming the file and row.  A well-formed file is read and
+    checked in one vectorised pass; only a bad one is walked row by row for the message.
     """
     path = Path(path).expanduser()
     if not path.is_file():
-        raise UserError(f"detections file not found: {path}")
+        raise UserError(f"{what} not found: {path}")
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError:
-        raise UserError(f"detections file {path} is not a text file (expected MOT det.txt "
-                        "rows 'frame,id,x,y,w,h,score')") from None
+        raise UserError(f"{what} {path} is not a text file (expected MOTChallenge rows "
+                        "'frame,id,x,y,w,h,score,...')") from None
     except OSError as exc:
-        raise UserError(f"cannot read detections file {path}: {exc.strerror}") from None
+        raise UserError(f"cannot read {what} {path}: {exc.strerror}") from None
+    rows = _well_formed(text)
+    return rows if rows is not None else _rows_checked(text, path, what)
 
+
+def _well_formed(text: str) -> np.ndarray | None:
+    """All rows at once when the file is plain comma-separated and every row is valid;
+    ``None`` sends it to :func:`_rows_checked`, which finds and names what is wrong."""
+    if not text.strip():
+        return np.zeros((0, MIN_COLUMNS))
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            data = np.loadtxt(io.StringIO(text), delimiter=",", comments="#", ndmin=2)
+    except ValueError:
+        return None
+    if data.shape[1] < MIN_COLUMNS:
+        return None
+    head = data[:, :MIN_COLUMNS]
+    frames = head[:, 0]
+    valid = (np.isfinite(head).all() and (frames >= 1).all()
+             and (frames == np.floor(frames)).all() and (head[:, 4:6] >= 0).all())
+    return data if valid else None
+
+
+def _rows_checked(text: str, path: Path, what: str) -> np.ndarray:
     rows: list[list[float]] = []
     width = None
     for number, line in enumerate(text.splitlines(), start=1):
         line = line.strip()
         if not line or line.startswith("#"):
             continue
+        where = f"{what} {path}:{number}"
         fields = [f.strip() for f in line.replace(";", ",").split(",")]
         if len(fields) == 1:  # some tools write whitespace-separated rows
             fields = line.split()
         try:
             values = [float(f) for f in fields]
         except ValueError:
-            raise UserError(f"{path}:{number}: not a MOT detection row (expected numbers "
-                            f"'frame,id,x,y,w,h,score,...'): {line[:80]!r}") from None
+            raise UserError(f"{where}: not a MOT row (expected numbers "
+                            f"'frame,id,x,y,w,h,score,...'): {shown(line)}") from None
         if len(values) < MIN_COLUMNS:
-            raise UserError(f"{path}:{number}: {len(values)} columns, a MOT detection row "
+            raise UserError(f"{where}: {len(values)} columns, a MOT row "
                             f"has at least {MIN_COLUMNS} (frame,id,x,y,w,h,score)")
         if not all(np.isfinite(values[:MIN_COLUMNS])):
-            raise UserError(f"{path}:{number}: non-finite value in {line[:80]!r}")
+            raise UserError(f"{where}: non-finite value in {shown(line)}")
         if values[0] < 1 or values[0] != int(values[0]):
-            raise UserError(f"{path}:{number}: frame number must be an integer >= 1, "
-                            f"got {fields[0]!r}")
+            raise UserError(f"{where}: frame number must be an integer >= 1, "
+                            f"got {shown(fields[0])}")
         if values[4] < 0 or values[5] < 0:
-            raise UserError(f"{path}:{number}: negative box size {fields[4]}x{fields[5]}")
+            raise UserError(f"{where}: negative box size {shown(fields[4])}x"
+                            f"{shown(fields[5])}")
         width = len(values) if width is None else min(width, len(values))
         rows.append(values)
     if not rows:

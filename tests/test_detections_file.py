@@ -144,7 +144,7 @@ def test_missing_file(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("content,match", [
     ("1,-1,10,20,30,40\n", r"det.txt:1: 6 columns"),
-    ("1,-1,10,20,30,40,0.9\nframe,id,x,y,w,h,score\n", r"det.txt:2: not a MOT detection row"),
+    ("1,-1,10,20,30,40,0.9\nframe,id,x,y,w,h,score\n", r"det.txt:2: not a MOT row"),
     ("0,-1,10,20,30,40,0.9\n", r"frame number must be an integer >= 1"),
     ("1.5,-1,10,20,30,40,0.9\n", r"frame number must be an integer >= 1"),
     ("1,-1,10,20,-30,40,0.9\n", r"negative box size"),

@@ -80,7 +80,7 @@ MALFORMED = {
                             [":5: frame number must be an integer >= 1", "'5.5'"]),
     "gt-nan": ("gt", on_line(4, 2, "nan"), [":4: non-finite value"]),
     "gt-inf": ("gt", on_line(6, 5, "inf"), [":6: non-finite value"]),
-    "gt-not-numbers": ("gt", on_line(2, 3, "x"), [":2: not a MOT detection row"]),
+    "gt-not-numbers": ("gt", on_line(2, 3, "x"), [":2: not a MOT row"]),
     "results-nan": ("results", on_line(3, 1, "nan"), [":3: non-finite value"]),
     "results-negative-height": ("results", on_line(7, 5, "-2"), [":7: negative box size"]),
 }
@@ -92,7 +92,7 @@ def damage(case_id: str, gt: Path, results: Path) -> tuple[Path, list[str]]:
     path = gt if which == "gt" else results
     edit_lines(path, edit)
     kind = "ground truth" if which == "gt" else "results"
-    return path, [f"{kind}: {path}{fragments[0]}", *fragments[1:]]
+    return path, [f"{kind} {path}{fragments[0]}", *fragments[1:]]
 
 
 @pytest.mark.parametrize("case_id", sorted(MALFORMED))
@@ -129,7 +129,7 @@ def test_malformed_gt_is_refused_before_the_pipeline_runs(tmp_path: Path) -> Non
     out = tmp_path / "out"
     proc = run_module("evaluation.mot", "--data", str(data), "--output", str(out),
                       "--no-progress", *model_args(), "--set", "Source.MaxFrames=3")
-    assert_bad_input(proc, out, f"ground truth: {gt}:9: frame number must be an integer >= 1")
+    assert_bad_input(proc, out, f"ground truth {gt}:9: frame number must be an integer >= 1")
 
 
 @pytest.mark.parametrize("empty", ["gt", "results"])
