@@ -43,22 +43,32 @@ class Detector(abc.ABC):
         """Release the backend's resources (sessions, threads)."""
 
 
+def finite_detection(det: Detection) -> bool:
+    """Whether every number of ``det`` (box and score) is finite: what
+    :func:`sanitize_detections` keeps, and what the library's ``Tracker.update`` takes."""
+    return all(math.isfinite(v) for v in (*det.box, det.score))
+
+
 def sanitize_detections(detections: list[Detection], width: int, height: int) -> list[Detection]:
-    """Drop detections with non-finite values, clip boxes to the frame, drop empty ones.
+    """Drop detections with non-finite values, clip boxes to the frame, drop empty ones,
+    clamp scores to ``[0, 1]``.
 
     The pipeline applies this to every detector's output, so a buggy or foreign
-    model (NaN scores, boxes outside the image or of no area) cannot poison the
-    tracks or the MOT output.
+    model (NaN scores, boxes outside the image or of no area, a score of 1e30) cannot
+    poison the tracks or the MOT output.
     """
     clean = []
     for det in detections:
-        x, y, w, h = det.box
-        if not all(math.isfinite(v) for v in (x, y, w, h, det.score)):
+        if not finite_detection(det):
             continue
+        x, y, w, h = det.box
         x0, y0 = min(max(x, 0.0), width), min(max(y, 0.0), height)
         x1, y1 = min(max(x + w, 0.0), width), min(max(y + h, 0.0), height)
         if x1 - x0 < 1.0 or y1 - y0 < 1.0:
             continue
         box = (x0, y0, x1 - x0, y1 - y0)
-        clean.append(det if box == det.box else Detection(box, det.score, det.class_id, det.label))
+        score = min(max(det.score, 0.0), 1.0)
+        if box != det.box or score != det.score:
+            det = Detection(box, score, det.class_id, det.label)
+        clean.append(det)
     return clean

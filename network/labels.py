@@ -7,11 +7,15 @@ is named, never given as a path: only the names of those files are accepted.
 
 from __future__ import annotations
 
+import difflib
 from pathlib import Path
 
-from objecttracker.core.errors import UserError
+from objecttracker.core.errors import UserError, shown
 
 LABELS_DIR = Path(__file__).resolve().parent / "labels"
+#: An unknown class's message lists every valid name when they fit in this many bytes
+#: (VOC's 20, KITTI's 8); longer lists (COCO's 80 names, 700 bytes) are named by file.
+LIST_ALL_BYTES = 160
 
 
 def available_datasets() -> list[str]:
@@ -28,8 +32,7 @@ def load_labels(dataset: str) -> list[str]:
     names = available_datasets()
     name = dataset.strip().lower()
     if name not in names:  # also refuses '../../requirements' and other paths
-        shown = dataset if len(dataset) <= 60 else dataset[:55] + "..."
-        raise UserError(f"unknown dataset {shown!r}; available: {', '.join(names)}")
+        raise UserError(f"unknown dataset {shown(dataset)}; available: {', '.join(names)}")
     lines = (LABELS_DIR / f"{name}.txt").read_text(encoding="utf-8").splitlines()
     return [line.strip() for line in lines if line.strip()]
 
@@ -41,7 +44,7 @@ def resolve_class_filter(
 
     An empty ``names`` means "every class" and gives ``None`` so detectors can skip
     filtering. Matching is exact on the label text after trimming (case-insensitive).
-    An unknown name raises :class:`UserError` listing the valid ones, so a typo in the
+    An unknown name raises :class:`UserError` (:func:`unknown_class`), so a typo in the
     configuration is not silently an empty result.
     """
     if not names:
@@ -51,8 +54,23 @@ def resolve_class_filter(
     for name in names:
         i = index.get(name.strip().lower())
         if i is None:
-            raise UserError(
-                f"unknown class '{name}' for {dataset}; valid: {', '.join(labels)}"
-            )
+            raise unknown_class(name, labels, dataset)
         keep.add(i)
     return keep
+
+
+def unknown_class(name: str, labels: list[str], dataset: str) -> UserError:
+    """The one-line error for a class name ``dataset``'s ``labels`` lack: every valid name
+    when they are few; else the first few, where to see all of them (the label file) and
+    the closest ones (``difflib``)."""
+    listed = ", ".join(labels)
+    if len(listed.encode("utf-8")) <= LIST_ALL_BYTES:
+        return UserError(f"unknown class {shown(name)} for {dataset}; valid: {listed}")
+    by_lower = {label.lower(): label for label in labels}
+    close = [by_lower[m] for m in difflib.get_close_matches(str(name).strip().lower(),
+                                                             by_lower, n=3)]
+    path = LABELS_DIR / f"{dataset.strip().lower()}.txt"
+    where = f"all {len(labels)} listed in {path}" if path.is_file() else f"{len(labels)} in all"
+    hint = f"closest: {', '.join(close)}" if close else "none is close"
+    return UserError(f"unknown class {shown(name)} for {dataset}; valid: "
+                     f"{', '.join(labels[:3])}, ... ({where}); {hint}")

@@ -26,6 +26,7 @@ architecture can be checked against the model before the first frame.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
@@ -139,6 +140,14 @@ def _expected_nanodet(c: int, hw: HW) -> str:
             + " ".join(f"[{n}, 4*bins]" for n in rows) + " in any order")
 
 
+#: What :func:`resolve_layout`'s list of every layout leaves out: P6 heads, NanoDet's box rows.
+_BRIEF = re.compile(r"( and .* in any order)| \(P6 head: [^)]*\)")
+
+
+def _brief(expected: str) -> str:
+    return _BRIEF.sub(lambda m: " +boxes" if m.group(1) else "", expected)
+
+
 @dataclass(frozen=True)
 class Layout:
     """A named layout: its matcher and a description of the shapes it expects."""
@@ -206,10 +215,11 @@ def resolve_layout(
     if len(matches) == 1:
         return matches[0]
     if not matches:
-        expected = "; ".join(f"{name} {layout.expected(num_classes, hw)}"
+        # Each layout's main shapes only, and the model's file name: one short line.
+        expected = "; ".join(f"{name} {_brief(layout.expected(num_classes, hw))}"
                              for name, layout in LAYOUTS.items())
-        raise UserError(
-            f"model {model} matches no known layout {context}; expected one of: {expected}")
+        raise UserError(f"model {Path(model).name} matches no known layout {context}; "
+                        f"expected one of: {expected}")
     names = ", ".join(m.layout for m in matches)
     raise UserError(f"model {model} matches several layouts ({names}) {context}; "
                     "set Network.Architecture to one of them")

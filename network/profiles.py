@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -51,11 +53,16 @@ def _sha256(path: str, size: int, mtime: float) -> str:
 
 
 def file_sha256(path: str | Path) -> str | None:
-    """The file's sha256 (cached while its size and time stay), ``None`` if unreadable."""
+    """The file's sha256 (cached while its size and time stay); ``None`` if missing,
+    unreadable or not a regular file.  The type is checked before the file is opened:
+    opening a FIFO waits for a writer and ``/dev/zero`` never ends, and either would hold
+    start-up where no stop signal is acted on."""
     try:
-        stat = Path(path).stat()
-        return _sha256(str(path), stat.st_size, stat.st_mtime)
-    except OSError:
+        info = os.stat(path)
+        if not stat.S_ISREG(info.st_mode):
+            return None
+        return _sha256(str(path), info.st_size, info.st_mtime)
+    except (OSError, ValueError):  # ValueError: a NUL byte in the name
         return None
 
 

@@ -21,16 +21,21 @@ Two kinds of classes can be registered:
 from __future__ import annotations
 
 import importlib
+import os
+import stat
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any, Callable, TypeVar
+from typing import TYPE_CHECKING, Any, Callable, TypeVar
 
 from objecttracker.core.assets import missing_asset_hint
-from objecttracker.core.errors import UserError
+from objecttracker.core.errors import UserError, shown
 from objecttracker.network.backends import (BACKENDS, DEFAULT_INPUT_SIZE, BackendSettings,
-                                            open_backend)
+                                            InferenceBackend, open_backend)
 from objecttracker.network.base import Detector
 from objecttracker.network.labels import load_labels, resolve_class_filter
+
+if TYPE_CHECKING:
+    from objecttracker.network.layouts import LayoutMatch
 
 AUTO = "auto"
 
@@ -119,6 +124,24 @@ class DetectorSettings:
         return cls(model, architecture, **mine, backend=BackendSettings(**backend))
 
 
+def model_file(model: str | Path) -> Path:
+    """``model`` as the path of a regular file, or the :class:`UserError` that says why
+    not: missing, a folder, or not a regular file.  Checked with ``stat`` before anything
+    opens the path: opening a FIFO waits for a writer and ``/dev/zero`` never ends."""
+    path = Path(model).expanduser()
+    try:
+        info = os.stat(path)
+    except (FileNotFoundError, NotADirectoryError):
+        raise UserError(f"model not found: {path}{missing_asset_hint(path)}") from None
+    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the name
+        raise UserError(f"cannot read model {path}: "
+                        f"{getattr(exc, 'strerror', None) or exc}") from None
+    if not stat.S_ISREG(info.st_mode):
+        kind = "a folder, " if stat.S_ISDIR(info.st_mode) else ""
+        raise UserError(f"model {path} is {kind}not a regular file")
+    return path
+
+
 def create_detector(settings: DetectorSettings) -> Detector:
     """Build the detector ``settings`` describe (``architecture``: a registered name or
     ``auto``).  Raises :class:`UserError` for anything the user can fix.
@@ -132,7 +155,7 @@ def create_detector(settings: DetectorSettings) -> Detector:
     cls = _REGISTRY.get(key)
     if cls is None and key != AUTO:
         raise UserError(
-            f"unknown detector architecture '{architecture}'; valid: "
+            f"unknown detector architecture {shown(architecture)}; valid: "
             f"{', '.join([AUTO] + names)}"
         )
     decoder = cls is None or issubclass(cls, NetworkDetector)
@@ -154,9 +177,7 @@ def create_detector(settings: DetectorSettings) -> Detector:
         raise UserError(f"threads must be 0 (default) or positive, got "
                         f"{settings.backend.threads}")
 
-    path = Path(settings.model).expanduser()
-    if not path.is_file():
-        raise UserError(f"model not found: {path}{missing_asset_hint(path)}")
+    path = model_file(settings.model)
 
     labels = load_labels(settings.dataset)
     class_filter = resolve_class_filter(labels, list(settings.classes),
@@ -177,25 +198,88 @@ def create_detector(settings: DetectorSettings) -> Detector:
 def _create_decoder(cls: type[Detector] | None, path: Path, settings: DetectorSettings,
                     labels: list[str], class_filter: set[int] | None) -> Detector:
     """Open ``path`` on the settings' backend, match its outputs, build decoder ``cls``
-    (``None``: auto)."""
+    (``None``: auto, :func:`_auto_decoder`)."""
     from objecttracker.network.layouts import resolve_layout
 
-    layout = None if cls is None else getattr(cls, "layout")
-    fallback = getattr(cls, "default_input_size", DEFAULT_INPUT_SIZE)
-    engine = open_backend(path, settings.backend, input_size=settings.input_size,
-                          fallback_size=fallback)
+    dataset = settings.dataset.strip().upper()
+    match: LayoutMatch | None = None
+    if cls is None:
+        cls, engine, match = _auto_decoder(path, settings, len(labels), dataset)
+    else:
+        engine = open_backend(path, settings.backend, input_size=settings.input_size,
+                              fallback_size=getattr(cls, "default_input_size",
+                                                    DEFAULT_INPUT_SIZE))
     try:
-        match = resolve_layout(layout, engine.output_shapes, len(labels),
-                               engine.input_hw, model=path,
-                               dataset=settings.dataset.strip().upper())
-        if cls is None:  # auto: the decoder registered for the layout found
-            cls = next(c for c in _REGISTRY.values() if getattr(c, "layout", None) == match.layout)
+        if match is None:
+            match = resolve_layout(getattr(cls, "layout"), engine.output_shapes, len(labels),
+                                   engine.input_hw, model=path, dataset=dataset)
         factory: Callable[..., Detector] = cls
         return factory(engine, match, labels=labels, class_filter=class_filter,
                        confidence=settings.confidence, nms=settings.nms)
     except BaseException:
         engine.close()
         raise
+
+
+def _auto_decoder(path: Path, settings: DetectorSettings, num_classes: int,
+                  dataset: str) -> tuple[type[Detector], InferenceBackend, LayoutMatch]:
+    """``Network.Architecture: auto``: the decoder whose layout the model's outputs match,
+    with the backend opened for it and the match.
+
+    A model with a dynamic input runs at the side its architecture names
+    (``default_input_size``), as when that architecture is named: its outputs are
+    tried at :data:`DEFAULT_INPUT_SIZE` first, then at each other decoder's side, and a
+    match counts at the side of the decoder it picks (a YOLOX export whose H and W are
+    symbolic and whose output still says ``[1, 3549, 85]`` matches at 416, not 640).
+    A static input, or ``Network.InputSize``, fixes the side: one try.  When no side
+    matches, the error is the first try's."""
+    from objecttracker.network.common import NetworkDetector
+    from objecttracker.network.layouts import LAYOUTS, resolve_layout
+
+    decoders: dict[str, type[NetworkDetector]] = {}
+    for c in _REGISTRY.values():
+        if issubclass(c, NetworkDetector) and c.layout in LAYOUTS:
+            decoders.setdefault(c.layout, c)
+    sides = dict.fromkeys([DEFAULT_INPUT_SIZE] + [decoders[name].default_input_size
+                                                  for name in LAYOUTS if name in decoders])
+    first_error: UserError | None = None
+    spare: tuple[type[Detector], InferenceBackend, LayoutMatch] | None = None
+    try:
+        for attempt, side in enumerate(sides):
+            try:
+                engine = open_backend(path, settings.backend, input_size=settings.input_size,
+                                      fallback_size=side)
+            except UserError:
+                if attempt == 0:  # the model does not load (or run) as it is: that is the error
+                    raise
+                continue  # a dynamic model that does not run at this side: try the next one
+            fixed = bool(settings.input_size) or engine.input_hw != (side, side)
+            try:
+                match = resolve_layout(None, engine.output_shapes, num_classes, engine.input_hw,
+                                       model=path, dataset=dataset)
+            except UserError as exc:
+                engine.close()
+                first_error = first_error or exc
+                if fixed:
+                    break
+                continue
+            cls = decoders[match.layout]
+            if fixed or cls.default_input_size == side:
+                if spare is not None:
+                    spare[1].close()
+                return cls, engine, match
+            if spare is None:  # a match at a side not its decoder's: kept in case no other is
+                spare = (cls, engine, match)
+            else:
+                engine.close()
+    except BaseException:  # a stop signal, a runtime's own error: no session left open
+        if spare is not None:
+            spare[1].close()
+        raise
+    if spare is not None:
+        return spare
+    assert first_error is not None
+    raise first_error
 
 
 def architecture_name(detector: Detector) -> str | None:

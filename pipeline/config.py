@@ -23,22 +23,21 @@ import yaml
 
 from objecttracker.camera.sources import MAX_FPS, MIN_FPS
 from objecttracker.core.assets import ASSET_PREFIX, resolve_asset
-from objecttracker.core.errors import ConfigError
+from objecttracker.core.errors import ConfigError, shown
 from objecttracker.network.backends import (BACKENDS, OPENCV_BACKENDS, OPENCV_TARGETS, PRECISIONS,
                                             BackendSettings)
-from objecttracker.network.profiles import resolved_thresholds
+from objecttracker.network.profiles import AUTO, resolved_thresholds
 from objecttracker.network.registry import DetectorSettings
 from objecttracker.pipeline.policies import PlanLimits
 from objecttracker.pipeline.schedulers import scheduler_help, scheduler_names, scheduler_spec
 from objecttracker.pipeline.settings import Settings, from_values
-from objecttracker.tracker.multi import TrackerSettings
+from objecttracker.tracker.multi import MAX_GAP, MAX_THREADS, TrackerSettings, tracker_bound
+from objecttracker.tracker.single import TRACKER_TYPES
 
-TRACKER_LIBS = ("opencv", "dlib")
+TRACKER_LIBS = tuple(TRACKER_TYPES)  # the visual tracker libraries: opencv, dlib
 MAX_BUFFER_SIZE = 256  # frames: 256 1080p frames are 1.6 GB
-MAX_THREADS = 64  # Network.Threads, Tracker.Workers (300 threads made onnxruntime crash)
 MAX_WORKERS = 16  # Network.Workers: each holds a detector of its own
 MAX_COUNT = 2**31 - 1  # frame counts: fits every int32 of OpenCV and onnxruntime
-MAX_GAP = 1_000_000  # frames without a detection (Interval, MaxInterval, MaxAge)
 MAX_RATE = 10_000.0  # frames per second of a measured capacity (regime, budget)
 MAX_CONFIG_BYTES = 1 << 20  # a config file is a few KB; 1 MiB is surely not one
 MAX_YAML_DEPTH = 32  # nesting of a config file or --set value (the schema needs 4)
@@ -80,9 +79,20 @@ def _range(low: float, high: float, *, open_low: bool = False,
            integer: bool = False) -> dict[str, Any]:
     """``check`` and ``expect`` of a key bounded to ``[low, high]`` (``(low, high]``)."""
     kind = "an integer" if integer else "a number"
-    shown = [f"{x:g}" if isinstance(x, float) else str(x) for x in (low, high)]
+    ends = [f"{x:g}" if isinstance(x, float) else str(x) for x in (low, high)]
     return {"check": lambda v: (v > low if open_low else v >= low) and v <= high,
-            "expect": f"{kind} {'>' if open_low else '>='} {shown[0]} and <= {shown[1]}"}
+            "expect": f"{kind} {'>' if open_low else '>='} {ends[0]} and <= {ends[1]}"}
+
+
+def _tracker_range(name: str, *, auto: bool = False) -> dict[str, Any]:
+    """``check`` and ``expect`` of a ``Tracker.*`` key: the :class:`TrackerSettings`
+    field ``name``'s :class:`~objecttracker.tracker.multi.Bound` (its range is stated
+    there, once); ``auto``: the string ``auto`` is accepted too."""
+    bound = tracker_bound(name)
+    if auto:
+        return {"check": lambda v: v == AUTO or (not isinstance(v, str) and bound.holds(v)),
+                "expect": f"{bound.expect}, or {AUTO}"}
+    return {"check": bound.holds, "expect": bound.expect}
 
 
 SCHEMA: tuple[Key, ...] = (
@@ -160,7 +170,7 @@ SCHEMA: tuple[Key, ...] = (
         "CORRELATION (dlib); NONE: motion model only"),
     Key("Tracker.PsrThreshold", (int, float), TRACKING.psr_threshold,
         "dlib peak-to-side-lobe ratio below which a track has failed",
-        **_range(0, 1000, open_low=True)),
+        **_tracker_range("psr_threshold")),
     Key("Tracker.Scheduler", (str,), "interval",
         f"which frames the network detects on: {scheduler_help()}",
         lambda v: v in scheduler_names(), lambda: f"one of {', '.join(scheduler_names())}"),
@@ -203,43 +213,40 @@ SCHEMA: tuple[Key, ...] = (
         "wait only as long as Live.MaxLatency allows)", **_range(0, MAX_GAP, integer=True)),
     Key("Tracker.Appearance", (int, float), TRACKING.appearance_weight,
         "weight of the appearance cue (colour histograms of each box's halves) against "
-        "overlap in association; 0 = overlap alone", lambda v: 0 <= v <= 10,
-        "a number in [0, 10]"),
+        "overlap in association; 0 = overlap alone", **_tracker_range("appearance_weight")),
     Key("Tracker.ReidSimilarity", (int, float), TRACKING.reid_similarity,
         "re-identification: a lost track takes a detection nothing else matched when it "
         "is where the track's motion can have taken it and looks at least this similar "
         "(colour, 0..1) to it, clearly more than to any other lost track there; "
-        "0 = off", lambda v: 0 <= v <= 1, "a number in [0, 1]"),
+        "0 = off", **_tracker_range("reid_similarity")),
     Key("Tracker.IouThreshold", (int, float), TRACKING.iou_threshold,
-        "minimum IoU for a detection to continue an existing track's ID", _fraction,
-        "a number in (0, 1]"),
+        "minimum IoU for a detection to continue an existing track's ID",
+        **_tracker_range("iou_threshold")),
     Key("Tracker.LowIouThreshold", (int, float), TRACKING.low_iou_threshold,
         "minimum IoU for a low-score detection (second pass) to continue a track",
-        _fraction, "a number in (0, 1]"),
+        **_tracker_range("low_iou_threshold")),
     Key("Tracker.IouBuffer", (int, float), TRACKING.iou_buffer,
         "association compares boxes grown by this fraction of their size on each side "
-        "(buffered IoU), for detections frames apart", lambda v: 0 <= v <= 2,
-        "a number in [0, 2]"),
+        "(buffered IoU), for detections frames apart", **_tracker_range("iou_buffer")),
     Key("Tracker.HighScore", (int, float, str), "auto",
         "detections scoring at least this are matched first and may start tracks; lower "
         "ones (down to Network.Confidence) only continue confirmed tracks; auto: the "
-        "model's calibrated value (network/profiles.yml, else 0.65)", _fraction_or_auto,
-        "a number in (0, 1], or auto"),
+        "model's calibrated value (network/profiles.yml, else 0.65)",
+        **_tracker_range("high_score", auto=True)),
     Key("Tracker.MinHits", (int,), TRACKING.min_hits,
         "detections that confirm a new track before it is shown (the first key frame's "
-        "and a Run now detection's are shown at once)", **_range(1, 1000, integer=True)),
+        "and a Run now detection's are shown at once)", **_tracker_range("min_hits")),
     Key("Tracker.MaxAge", (int,), TRACKING.max_age,
         "frames a track may go unseen, neither detected nor followed by its visual "
         "tracker, before it is removed (a track its visual tracker holds lives on "
         "without detections; one a key frame missed is lost meanwhile: predicted, not "
-        "shown, recoverable with its ID)",
-        **_range(0, MAX_GAP, integer=True)),
+        "shown, recoverable with its ID)", **_tracker_range("max_age")),
     Key("Tracker.ScoreDecay", (int, float), TRACKING.score_decay,
-        "factor per frame applied to a bridged track's last detection score", _fraction,
-        "a number in (0, 1]"),
+        "factor per frame applied to a bridged track's last detection score",
+        **_tracker_range("score_decay")),
     Key("Tracker.Workers", (int,), TRACKING.workers,
         "threads updating the visual trackers of different objects in parallel",
-        **_range(1, MAX_THREADS, integer=True)),
+        **_tracker_range("workers")),
     Key("Tracker.Regime.Enabled", (bool, str), "auto",
         "slow/normal/fast regime control: auto (on for live sources and --realtime, off "
         "for batch runs over files), true or false",
@@ -276,9 +283,24 @@ KEYS: dict[str, Key] = {key.name: key for key in SCHEMA}
 def defaults() -> dict[str, Any]:
     """The default value of every key, by dotted name; relative default paths (``out``)
     resolve against the current folder, ``asset:NAME`` against the asset cache."""
-    base = Path.cwd()
+    base = current_folder()
     return {key.name: resolve_path(key.default, base) if key.path else key.default
             for key in SCHEMA}
+
+
+def current_folder() -> Path:
+    """The current folder, which command-line and default paths resolve against.
+
+    A shell can stay in a folder that was removed (``rmdir`` from elsewhere): then
+    ``getcwd`` fails, and this is a :class:`ConfigError` saying so, not a
+    ``FileNotFoundError`` from deep inside."""
+    try:
+        return Path.cwd()
+    except FileNotFoundError:
+        raise ConfigError("the current folder no longer exists (it was removed); cd to an "
+                          "existing folder and run again") from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read the current folder: {exc.strerror or exc}") from None
 
 
 def _is_section(dotted: str) -> bool:
@@ -329,7 +351,7 @@ def validate_value(name: str, value: Any, origin: str) -> Any:
         hint = f" (did you mean '{close[0]}'?)" if close else ""
         if name in RETIRED:
             hint = f" ({RETIRED[name]})"
-        raise ConfigError(f"{origin}: unknown key '{name}'{hint}")
+        raise ConfigError(f"{origin}: unknown key {shown(name)}{hint}")
     if value is None:
         if key.nullable:
             return None
@@ -340,34 +362,28 @@ def validate_value(name: str, value: Any, origin: str) -> Any:
     if wrong_type:
         wanted = " or ".join(t.__name__ for t in key.types)
         raise ConfigError(
-            f"{origin}: '{name}' must be {wanted}, got {type(value).__name__} {value!r}")
+            f"{origin}: '{name}' must be {wanted}, got {type(value).__name__} {shown(value)}")
     if isinstance(value, float) and not math.isfinite(value):
-        raise ConfigError(f"{origin}: '{name}' must be a finite number, got {value!r}")
+        raise ConfigError(f"{origin}: '{name}' must be a finite number, got {shown(value)}")
     if key.path and isinstance(value, str):
         _check_path(name, value, origin)
     if key.check is not None and not key.check(value):
         expect = key.expect() if callable(key.expect) else key.expect
-        raise ConfigError(f"{origin}: '{name}' must be {expect}, got {_shown(value)}")
+        raise ConfigError(f"{origin}: '{name}' must be {expect}, got {shown(value)}")
     return value
-
-
-def _shown(value: Any, limit: int = 80) -> str:
-    """``repr(value)``, shortened to ``limit`` characters for a one-line message."""
-    text = repr(value)
-    return text if len(text) <= limit else f"{text[:limit - 5]}...{text[-2:]}"
 
 
 def _check_path(name: str, value: str, origin: str) -> None:
     """Refuse a path no file system can hold: a NUL byte, an overlong component or path."""
     if "\0" in value:
-        raise ConfigError(f"{origin}: '{name}' contains a NUL byte: {_shown(value)}")
+        raise ConfigError(f"{origin}: '{name}' contains a NUL byte: {shown(value)}")
     if "://" in value:  # a stream URL: OpenCV's business, not a file name
         return
     encoded = os.fsencode(value)
     longest = max((len(part) for part in encoded.split(b"/")), default=0)
     if longest > NAME_MAX:
         raise ConfigError(f"{origin}: '{name}' has a path component of {longest} bytes "
-                          f"(the file system allows {NAME_MAX}): {_shown(value)}")
+                          f"(the file system allows {NAME_MAX}): {shown(value)}")
     if len(encoded) > PATH_MAX:
         raise ConfigError(f"{origin}: '{name}' is a path of {len(encoded)} bytes "
                           f"(the file system allows {PATH_MAX})")
@@ -448,12 +464,20 @@ def _read_config_text(path: Path) -> str:
         raise ConfigError(f"cannot read config file {path}: {reason}") from None
 
 
-def check_yaml_depth(text: str, origin: str, limit: int = MAX_YAML_DEPTH) -> None:
+def check_yaml_depth(text: str, origin: str, limit: int = MAX_YAML_DEPTH, *,
+                     refuse_aliases: bool = False) -> None:
     """Refuse YAML nested deeper than ``limit`` before it is composed (the composer
-    recurses once per level, so ``[[[[...]]]]`` 10000 deep would be a RecursionError).
-    The parser's events are read in a loop, without recursion."""
+    recurses once per level, so ``[[[[...]]]]`` 10000 deep would be a RecursionError),
+    and with ``refuse_aliases`` any YAML alias (``*a``): nine levels of aliases to lists
+    of nine (the "billion laughs", 484 bytes) are 9^9 strings once expanded, gigabytes
+    and minutes of any code that walks or formats the value, and a config has no use
+    for one.  The parser's events are read in a loop, without recursion, and never
+    built into nodes."""
     depth = 0
     for event in yaml.parse(text):
+        if refuse_aliases and isinstance(event, yaml.AliasEvent):
+            raise ConfigError(f"{origin}: line {event.start_mark.line + 1}: YAML aliases "
+                              f"are not allowed in a config (*{event.anchor[:40]})")
         if isinstance(event, yaml.CollectionStartEvent):
             depth += 1
             if depth > limit:
@@ -461,6 +485,22 @@ def check_yaml_depth(text: str, origin: str, limit: int = MAX_YAML_DEPTH) -> Non
                                   f"deeper than {limit} levels")
         elif isinstance(event, yaml.CollectionEndEvent):
             depth -= 1
+
+
+def load_yaml(text: str, origin: str) -> Any:
+    """The one place config YAML is read (a config file, a ``--set`` value): depth and
+    aliases checked on the parser's events (:func:`check_yaml_depth`), composed once,
+    duplicate keys refused, then built with ``yaml.SafeLoader``'s constructors (what
+    ``yaml.safe_load`` gives).  Raises :class:`ConfigError` naming ``origin``; a syntax
+    error stays a ``yaml.YAMLError`` for the caller to word."""
+    check_yaml_depth(text, origin, refuse_aliases=True)
+    loader = yaml.SafeLoader(text)
+    try:
+        root = loader.get_single_node()
+        _check_duplicate_keys(root, origin)
+        return None if root is None else loader.construct_document(root)
+    finally:
+        loader.dispose()
 
 
 def _check_duplicate_keys(root: yaml.Node | None, origin: str) -> None:
@@ -500,9 +540,7 @@ def load_config(path: str | Path | None) -> Config:
     origin = str(path)
     text = _read_config_text(path)
     try:
-        check_yaml_depth(text, origin)
-        _check_duplicate_keys(yaml.compose(text), origin)
-        tree = yaml.safe_load(text)
+        tree = load_yaml(text, origin)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" line {mark.line + 1}" if mark is not None else ""
@@ -513,7 +551,7 @@ def load_config(path: str | Path | None) -> Config:
     if not isinstance(tree, Mapping):
         raise ConfigError(f"{origin}: expected a mapping of sections, got {type(tree).__name__}")
     shipped = path.resolve() == DEFAULT_CONFIG
-    base = Path.cwd() if shipped else path.resolve().parent
+    base = current_folder() if shipped else path.resolve().parent
     for name, value in _flatten(tree):
         value = validate_value(name, value, origin)
         if KEYS[name].path:
@@ -534,17 +572,16 @@ def parse_override(text: str) -> tuple[str, Any]:
     name, sep, raw = text.partition("=")
     name = name.strip()
     if not sep or not name:
-        raise ConfigError(f"--set: expected Section.Key=value, got {text!r}")
+        raise ConfigError(f"--set: expected Section.Key=value, got {shown(text)}")
     if name in KEYS and KEYS[name].path:  # a path is taken literally, never as YAML
         raw = raw.strip()  # ('%06d.jpg', '*.jpg', '#1.avi' are not valid YAML scalars)
         if is_device_index(raw) and name == "Source.Path":  # a camera device index
             return name, int(raw)
-        return name, (resolve_path(raw, Path.cwd()) if raw else None)
+        return name, (resolve_path(raw, current_folder()) if raw else None)
     try:
-        check_yaml_depth(raw, f"--set {name}")
-        value = yaml.safe_load(raw) if raw.strip() else None
+        value = load_yaml(raw, f"--set {name}") if raw.strip() else None
     except yaml.YAMLError:
-        raise ConfigError(f"--set {name}: cannot parse value {_shown(raw)}") from None
+        raise ConfigError(f"--set {name}: cannot parse value {shown(raw)}") from None
     return name, value
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from objecttracker.core.errors import MAX_LINE_BYTES
 from tests.conftest import REPO_ROOT, demo_video, shared_path
 
 SCRIPT = "objecttracker.py"
@@ -40,6 +41,7 @@ def assert_bad_input(proc: subprocess.CompletedProcess, out: Path, *fragments: s
     assert len(lines) == 1, proc.stderr
     assert "Traceback" not in proc.stderr
     line = lines[0]
+    assert len(line.encode("utf-8", "surrogateescape")) <= MAX_LINE_BYTES, line
     for fragment in fragments:
         assert fragment in line, line
     assert not (out / "results.txt").exists()

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from objecttracker.network.labels import LABELS_DIR, available_datasets, load_labels, resolve_class_filter
+from objecttracker.network.labels import (LABELS_DIR, LIST_ALL_BYTES, available_datasets, load_labels,
+                                          resolve_class_filter)
 from objecttracker.core.errors import UserError
 
 SIZES = {"coco": 80, "voc": 20, "kitti": 8, "openimages": 601, "pet": 37}
@@ -85,7 +86,11 @@ def test_unknown_class_lists_valid_ones(dataset: str, name: str) -> None:
     message = str(info.value)
     assert "\n" not in message
     assert f"'{name}'" in message and dataset in message
-    assert all(label in message for label in labels)
+    if len(", ".join(labels).encode()) <= LIST_ALL_BYTES:  # few: every one listed
+        assert all(label in message for label in labels)
+    else:  # many: the label file that lists them all, and the closest names
+        assert str(LABELS_DIR / f"{dataset.lower()}.txt") in message
+        assert "closest: " in message or "none is close" in message
 
 
 def test_unknown_dataset_lists_the_five() -> None:

@@ -52,19 +52,25 @@ IDs start at 1 for each :class:`MultiObjectTracker` and are never reused.
 from __future__ import annotations
 
 import itertools
+import math
+import numbers
+from collections.abc import Iterable, Mapping
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from enum import Enum
 from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
+from objecttracker.core.errors import UserError, shown
 from objecttracker.core.types import Box, Detection, TrackedObject
+from objecttracker.network.base import finite_detection
 from objecttracker.network.profiles import GENERIC
 from objecttracker.tracker import appearance
 from objecttracker.tracker.geometry import buffered, iou_matrix
 from objecttracker.tracker.kalman import BoxKalman
-from objecttracker.tracker.single import TrackerUpdate, VisualTracker, create_visual_tracker
+from objecttracker.tracker.single import (TRACKER_TYPES, TrackerUpdate, VisualTracker,
+                                          create_visual_tracker, validate_tracker)
 
 VisualFactory = Callable[..., VisualTracker]  # (lib, kind, *, psr_threshold) -> tracker
 MOTION_ONLY = "NONE"
@@ -172,26 +178,164 @@ def match(tracks: list[Box], detections: list[Box], min_iou: float,
             [j for j in range(len(detections)) if j not in matched_d])
 
 
+MAX_GAP = 1_000_000  # frames a track may go unseen (the schema's other gap keys share it)
+MAX_THREADS = 64  # visual-tracker workers (and onnxruntime threads: 300 made it crash)
+
+
+class TrackerSettingsError(UserError, ValueError):
+    """A :class:`TrackerSettings` value out of its range or choices: a ``ValueError`` to
+    a library user, a one-line :class:`UserError` to the command line."""
+
+
+@dataclass(frozen=True)
+class Bound:
+    """The valid values of one numeric setting: ``low`` to ``high`` (``low`` itself
+    excluded with ``open_low``), whole numbers only with ``integer``.
+
+    The one statement of a ``Tracker.*`` range: :class:`TrackerSettings` checks its
+    fields against these, and the config schema's checks and messages are made from the
+    same ones (:func:`tracker_bound`)."""
+
+    low: float
+    high: float
+    open_low: bool = False
+    integer: bool = False
+
+    def holds(self, value: Any) -> bool:
+        """Whether ``value`` is a finite number (an integer where asked) in range;
+        ``bool`` is never a number here."""
+        kind = numbers.Integral if self.integer else numbers.Real
+        if isinstance(value, bool) or not isinstance(value, kind):
+            return False
+        if not self.integer and not math.isfinite(value):
+            return False
+        return (value > self.low if self.open_low else value >= self.low) \
+            and value <= self.high
+
+    @property
+    def expect(self) -> str:
+        """What :meth:`holds` wants, for an error message ("a number in (0, 1]")."""
+        if self.integer:
+            return f"an integer >= {self.low} and <= {self.high}"
+        return f"a number in {'(' if self.open_low else '['}{self.low:g}, {self.high:g}]"
+
+
+def _bounded(default: float, bound: Bound) -> Any:
+    """A :class:`TrackerSettings` field with its default and its :class:`Bound`."""
+    return field(default=default, metadata={"bound": bound})
+
+
 @dataclass(frozen=True)
 class TrackerSettings:
     """How a :class:`MultiObjectTracker` tracks: the ``Tracker.*`` keys it reads, whose
     defaults in the config's schema are these (so the library and a run track alike).
     ``high_score`` is the generic one; a run resolves ``auto`` per model
-    (:mod:`objecttracker.network.profiles`)."""
+    (:mod:`objecttracker.network.profiles`).
+
+    Every field is checked when the settings are made (``Tracker(max_age=-5)`` raises
+    :class:`TrackerSettingsError`, a ``ValueError``, naming the field and its range): the
+    numbers against the :class:`Bound` in their field's metadata, ``lib`` and ``kind``
+    against the visual trackers there are (or ``NONE``, the motion model alone)."""
 
     lib: str = "opencv"
     kind: str = "MEDIANFLOW"
-    iou_threshold: float = 0.2
-    low_iou_threshold: float = 0.5
-    iou_buffer: float = 0.5
-    high_score: float = GENERIC.high_score
-    min_hits: int = 2
-    max_age: int = 30
-    psr_threshold: float = 7.0
-    score_decay: float = 0.95
-    workers: int = 1
-    appearance_weight: float = 1.0
-    reid_similarity: float = 0.8
+    iou_threshold: float = _bounded(0.2, Bound(0, 1, open_low=True))
+    low_iou_threshold: float = _bounded(0.5, Bound(0, 1, open_low=True))
+    iou_buffer: float = _bounded(0.5, Bound(0, 2))
+    high_score: float = _bounded(GENERIC.high_score, Bound(0, 1, open_low=True))
+    min_hits: int = _bounded(2, Bound(1, 1000, integer=True))
+    max_age: int = _bounded(30, Bound(0, MAX_GAP, integer=True))
+    psr_threshold: float = _bounded(7.0, Bound(0, 1000, open_low=True))
+    score_decay: float = _bounded(0.95, Bound(0, 1, open_low=True))
+    workers: int = _bounded(1, Bound(1, MAX_THREADS, integer=True))
+    appearance_weight: float = _bounded(1.0, Bound(0, 10))
+    reid_similarity: float = _bounded(0.8, Bound(0, 1))
+
+    def __post_init__(self) -> None:
+        """Refuse a value out of range or an unknown tracker at once, with the field's
+        name (``replace`` and ``Tracker(**changes)`` come through here too)."""
+        for name in ("lib", "kind"):
+            if not isinstance(getattr(self, name), str):
+                raise TrackerSettingsError(f"tracker setting '{name}' must be a str, got "
+                                           f"{type(getattr(self, name)).__name__}")
+        if self.lib.strip().lower() not in TRACKER_TYPES:
+            raise TrackerSettingsError(f"tracker setting 'lib' must be one of "
+                                       f"{', '.join(TRACKER_TYPES)}, got {shown(self.lib)}")
+        if self.kind.strip().upper() != MOTION_ONLY:
+            try:
+                validate_tracker(self.lib, self.kind)
+            except UserError as exc:
+                raise TrackerSettingsError(f"tracker setting 'kind': {exc} (or {MOTION_ONLY}: "
+                                           "the motion model alone)") from None
+        for item in fields(self):
+            bound = item.metadata.get("bound")
+            value = getattr(self, item.name)
+            if bound is not None and not bound.holds(value):
+                raise TrackerSettingsError(f"tracker setting '{item.name}' must be "
+                                           f"{bound.expect}, got {shown(value)}")
+
+
+def tracker_bound(name: str) -> Bound:
+    """The :class:`Bound` of :class:`TrackerSettings` field ``name`` (``max_age``)."""
+    return next(item.metadata["bound"] for item in fields(TrackerSettings)
+                if item.name == name)
+
+
+def checked_frame(frame: Any, call: str) -> np.ndarray | None:
+    """``frame`` if it is an image array (or ``None``: the motion model needs no
+    pixels); else a ``TypeError`` naming ``call``'s argument."""
+    if frame is None or (isinstance(frame, np.ndarray) and frame.ndim in (2, 3)):
+        return frame
+    what = f"ndarray of {frame.ndim} dimensions" if isinstance(frame, np.ndarray) \
+        else type(frame).__name__
+    raise TypeError(f"{call}: frame must be an image (numpy array, H x W x 3 BGR) or None, "
+                    f"got {what}")
+
+
+def checked_detections(detections: Any, call: str) -> list[Detection]:
+    """The library boundary of :meth:`MultiObjectTracker.update`: ``detections`` as a list
+    of :class:`Detection` whose box is 4 numbers, ``score`` a number, ``class_id`` an
+    integer and ``label`` a str.
+
+    Wrong types are a ``TypeError`` naming the argument and what it must be (not an
+    ``AttributeError`` from deep inside).  A box given as a list or an array of 4 numbers
+    becomes a tuple of floats.  A detection with a non-finite box or score is dropped, as the
+    pipeline's sanitising (:func:`objecttracker.network.base.sanitize_detections`) drops
+    it: no NaN reaches a track.
+    """
+    if isinstance(detections, (str, bytes, Mapping, np.ndarray, Detection)) \
+            or not isinstance(detections, Iterable):
+        raise TypeError(f"{call}: detections must be a list of Detection, got "
+                        f"{type(detections).__name__}")
+    checked: list[Detection] = []
+    for index, det in enumerate(detections):
+        where = f"{call}: detections[{index}]"
+        if not isinstance(det, Detection):
+            raise TypeError(f"{where} must be a Detection(box, score, class_id, label), got "
+                            f"{type(det).__name__} {shown(det)}")
+        box = det.box
+        if isinstance(box, (str, bytes, Mapping)) or not isinstance(box, Iterable) \
+                or len(box := tuple(box)) != 4 or not all(_is_number(v) for v in box):
+            raise TypeError(f"{where}.box must be (x, y, w, h), 4 numbers, got "
+                            f"{type(det.box).__name__} {shown(det.box)}")
+        if not _is_number(det.score):
+            raise TypeError(f"{where}.score must be a number, got "
+                            f"{type(det.score).__name__} {shown(det.score)}")
+        if isinstance(det.class_id, bool) or not isinstance(det.class_id, numbers.Integral):
+            raise TypeError(f"{where}.class_id must be an int, got "
+                            f"{type(det.class_id).__name__} {shown(det.class_id)}")
+        if not isinstance(det.label, str):
+            raise TypeError(f"{where}.label must be a str, got "
+                            f"{type(det.label).__name__} {shown(det.label)}")
+        if type(det.box) is not tuple:  # a list or an array: the tuple of floats a Box is
+            det = Detection(tuple(float(v) for v in box), det.score, det.class_id, det.label)
+        if finite_detection(det):
+            checked.append(det)
+    return checked
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 class MultiObjectTracker:
@@ -203,7 +347,8 @@ class MultiObjectTracker:
         ``changes`` (its field names: ``Tracker(kind="MOSSE", iou_buffer=0.5)``)."""
         settings = replace(settings or TrackerSettings(), **changes)
         self.settings = settings
-        self.lib, self.kind = settings.lib, settings.kind
+        self.lib = settings.lib
+        self.kind = MOTION_ONLY if settings.kind.strip().upper() == MOTION_ONLY else settings.kind
         self._visual_factory = visual_factory or create_visual_tracker
         self.iou_threshold = settings.iou_threshold
         self.iou_buffer = settings.iou_buffer
@@ -274,7 +419,13 @@ class MultiObjectTracker:
         ``confirm_new``: the detection was asked for (the GUI's *Run now*), so every
         track it places is shown on this frame: new tracks start confirmed and
         tentative ones it matches are confirmed (``min_hits`` does not apply).
+
+        ``frame``: the BGR image (``None`` with ``kind="NONE"``); ``detections``: a list
+        of :class:`Detection`.  Wrong types raise ``TypeError``; a detection with a
+        non-finite box or score is dropped (:func:`checked_detections`).
         """
+        frame = checked_frame(frame, "Tracker.update")
+        detections = checked_detections(detections, "Tracker.update")
         for track in self._tracks:
             track.box = track.kalman.predict()
             track.frames_since_detection += 1
@@ -414,6 +565,7 @@ class MultiObjectTracker:
         A track its visual tracker follows on this frame counts as seen; one that
         nothing has placed for more than ``max_age`` frames is removed.
         """
+        frame = checked_frame(frame, "Tracker.track")
         alive: list[_Track] = []
         for track in self._tracks:
             track.frames_since_detection += 1

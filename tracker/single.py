@@ -26,7 +26,7 @@ from typing import Any, Callable
 import cv2
 import numpy as np
 
-from objecttracker.core.errors import UserError
+from objecttracker.core.errors import UserError, shown
 from objecttracker.core.extras import require
 from objecttracker.core.types import Box
 
@@ -92,14 +92,14 @@ def validate_tracker(lib: str, kind: str) -> tuple[str, str]:
     kind_n = str(kind).strip().upper()
     if lib_n not in TRACKER_TYPES:
         raise UserError(
-            f"unknown tracker library {str(lib)!r}; valid: {', '.join(TRACKER_TYPES)}"
+            f"unknown tracker library {shown(str(lib))}; valid: {', '.join(TRACKER_TYPES)}"
         )
     valid = TRACKER_TYPES[lib_n]
     if kind_n not in valid:
         owner = next((name for name, types in TRACKER_TYPES.items() if kind_n in types), None)
         hint = f" (that is a {owner} tracker)" if owner else ""
         raise UserError(
-            f"unknown tracker type {kind_n!r} for {lib_n}{hint}; valid: {', '.join(valid)}"
+            f"unknown tracker type {shown(kind_n)} for {lib_n}{hint}; valid: {', '.join(valid)}"
         )
     return lib_n, kind_n
 
@@ -306,7 +306,7 @@ class DlibCorrelationTracker(VisualTracker):
         except (TypeError, ValueError):
             threshold = float("nan")
         if not math.isfinite(threshold) or threshold <= 0:
-            raise UserError(f"psr_threshold must be a positive number, got {psr_threshold!r}")
+            raise UserError(f"psr_threshold must be a positive number, got {shown(psr_threshold)}")
         self._dlib: Any = require("dlib", "the dlib tracker (Tracker.Lib: dlib)")
         self.psr_threshold = threshold
         self._tracker: Any = None
