@@ -629,7 +629,7 @@ def _wrong_layout_real(tmp: Path, tud: Path):
 def _wrong_layout_tiny(tmp: Path, tud: Path):
     model = tmp / "tiny.onnx"
     tiny_onnx(model)
-    return (["--source", str(tud), "--set", f"Network.Model={model}"], [str(model), "[1, 7]"])
+    return (["--source", str(tud), "--set", f"Network.Model={model}"], ["model tiny.onnx", "[1, 7]"])
 
 
 def _cli_args(*args: str, fragments: list[str]) -> Builder:
