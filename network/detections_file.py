@@ -43,7 +43,8 @@ def read_mot_detections(path: str | Path, what: str = "detections file") -> np.n
     it in errors) as a float ``(N, >=7)`` array; an empty file gives ``(0, 7)``.
 
     Every problem (missing file, not text, a short or non-numeric row, a value that is
-    not finite, a frame number that is not an integer >= 1, a negative size) is one
+    not finite, a frame number that is not an integer >= 1, an id that is not an
+    integer, a negative size) is one
     :class:`UserError` line naming the file and row.  A well-formed file is read and
     checked in one vectorised pass; only a bad one is walked row by row for the message.
     """
@@ -74,10 +75,10 @@ def _well_formed(text: str) -> np.ndarray | None:
         return None
     if data.shape[1] < MIN_COLUMNS:
         return None
-    head = data[:, :MIN_COLUMNS]
-    frames = head[:, 0]
-    valid = (np.isfinite(head).all() and (frames >= 1).all()
-             and (frames == np.floor(frames)).all() and (head[:, 4:6] >= 0).all())
+    frames, ids = data[:, 0], data[:, 1]
+    valid = (np.isfinite(data).all() and (frames >= 1).all()
+             and (frames == np.floor(frames)).all() and (ids == np.floor(ids)).all()
+             and (data[:, 4:6] >= 0).all())
     return data if valid else None
 
 
@@ -100,11 +101,13 @@ def _rows_checked(text: str, path: Path, what: str) -> np.ndarray:
         if len(values) < MIN_COLUMNS:
             raise UserError(f"{where}: {len(values)} columns, a MOT row "
                             f"has at least {MIN_COLUMNS} (frame,id,x,y,w,h,score)")
-        if not all(np.isfinite(values[:MIN_COLUMNS])):
+        if not all(np.isfinite(values)):
             raise UserError(f"{where}: non-finite value in {shown(line)}")
         if values[0] < 1 or values[0] != int(values[0]):
             raise UserError(f"{where}: frame number must be an integer >= 1, "
                             f"got {shown(fields[0])}")
+        if values[1] != int(values[1]):
+            raise UserError(f"{where}: the id must be an integer, got {shown(fields[1])}")
         if values[4] < 0 or values[5] < 0:
             raise UserError(f"{where}: negative box size {shown(fields[4])}x"
                             f"{shown(fields[5])}")

@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 from typing import NoReturn
 
+from objecttracker.core.errors import MAX_LINE_BYTES, one_line
+
 #: The command's exit statuses: done; failed (internal error, a source that broke
 #: mid-run, a stall, every detection failed); bad input; then 128 + the signal that
 #: stopped the run cleanly: SIGHUP (the terminal closed), Ctrl-C, SIGTERM.
@@ -20,4 +22,5 @@ class OneLineParser(argparse.ArgumentParser):
     """argparse that reports a bad command line in one line, exit 2 (usage: ``--help``)."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see --help)\n")
+        line = one_line(f"{self.prog}: error: {message}", MAX_LINE_BYTES - len(" (see --help)"))
+        self.exit(EXIT_BAD_INPUT, f"{line} (see --help)\n")

@@ -265,6 +265,8 @@ CATALOG: tuple[Case, ...] = (
     Case("unknown-option", "--bogus on the command line",
          f"{BAD}: 'unrecognized arguments: --bogus (see --help)'"),
     Case("bad-option-value", "--quit-after soon", f"{BAD}: names --quit-after"),
+    Case("long-unknown-option", "a 100,000-character unknown option",
+         f"{BAD}: the option shown cut, the line within 300 bytes"),
     # -- hostile sources (tests/test_hostile_sources.py) ------------------------------------
     Case("mot-truncated-video",
          "a 30-frame AVI cut to 40 % beside a MOT seqinfo.ini (no img1/, laid out as PETS09-S2L1)",
@@ -347,6 +349,12 @@ CATALOG: tuple[Case, ...] = (
          "tests/test_hostile_eval.py::test_malformed_gt_or_results_is_one_line_naming_the_file_and_line"),
     Case("results-negative-height", "negative box height in a results file",
          f"{BAD}: names the file and line",
+         "tests/test_hostile_eval.py::test_malformed_gt_or_results_is_one_line_naming_the_file_and_line"),
+    Case("gt-nan-beyond-the-box", "NaN in a gt.txt column after the box (class, visibility, world)",
+         f"{BAD}: '<gt.txt>:3: non-finite value'",
+         "tests/test_hostile_eval.py::test_malformed_gt_or_results_is_one_line_naming_the_file_and_line"),
+    Case("results-fractional-id", "track id 2.5 in a results file",
+         f"{BAD}: '<SEQ.txt>:4: the id must be an integer'",
          "tests/test_hostile_eval.py::test_malformed_gt_or_results_is_one_line_naming_the_file_and_line"),
     Case("gt-binary", "gt.txt of binary bytes",
          f"{BAD}: 'not a text file'",
@@ -1528,7 +1536,9 @@ def test_two_signals_in_a_row_stop_cleanly(case_id: str, signum: int, status: in
     pytest.param("unknown-option", ["--bogus"], "unrecognized arguments: --bogus",
                  id="unknown-option"),
     pytest.param("bad-option-value", ["--quit-after", "soon"], "--quit-after",
-                 id="bad-option-value")])
+                 id="bad-option-value"),
+    pytest.param("long-unknown-option", ["--" + "x" * 100_000], "unrecognized arguments: --xxx",
+                 id="long-unknown-option")])
 def test_bad_command_line_is_one_line(case_id: str, args: list[str], fragment: str,
                                       tmp_path: Path) -> None:
     case_ids(case_id)

@@ -83,6 +83,8 @@ MALFORMED = {
     "gt-not-numbers": ("gt", on_line(2, 3, "x"), [":2: not a MOT row"]),
     "results-nan": ("results", on_line(3, 1, "nan"), [":3: non-finite value"]),
     "results-negative-height": ("results", on_line(7, 5, "-2"), [":7: negative box size"]),
+    "gt-nan-beyond-the-box": ("gt", on_line(3, 7, "nan"), [":3: non-finite value"]),
+    "results-fractional-id": ("results", on_line(4, 1, "2.5"), [":4: the id must be an integer"]),
 }
 
 
