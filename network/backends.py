@@ -30,6 +30,7 @@ import numpy as np
 
 from objecttracker.core.errors import UserError
 from objecttracker.core.extras import require
+from objecttracker.core.paths import native_path
 
 if TYPE_CHECKING:
     import onnxruntime as ort
@@ -547,14 +548,16 @@ def open_backend(model: str | Path, settings: BackendSettings = BackendSettings(
         raise UserError(f"unknown precision '{precision}'; valid: {', '.join(PRECISIONS)}")
     if precision != "f32" and key != "openvino":
         raise UserError(f"precision {precision} needs backend openvino ({name} runs f32)")
-    if key == "onnxruntime":
-        return OnnxRuntimeBackend(path, providers=providers, threads=threads,
-                                  spin_wait=spin_wait, input_size=input_size,
-                                  fallback_size=fallback_size)
-    if key == "opencv":
-        return OpenCVBackend(path, backend=opencv_backend, target=opencv_target,
-                             input_size=input_size, fallback_size=fallback_size)
-    if key == "openvino":
-        return OpenVINOBackend(path, threads=threads, precision=precision,
+    if key not in BACKENDS:
+        raise UserError(f"unknown inference backend '{name}'; valid: {', '.join(BACKENDS)}")
+    with native_path(path) as loadable:  # each backend reads the whole model here
+        if key == "onnxruntime":
+            return OnnxRuntimeBackend(Path(loadable), providers=providers, threads=threads,
+                                      spin_wait=spin_wait, input_size=input_size,
+                                      fallback_size=fallback_size)
+        if key == "opencv":
+            return OpenCVBackend(Path(loadable), backend=opencv_backend,
+                                 target=opencv_target, input_size=input_size,
+                                 fallback_size=fallback_size)
+        return OpenVINOBackend(Path(loadable), threads=threads, precision=precision,
                                input_size=input_size, fallback_size=fallback_size)
-    raise UserError(f"unknown inference backend '{name}'; valid: {', '.join(BACKENDS)}")

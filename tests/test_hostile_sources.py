@@ -344,3 +344,17 @@ def test_newline_in_the_output_path_keeps_the_report_one_line(tmp_path, tud_camp
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert proc.returncode == 0, proc.stderr
     assert len(lines) == 1 and lines[0].endswith("output in " + str(tmp_path) + "/o\\nut")
+
+
+@pytest.mark.parametrize("backend", ["onnxruntime", "opencv"])
+def test_a_model_whose_path_is_not_utf8_loads(backend: str, tmp_path: Path, tud_campus: Path,
+                                               yolox_model: Path) -> None:
+    """onnxruntime refuses such a str and OpenCV may crash on it: the backend gets
+    ``/proc/self/fd/N`` of the model (core.paths.native_path)."""
+    model = non_utf8(tmp_path, b"m\xff.onnx")
+    shutil.copy(yolox_model, model)
+    out = tmp_path / "out"
+    proc = run_cli("--no-gui", "--source", str(tud_campus), "--output", str(out),
+                   "--set", f"Network.Model={model}", "--set", f"Network.Backend={backend}",
+                   "--set", "Source.MaxFrames=5")
+    assert_complete_run(proc, out, 5)
