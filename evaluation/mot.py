@@ -36,10 +36,10 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import yaml
 
 from objecttracker.core.errors import UserError
 from objecttracker.core.types import FrameResult, RunSummary
+from objecttracker.core.yamlcheck import read_own_yaml
 from objecttracker.evaluation.datasets import (Frames, Sequence, find_sequences, load_gt,
                                                load_results, prepare, sequence_frames)
 from objecttracker.evaluation.metrics import (SequenceScore, combine, combine_speed, score_sequence,
@@ -145,8 +145,8 @@ def _read_summary(results_file: Path) -> dict[str, Any]:
                       results_file.parent / "summary.yml"):
         if candidate.is_file():
             try:  # optional metadata (speed, MaxFrames): an unusable summary is none
-                summary = yaml.safe_load(candidate.read_text(encoding="utf-8"))
-            except (OSError, UnicodeDecodeError, yaml.YAMLError):
+                summary = read_own_yaml(candidate)
+            except UserError:
                 return {}
             return summary if isinstance(summary, dict) else {}
     return {}

@@ -57,7 +57,7 @@ from objecttracker.evaluation.metrics import (LOWER_IS_BETTER, METRIC_NAMES, Seq
 from objecttracker.evaluation.mot import (DEFAULT_CONFIG, evaluate_sequence, jsonable, markdown,
                                           run_sequence, write_csv)
 from objecttracker.logger.progress import ProgressBar
-from objecttracker.pipeline.config import KEYS, load_config, resolve_path
+from objecttracker.pipeline.config import KEYS, load_config, load_yaml, resolve_path
 from objecttracker.pipeline.executor import run_jobs
 
 SPEED_KEYS = ("fps_pipeline", "fps_network", "fps_tracker")
@@ -129,10 +129,11 @@ def _path(value: Any, base: Path, what: str) -> Path | None:
 def load_spec(path: str | Path) -> SweepSpec:
     """Read and check a sweep file (keys, grid values, paths relative to the file)."""
     path = Path(path)
-    try:
-        tree = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise UserError(f"cannot read sweep file {path}: {exc.strerror or exc}") from None
+    try:  # read as a config is: depth, aliases and duplicate keys checked first
+        tree = load_yaml(path.read_text(encoding="utf-8"), str(path))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UserError(f"cannot read sweep file {path}: "
+                        f"{getattr(exc, 'strerror', None) or exc}") from None
     except yaml.YAMLError as exc:
         raise UserError(f"{path}: YAML syntax error: {exc}") from None
     if not isinstance(tree, dict):

@@ -83,6 +83,9 @@ class _Dumper(SAFE_DUMPER):  # type: ignore[misc, valid-type]
     pure-Python emitter would write it as ``"\\uDCFF"``, which reads back as that
     surrogate.  Every other string is represented as by :data:`SAFE_DUMPER`."""
 
+    def ignore_aliases(self, data: Any) -> bool:
+        return True  # no anchors: a reader of our files refuses aliases (alias bombs)
+
 
 def _represent_str(dumper: yaml.representer.SafeRepresenter, data: str) -> yaml.Node:
     return dumper.represent_str(data if data.isascii() else printable(data))

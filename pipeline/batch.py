@@ -61,10 +61,10 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
-import yaml
 
 from objecttracker.camera.sources import IMAGE_EXTENSIONS, VIDEO_EXTENSIONS
 from objecttracker.core.errors import UserError, shown
+from objecttracker.core.yamlcheck import read_own_yaml
 from objecttracker.logger.folder import (LOCK, RESULTS, RESULTS_PART, SUMMARY, OutputFolder,
                                          write_atomic, write_yaml)
 from objecttracker.logger.progress import ProgressBar
@@ -242,8 +242,8 @@ def is_complete(out: Path, config: Config, identity: Identity | None) -> bool:
     """Whether ``out`` holds a finished run of ``config`` over the source as it is now,
     ``identity`` (:func:`~objecttracker.pipeline.headless.source_identity`): to skip on resume."""
     try:
-        summary = yaml.safe_load((out / SUMMARY).read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError):
+        summary = read_own_yaml(out / SUMMARY)
+    except UserError:
         return False
     from objecttracker.pipeline.headless import judge
 
@@ -317,7 +317,7 @@ def _run_in(job: SourceJob, out: str, overrides: dict[str, Any],
 def _as_driver_sees_it(summary_path: Path, job: SourceJob) -> None:
     """A shipped run's summary with the driver's model and output paths, not the copies
     the worker ran on (so that it reads right, and a resume recognises it)."""
-    summary = yaml.safe_load(summary_path.read_text(encoding="utf-8"))
+    summary = read_own_yaml(summary_path)
     if isinstance(summary.get("config"), dict):
         summary["config"]["Network"]["Model"] = job.config.settings.network.model
         summary["config"]["Logger"]["Path"] = job.out

@@ -24,6 +24,7 @@ import yaml
 from objecttracker.camera.sources import MAX_FPS, MIN_FPS
 from objecttracker.core.assets import ASSET_PREFIX, resolve_asset
 from objecttracker.core.errors import ConfigError, shown
+from objecttracker.core.yamlcheck import check_yaml_depth
 from objecttracker.network.backends import (BACKENDS, OPENCV_BACKENDS, OPENCV_TARGETS, PRECISIONS,
                                             BackendSettings)
 from objecttracker.network.profiles import AUTO, resolved_thresholds
@@ -40,7 +41,6 @@ MAX_WORKERS = 16  # Network.Workers: each holds a detector of its own
 MAX_COUNT = 2**31 - 1  # frame counts: fits every int32 of OpenCV and onnxruntime
 MAX_RATE = 10_000.0  # frames per second of a measured capacity (regime, budget)
 MAX_CONFIG_BYTES = 1 << 20  # a config file is a few KB; 1 MiB is surely not one
-MAX_YAML_DEPTH = 32  # nesting of a config file or --set value (the schema needs 4)
 NAME_MAX = 255  # bytes in one path component (Linux file systems)
 #: The multi-object tracker's own defaults: the ``Tracker.*`` keys it reads take them.
 TRACKING = TrackerSettings()
@@ -462,29 +462,6 @@ def _read_config_text(path: Path) -> str:
     except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the name
         reason = getattr(exc, "strerror", None) or exc
         raise ConfigError(f"cannot read config file {path}: {reason}") from None
-
-
-def check_yaml_depth(text: str, origin: str, limit: int = MAX_YAML_DEPTH, *,
-                     refuse_aliases: bool = False) -> None:
-    """Refuse YAML nested deeper than ``limit`` before it is composed (the composer
-    recurses once per level, so ``[[[[...]]]]`` 10000 deep would be a RecursionError),
-    and with ``refuse_aliases`` any YAML alias (``*a``): nine levels of aliases to lists
-    of nine (the "billion laughs", 484 bytes) are 9^9 strings once expanded, gigabytes
-    and minutes of any code that walks or formats the value, and a config has no use
-    for one.  The parser's events are read in a loop, without recursion, and never
-    built into nodes."""
-    depth = 0
-    for event in yaml.parse(text):
-        if refuse_aliases and isinstance(event, yaml.AliasEvent):
-            raise ConfigError(f"{origin}: line {event.start_mark.line + 1}: YAML aliases "
-                              f"are not allowed in a config (*{event.anchor[:40]})")
-        if isinstance(event, yaml.CollectionStartEvent):
-            depth += 1
-            if depth > limit:
-                raise ConfigError(f"{origin}: line {event.start_mark.line + 1}: YAML nested "
-                                  f"deeper than {limit} levels")
-        elif isinstance(event, yaml.CollectionEndEvent):
-            depth -= 1
 
 
 def load_yaml(text: str, origin: str) -> Any:

@@ -24,12 +24,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-import yaml
-
 from objecttracker.core.errors import UserError, shown
 from objecttracker.core.types import RunSummary
+from objecttracker.core.yamlcheck import read_own_yaml
 from objecttracker.logger.folder import FRAMES, INCOMPLETE, SUMMARY
-from objecttracker.pipeline.config import check_yaml_depth, flat_keys, load_config, parse_override
+from objecttracker.pipeline.config import flat_keys, load_config, parse_override
 from objecttracker.pipeline.policies import (INPUT_SIZE, Decision, Observation, SchedulingPolicy,
                                              replay)
 from objecttracker.pipeline.schedulers import make_policy
@@ -61,24 +60,11 @@ def policy_for_run(summary: RunSummary, overrides: Mapping[str, Any] | None = No
 def read_record(path: Path) -> dict[str, Any]:
     """The mapping a run's YAML file (``summary.yml``, a frame file) holds.
 
-    Whatever is wrong with it (missing, unreadable, not UTF-8, invalid or too deeply
-    nested YAML, not a mapping) is one :class:`UserError` line naming the file: a
-    replay reads files a person may have edited or damaged.
+    Whatever is wrong with it (missing, unreadable, not UTF-8, invalid, too deeply
+    nested or aliased YAML, not a mapping) is one :class:`UserError` line naming the
+    file: a replay reads files a person may have edited or damaged.
     """
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise UserError(f"{path}: not a UTF-8 text file") from None
-    except OSError as exc:
-        raise UserError(f"cannot read {path}: {exc.strerror or exc}") from None
-    try:
-        check_yaml_depth(text, str(path))
-        record = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" line {mark.line + 1}:" if mark is not None else ""
-        raise UserError(f"{path}:{where} invalid YAML: "
-                        f"{getattr(exc, 'problem', None) or exc}") from None
+    record = read_own_yaml(path)
     if not isinstance(record, dict):
         raise UserError(f"{path}: expected a mapping, got {type(record).__name__}")
     return record

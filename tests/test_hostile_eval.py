@@ -216,6 +216,9 @@ def test_a_frame_file_beyond_the_run_is_reported(run_copy: Path) -> None:
 DAMAGED = {  # case id: (file, its new content, fragments after the file's path)
     "replay-frame-invalid-yaml": ("frames/000003.yml", b"frame: [3\n", [": line 2: invalid YAML"]),
     "replay-frame-scalar": ("frames/000003.yml", b"42\n", [": expected a mapping, got int"]),
+    "replay-frame-alias-bomb": ("frames/000003.yml",
+                                b"a: &a [x, x, x, x, x, x, x, x, x]\nb: &b [*a, *a, *a, *a, *a]\n",
+                                [": line 2: YAML aliases are not allowed in a run's file"]),
     "replay-frame-binary": ("frames/000003.yml", bytes(range(128, 256)),
                             [": not a UTF-8 text file"]),
     "replay-frame-bad-schedule": ("frames/000003.yml", b"frame: 3\nschedule:\n  decisions: [1]\n",
