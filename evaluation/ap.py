@@ -23,6 +23,7 @@ from typing import Any, Iterable, Iterator, Mapping
 
 import numpy as np
 
+from objecttracker.core.paths import native_path
 from objecttracker.tracker.geometry import iou_matrix
 
 
@@ -179,12 +180,14 @@ def iter_frames(source: str | Path, step: int = 1,
             if max_frames is not None and index > max_frames:
                 return
             if (index - 1) % step == 0:
-                image = cv2.imread(str(path))
+                with native_path(path) as readable:  # cv2 crashes on a non-UTF-8 str
+                    image = cv2.imread(readable)
                 if image is None:
                     raise ValueError(f"cannot read image {path}")
                 yield index, image
         return
-    capture = cv2.VideoCapture(str(source))
+    with native_path(source) as readable:
+        capture = cv2.VideoCapture(readable)  # opened while the descriptor is
     if not capture.isOpened():
         raise ValueError(f"cannot open video {source}")
     try:

@@ -23,9 +23,12 @@ frame.
 
 from __future__ import annotations
 
+import errno
 import math
 import os
 import secrets
+import shutil
+import tempfile
 import threading
 import weakref
 from dataclasses import dataclass
@@ -61,8 +64,25 @@ class RecordingInfo:
 
 
 def temporary_name(target: Path) -> Path:
-    """A fresh hidden name beside ``target`` that keeps its extension last."""
+    """A fresh hidden name beside ``target`` that keeps its extension last; in the
+    temporary folder when ``target``'s path is not UTF-8 (OpenCV's binding crashes on
+    such a name), moved onto it at the end all the same."""
+    name = f".objecttracker.{secrets.token_hex(4)}.tmp{target.suffix}"
+    try:
+        str(target).encode("utf-8")
+    except UnicodeEncodeError:
+        return Path(tempfile.gettempdir()) / name
     return target.with_name(f".{target.name}.{secrets.token_hex(4)}.tmp{target.suffix}")
+
+
+def _move(tmp: Path, target: Path) -> None:
+    """``tmp`` onto ``target``: atomically where both are on one file system."""
+    try:
+        os.replace(tmp, target)
+    except OSError as exc:
+        if exc.errno != errno.EXDEV:
+            raise
+        shutil.move(tmp, target)
 
 
 def _reason(error: OSError) -> str:
@@ -246,7 +266,7 @@ class VideoRecorder:
                 raise UserError(f"cannot record to {target}: the video came out empty "
                                 "(is the disk full?)")
             os.chmod(tmp, FILE_MODE)
-            os.replace(tmp, target)
+            _move(tmp, target)
         except OSError as exc:
             raise UserError(f"cannot record to {target}: {_reason(exc)}") from None
         finally:

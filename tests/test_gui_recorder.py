@@ -243,3 +243,17 @@ def test_an_unwritable_snapshot_path_is_one_user_error(tud_campus, tmp_path) -> 
         assert fragment in message and "\n" not in message, message
         assert message.startswith("cannot save snapshot "), message
     no_partial_files(tmp_path)
+
+
+def test_a_recording_into_a_folder_that_is_not_utf8_is_written(tmp_path) -> None:
+    """OpenCV's VideoWriter crashes on a str with an undecodable byte: it writes under
+    an ASCII temporary name, moved onto the target when done."""
+    import os
+
+    folder = Path(os.fsdecode(os.fsencode(tmp_path) + b"/rec\xff"))
+    folder.mkdir()
+    target = folder / "annotated.mp4"
+    with VideoRecorder().start(target, fps=10, size=(64, 48)) as recorder:
+        for i in range(5):
+            recorder.write(np.full((48, 64, 3), 40 * i, np.uint8))
+    assert target.stat().st_size > 0 and list(folder.iterdir()) == [target]
