@@ -221,10 +221,17 @@ def test_rerun_into_same_output_replaces_results(tmp_path: Path, tud_campus: Pat
 
 # -- interrupts --------------------------------------------------------------------------------
 
+def hangup_as_in_a_terminal() -> None:
+    """In the child: SIGHUP back to its default, as in a shell on a terminal (a test run
+    under ``nohup`` would hand the command an ignored SIGHUP, which it keeps ignored)."""
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
+
+
 def start_cli(*args: str) -> subprocess.Popen:
     """``objecttracker.py ARGS`` started in the background (text pipes)."""
     return subprocess.Popen([sys.executable, SCRIPT, *args], cwd=REPO_ROOT, env=cli_env(),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=hangup_as_in_a_terminal)
 
 
 def frame_files(out: Path) -> int:

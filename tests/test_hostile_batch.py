@@ -27,8 +27,8 @@ import pytest
 from tests.conftest import REPO_ROOT
 from tests.test_bad_inputs import folder_state, no_partial_files, stderr_lines, write_avi
 from tests.test_batch import FAST, batch_rows
-from tests.test_cli import (SCRIPT, cli_env, frame_files, model_args, read_yaml, run_cli,
-                            signal_after_frames)
+from tests.test_cli import (SCRIPT, cli_env, frame_files, hangup_as_in_a_terminal, model_args,
+                            read_yaml, run_cli, signal_after_frames)
 
 LOCK = ".objecttracker.lock"
 SOURCES = ("seqA", "seqB", "seqC")  # three names for TUD-Campus (symlinks)
@@ -51,7 +51,7 @@ def start_in_session(*args: str, stderr: int | object = subprocess.PIPE) -> subp
     shell starts a job: the group can then be signalled as a terminal signals it."""
     return subprocess.Popen([sys.executable, SCRIPT, *args], cwd=REPO_ROOT, env=cli_env(),
                             stdout=subprocess.DEVNULL, stderr=stderr, text=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=hangup_as_in_a_terminal)
 
 
 class Terminal:
@@ -66,8 +66,13 @@ class Terminal:
         self.proc = subprocess.Popen(
             [sys.executable, SCRIPT, *args], cwd=REPO_ROOT, env=cli_env(), stdin=slave,
             stdout=slave, stderr=slave, start_new_session=True,
-            preexec_fn=lambda: fcntl.ioctl(0, termios.TIOCSCTTY, 0))
+            preexec_fn=self._take_the_terminal)
         os.close(slave)
+
+    @staticmethod
+    def _take_the_terminal() -> None:
+        hangup_as_in_a_terminal()
+        fcntl.ioctl(0, termios.TIOCSCTTY, 0)
 
     def drain(self) -> None:
         """Read what the command wrote so far (a full terminal would block it)."""
