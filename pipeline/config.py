@@ -273,8 +273,8 @@ SCHEMA: tuple[Key, ...] = (
     Key("GUI.Enabled", (bool,), True, "show the GUI when a display is available"),
     Key("Watchdog.Seconds", (int, float), 60,
         "stop with an error naming the stage and the frame when one stage has worked "
-        "on one frame this long (waiting for input or for a paused source does not "
-        "count; 0: never)", **_range(0, 86_400)),
+        "on one frame this long (waiting for input, a paused source or a stopped "
+        "process does not count; 0: never)", **_range(0, 86_400)),
 )
 
 KEYS: dict[str, Key] = {key.name: key for key in SCHEMA}
