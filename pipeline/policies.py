@@ -302,12 +302,7 @@ class AdaptivePolicy(SchedulingPolicy):
             raise ValueError("max_interval and confirm_interval must be at least 1")
         self.max_interval = max_interval
         self.target_fps = target_fps
-        self.border_threshold = limits.border_threshold
-        self.border_fraction = limits.border_fraction
-        self.overlap_iou = limits.overlap_iou
-        self.motion_limit = limits.motion_limit
-        self.confirm_interval = limits.confirm_interval
-        self.uncertainty_limit = limits.uncertainty_limit
+        self.limits = limits
 
     def min_interval(self, obs: Observation) -> int:
         """The shortest detection interval the throughput budget allows (1 without one)."""
@@ -323,7 +318,7 @@ class AdaptivePolicy(SchedulingPolicy):
             return Decision(True, "first_frame")
         if obs.since_key < self.min_interval(obs):
             return Decision(False, "budget")
-        if obs.border_change is not None and obs.border_change >= self.border_threshold:
+        if obs.border_change is not None and obs.border_change >= self.limits.border_threshold:
             return Decision(True, "border_change")
         if obs.alarm is not None:
             return Decision(True, obs.alarm, anchor=False)
@@ -357,15 +352,15 @@ class AdaptivePolicy(SchedulingPolicy):
         acceleration = np.array([t.acceleration for t in tracks], np.float64)
         widths = np.maximum(boxes[:, 2], 1.0)
         pairs = np.triu(np.ones((len(tracks), len(tracks)), bool), 1)
-        in_contact = (iou_matrix(boxes, boxes) >= self.overlap_iou) & pairs
+        in_contact = (iou_matrix(boxes, boxes) >= self.limits.overlap_iou) & pairs
         now_out = self._at_edge(boxes, frame_size) if frame_size is not None else None
         horizon = min(self.max_interval, PLAN_HORIZON)
         for ahead in range(1, horizon + 1):
-            if ahead >= self.confirm_interval and not confirmed.all():
+            if ahead >= self.limits.confirm_interval and not confirmed.all():
                 return ahead, "new_track"
             future = boxes + velocity * ahead
             if len(tracks) > 1:
-                contact = (iou_matrix(future, future) >= self.overlap_iou) & pairs
+                contact = (iou_matrix(future, future) >= self.limits.overlap_iou) & pairs
                 if (contact & ~in_contact).any():
                     return ahead, "occlusion"
                 if (in_contact & ~contact).any():
@@ -374,11 +369,11 @@ class AdaptivePolicy(SchedulingPolicy):
                     and (self._at_edge(future, frame_size) & ~now_out).any():
                 return ahead, "border"
             if (np.hypot(velocity[:, 0], velocity[:, 1]) * ahead
-                    >= self.motion_limit * widths).any():
+                    >= self.limits.motion_limit * widths).any():
                 return ahead, "motion"
             drift = np.sqrt(position_std ** 2 + (velocity_std * ahead) ** 2
                             + (0.5 * acceleration * ahead ** 2) ** 2)
-            if (drift >= self.uncertainty_limit * widths).any():
+            if (drift >= self.limits.uncertainty_limit * widths).any():
                 return ahead, "uncertain"
         return (self.max_interval, "max_interval") if horizon == self.max_interval \
             else (horizon, "horizon")
@@ -395,7 +390,8 @@ class AdaptivePolicy(SchedulingPolicy):
     def measure_change(self, thumb: np.ndarray, key_thumb: np.ndarray) -> float:
         diff = np.abs(thumb - key_thumb)
         h, w = diff.shape
-        bh, bw = max(1, round(h * self.border_fraction)), max(1, round(w * self.border_fraction))
+        fraction = self.limits.border_fraction
+        bh, bw = max(1, round(h * fraction)), max(1, round(w * fraction))
         border = np.zeros(diff.shape, bool)
         border[:bh, :] = border[-bh:, :] = border[:, :bw] = border[:, -bw:] = True
         return float(diff[border].mean())

@@ -55,8 +55,8 @@ def test_two_converging_tracks_are_detected_as_they_touch_before_they_meet():
         return np.array([[100 + 3 * ahead, 100, 40, 80], [220 - 3 * ahead, 100, 40, 80]],
                         float)
 
-    assert iou_matrix(boxes(gap - 1), boxes(gap - 1))[0, 1] < policy.overlap_iou
-    assert policy.overlap_iou <= iou_matrix(boxes(gap), boxes(gap))[0, 1] < 0.2
+    assert iou_matrix(boxes(gap - 1), boxes(gap - 1))[0, 1] < policy.limits.overlap_iou
+    assert policy.limits.overlap_iou <= iou_matrix(boxes(gap), boxes(gap))[0, 1] < 0.2
     assert gap == 14  # contact (IoU 0.05) at 3.8 px of overlap: (80 + 3.8) / 6
 
 

@@ -487,7 +487,7 @@ def test_one_detection_overlapping_two_tracks_matches_one() -> None:
     ta = nearest(mot.tracks, a).id
     tb = nearest(mot.tracks, b).id
     between = (106.0, 100.0, 48.0, 96.0)  # IoU .78 with a, .55 with b: both pass the gate
-    assert iou(between, a) > iou(between, b) > mot.iou_threshold
+    assert iou(between, a) > iou(between, b) > mot.settings.iou_threshold
     shown = mot.update(frame, [det(between)])
     assert ids(shown) == [ta]  # b is unmatched: lost, not shown
     shown = mot.update(frame, [det(a), det(b)])

@@ -350,16 +350,6 @@ class MultiObjectTracker:
         self.lib = settings.lib
         self.kind = MOTION_ONLY if settings.kind.strip().upper() == MOTION_ONLY else settings.kind
         self._visual_factory = visual_factory or create_visual_tracker
-        self.iou_threshold = settings.iou_threshold
-        self.iou_buffer = settings.iou_buffer
-        self.low_iou_threshold = settings.low_iou_threshold
-        self.high_score = settings.high_score
-        self.min_hits = settings.min_hits
-        self.max_age = settings.max_age
-        self.psr_threshold = settings.psr_threshold
-        self.score_decay = settings.score_decay
-        self.appearance_weight = settings.appearance_weight
-        self.reid_similarity = settings.reid_similarity
         self._tracks: list[_Track] = []
         self._ids = itertools.count(1)
         self._first_detections = True
@@ -395,14 +385,14 @@ class MultiObjectTracker:
     @property
     def tracks(self) -> list[TrackedObject]:
         """The objects to show: confirmed tracks that are not lost."""
-        return [t.as_object(self.score_decay) for t in self._tracks
+        return [t.as_object(self.settings.score_decay) for t in self._tracks
                 if t.state is TrackState.CONFIRMED]
 
     @property
     def detected(self) -> list[TrackedObject]:
         """Every track a detection placed on the last frame, tentative ones included
         (what a look-ahead needs to fill in a track that is shown only later)."""
-        return [t.as_object(self.score_decay) for t in self._tracks
+        return [t.as_object(self.settings.score_decay) for t in self._tracks
                 if t.frames_since_detection == 0 and t.state is not TrackState.LOST]
 
     def motion(self) -> list[TrackMotion]:
@@ -430,8 +420,8 @@ class MultiObjectTracker:
             track.box = track.kalman.predict()
             track.frames_since_detection += 1
             track.frames_unseen += 1
-        high = [d for d in detections if d.score >= self.high_score]
-        low = [d for d in detections if d.score < self.high_score]
+        high = [d for d in detections if d.score >= self.settings.high_score]
+        low = [d for d in detections if d.score < self.settings.high_score]
         cue = self._appearance(frame, high + low)
         looks = {id(d): cue[i] for i, d in enumerate(high + low)} if cue is not None else {}
         matched, new = self._associate(frame, high, low, looks if cue is not None else None)
@@ -443,7 +433,8 @@ class MultiObjectTracker:
         kept: list[_Track] = []
         for track in self._tracks:
             if id(track) not in refreshed:
-                if track.state is TrackState.TENTATIVE or track.frames_unseen > self.max_age:
+                if track.state is TrackState.TENTATIVE \
+                        or track.frames_unseen > self.settings.max_age:
                     continue
                 track.state, track.visual, track.seed = TrackState.LOST, None, None
             kept.append(track)
@@ -474,29 +465,29 @@ class MultiObjectTracker:
         def assign(tracks: list[_Track], dets: list[Detection], min_iou: float,
                    buffer: float = 0.0) -> tuple[list[tuple[int, int]], list[int], list[int]]:
             return match([t.box for t in tracks], [d.box for d in dets], min_iou, buffer,
-                         similar(tracks, dets), self.appearance_weight)
+                         similar(tracks, dets), self.settings.appearance_weight)
 
-        pairs, left, new = assign(self._tracks, high, self.iou_threshold)
+        pairs, left, new = assign(self._tracks, high, self.settings.iou_threshold)
         matched = [(self._tracks[t], high[d]) for t, d in pairs]
         remaining = [self._tracks[i] for i in left]
-        if self.iou_buffer > 0 and remaining and new:
+        if self.settings.iou_buffer > 0 and remaining and new:
             # What plain IoU left apart, buffered IoU may still pair (C-BIoU's cascade).
             far = [high[j] for j in new]
-            pairs_far, left_far, new_far = assign(remaining, far, self.iou_threshold,
-                                                  self.iou_buffer)
+            pairs_far, left_far, new_far = assign(remaining, far, self.settings.iou_threshold,
+                                                  self.settings.iou_buffer)
             matched += [(remaining[t], far[d]) for t, d in pairs_far]
             new = [new[j] for j in new_far]
             remaining = [remaining[i] for i in left_far]
-        if self.reid_similarity > 0 and looks is not None and remaining and new:
+        if self.settings.reid_similarity > 0 and looks is not None and remaining and new:
             unplaced = [high[j] for j in new]
             found = reidentify(remaining, unplaced, [looks[id(d)] for d in unplaced],
-                               self.reid_similarity, frame.shape[1], frame.shape[0])
+                               self.settings.reid_similarity, frame.shape[1], frame.shape[0])
             matched += [(remaining[t], unplaced[d]) for t, d in found]
             taken_t, taken_d = {t for t, _ in found}, {d for _, d in found}
             remaining = [t for i, t in enumerate(remaining) if i not in taken_t]
             new = [j for k, j in enumerate(new) if k not in taken_d]
         candidates = [t for t in remaining if t.state is TrackState.CONFIRMED]
-        pairs_low, _, _ = assign(candidates, low, self.low_iou_threshold)
+        pairs_low, _, _ = assign(candidates, low, self.settings.low_iou_threshold)
         matched += [(candidates[t], low[d]) for t, d in pairs_low]
         return matched, new
 
@@ -517,7 +508,7 @@ class MultiObjectTracker:
                look: np.ndarray | None = None) -> _Track:
         track = _Track(next(self._ids), det.box, det.score, det.class_id, det.label,
                        BoxKalman(det.box), descriptor=look, observed=det.box)
-        if confirm or self._first_detections or self.min_hits <= 1:
+        if confirm or self._first_detections or self.settings.min_hits <= 1:
             track.state = TrackState.CONFIRMED
         track.seed = (frame, det.box)
         return track
@@ -535,7 +526,7 @@ class MultiObjectTracker:
         track.class_id, track.label = det.class_id, det.label
         track.frames_since_detection = track.frames_unseen = 0
         track.hits += 1
-        if confirm or track.state is TrackState.LOST or track.hits >= self.min_hits:
+        if confirm or track.state is TrackState.LOST or track.hits >= self.settings.min_hits:
             track.state = TrackState.CONFIRMED
         track.visual, track.seed = None, (frame, det.box)
 
@@ -543,8 +534,8 @@ class MultiObjectTracker:
                     detections: list[Detection]) -> np.ndarray | None:
         """The detections' colour descriptors; ``None`` where the cue is off or there
         are no pixels (the motion model alone tracks boxes without frames)."""
-        if self.appearance_weight <= 0 and self.reid_similarity <= 0 or not detections \
-                or frame is None:
+        cue_off = self.settings.appearance_weight <= 0 and self.settings.reid_similarity <= 0
+        if cue_off or not detections or frame is None:
             return None
         return appearance.describe(frame, [d.box for d in detections])
 
@@ -552,7 +543,8 @@ class MultiObjectTracker:
         if self.kind == MOTION_ONLY:
             return None
         try:
-            visual = self._visual_factory(self.lib, self.kind, psr_threshold=self.psr_threshold)
+            visual = self._visual_factory(self.lib, self.kind,
+                                          psr_threshold=self.settings.psr_threshold)
             visual.init(frame, box)
         except Exception:  # noqa: BLE001 - no area in the frame, or a library error:
             return None    # the motion model carries the track
@@ -570,7 +562,7 @@ class MultiObjectTracker:
         for track in self._tracks:
             track.frames_since_detection += 1
             track.frames_unseen += 1
-            if track.frames_unseen > self.max_age:
+            if track.frames_unseen > self.settings.max_age:
                 continue
             track.box = track.kalman.predict()
             alive.append(track)
