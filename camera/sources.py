@@ -44,6 +44,7 @@ import numpy as np
 
 from objecttracker.core.assets import missing_asset_hint
 from objecttracker.core.errors import UserError, one_line, shown
+from objecttracker.core.paths import fd_path, is_utf8
 
 log = logging.getLogger(__name__)
 
@@ -220,17 +221,6 @@ def _list_entries(folder: Path, extensions: frozenset[str]) -> list[Path]:
         raise UserError(f"cannot list folder {folder}: {_why_not_opened(folder, exc)}") \
             from None
     return sorted(found, key=_natural_key)
-
-
-def _opencv_can_take(text: str) -> bool:
-    """Whether OpenCV's Python binding can take ``text`` as a path or URL: it must be
-    UTF-8 (an undecodable byte in a file name, kept by Python as a surrogate escape,
-    crashes ``cv2.VideoCapture``)."""
-    try:
-        text.encode("utf-8")
-    except UnicodeEncodeError:
-        return False
-    return True
 
 
 @contextlib.contextmanager
@@ -511,7 +501,7 @@ def _open_video_file(path: Path, fps: float | None, *, kind: str,
     UTF-8 reaches OpenCV as ``/proc/self/fd/N`` of the file checked."""
     fd = _open_regular(path, "video")
     try:
-        name = str(path) if _opencv_can_take(str(path)) else f"/proc/self/fd/{fd}"
+        name = str(path) if is_utf8(str(path)) else fd_path(fd)
         capture, first = _capture_with_first(name)
     finally:
         os.close(fd)  # OpenCV holds its own descriptor
@@ -553,7 +543,7 @@ def _open_stream(url: str, fps: float | None, timeout_ms: int) -> FrameSource:
     retry without the timeouts when FFmpeg refuses the URL: an untimed retry is what
     could hang on a silent host.
     """
-    if not _opencv_can_take(url):
+    if not is_utf8(url):
         raise UserError(f"cannot open stream {url}: the URL is not valid UTF-8")
     params = [
         cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, int(timeout_ms),

@@ -12,6 +12,8 @@ import re
 import reprlib
 from typing import Any
 
+from objecttracker.core.paths import is_utf8
+
 __all__ = ["UserError", "ConfigError", "shown", "printable", "one_line", "MAX_LINE_BYTES"]
 
 #: The longest error line objecttracker prints (bytes of UTF-8), whatever the input.
@@ -44,11 +46,8 @@ def printable(text: str) -> str:
     not UTF-8 (Python keeps its byte ``0xff`` as the surrogate ``\\udcff``) shows as
     ``\\xff``.  Text that is UTF-8 already comes back as it is (the common case, one
     check)."""
-    try:
-        text.encode("utf-8")
+    if is_utf8(text):
         return text
-    except UnicodeEncodeError:
-        pass
     try:
         return text.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
     except UnicodeEncodeError:  # a lone surrogate that is no escaped byte

@@ -10,18 +10,31 @@ from pathlib import Path
 from typing import Iterator
 
 
-@contextmanager
-def native_path(path: str | Path) -> Iterator[str]:
-    """``path`` as text a native library can open: itself when it is UTF-8, else
-    ``/proc/self/fd/N`` of the file opened here, open while the block runs."""
-    text = str(path)
+def is_utf8(text: str) -> bool:
+    """Whether ``text`` is UTF-8 text, so a native library can take it as a path or URL
+    (a name's undecodable byte, kept by Python as a surrogate escape, is not)."""
     try:
         text.encode("utf-8")
     except UnicodeEncodeError:
-        fd = os.open(path, os.O_RDONLY)
-        try:
-            yield f"/proc/self/fd/{fd}"
-        finally:
-            os.close(fd)
+        return False
+    return True
+
+
+def fd_path(fd: int) -> str:
+    """The name an open file descriptor can be opened by again (Linux)."""
+    return f"/proc/self/fd/{fd}"
+
+
+@contextmanager
+def native_path(path: str | Path) -> Iterator[str]:
+    """``path`` as text a native library can open: itself when it is UTF-8, else
+    :func:`fd_path` of the file opened here, open while the block runs."""
+    text = str(path)
+    if is_utf8(text):
+        yield text
         return
-    yield text
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        yield fd_path(fd)
+    finally:
+        os.close(fd)

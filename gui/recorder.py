@@ -39,6 +39,7 @@ import cv2
 import numpy as np
 
 from objecttracker.core.errors import UserError
+from objecttracker.core.paths import is_utf8
 from objecttracker.gui.render import Size, fit
 from objecttracker.logger.folder import write_atomic
 
@@ -67,12 +68,10 @@ def temporary_name(target: Path) -> Path:
     """A fresh hidden name beside ``target`` that keeps its extension last; in the
     temporary folder when ``target``'s path is not UTF-8 (OpenCV's binding crashes on
     such a name), moved onto it at the end all the same."""
-    name = f".objecttracker.{secrets.token_hex(4)}.tmp{target.suffix}"
-    try:
-        str(target).encode("utf-8")
-    except UnicodeEncodeError:
-        return Path(tempfile.gettempdir()) / name
-    return target.with_name(f".{target.name}.{secrets.token_hex(4)}.tmp{target.suffix}")
+    token = secrets.token_hex(4)
+    if not is_utf8(str(target)):
+        return Path(tempfile.gettempdir()) / f".objecttracker.{token}.tmp{target.suffix}"
+    return target.with_name(f".{target.name}.{token}.tmp{target.suffix}")
 
 
 def _move(tmp: Path, target: Path) -> None:
