@@ -32,7 +32,8 @@ from objecttracker.network.registry import DetectorSettings
 from objecttracker.pipeline.policies import PlanLimits
 from objecttracker.pipeline.schedulers import scheduler_help, scheduler_names, scheduler_spec
 from objecttracker.pipeline.settings import Settings, from_values
-from objecttracker.tracker.multi import MAX_GAP, MAX_THREADS, TrackerSettings, tracker_bound
+from objecttracker.tracker.multi import (MAX_GAP, MAX_THREADS, MOTION_ONLY, TrackerSettings,
+                                         tracker_bound)
 from objecttracker.tracker.single import TRACKER_TYPES
 
 TRACKER_LIBS = tuple(TRACKER_TYPES)  # the visual tracker libraries: opencv, dlib
@@ -240,7 +241,8 @@ SCHEMA: tuple[Key, ...] = (
         "frames a track may go unseen, neither detected nor followed by its visual "
         "tracker, before it is removed (a track its visual tracker holds lives on "
         "without detections; one a key frame missed is lost meanwhile: predicted, not "
-        "shown, recoverable with its ID)", **_tracker_range("max_age")),
+        "shown, recoverable with its ID); at least the longest gap between detections "
+        "(Interval, adaptive: MaxInterval) with Type NONE", **_tracker_range("max_age")),
     Key("Tracker.ScoreDecay", (int, float), TRACKING.score_decay,
         "factor per frame applied to a bridged track's last detection score",
         **_tracker_range("score_decay")),
@@ -607,9 +609,14 @@ def check_run_settings(config: Config) -> None:
     if regime.slow_fps >= regime.fast_fps:
         raise ConfigError(f"{config.source}: 'Tracker.Regime.SlowFps' must be below "
                           f"'Tracker.Regime.FastFps'")
+    # A visual tracker places a track on frames without detections, so MaxAge may be
+    # shorter than the gap (a track it holds lives on; one it loses ends MaxAge frames
+    # later, as asked).  The motion model alone places nothing: every track would end
+    # before the next detection, and one that detection finds again would start anew.
     gap_key = scheduler_spec(settings).gap_key
-    if gap_key and settings.tracker.max_age < settings.value(gap_key):
+    motion_only = settings.tracker.type.strip().upper() == MOTION_ONLY
+    if motion_only and gap_key and settings.tracker.max_age < settings.value(gap_key):
         raise ConfigError(f"{config.source}: 'Tracker.MaxAge' ({settings.tracker.max_age}) "
-                          f"must be at least '{gap_key}' ({settings.value(gap_key)}), or a "
-                          "track its visual tracker loses is removed before the next "
-                          "detection")
+                          f"must be at least '{gap_key}' ({settings.value(gap_key)}) with "
+                          f"'Tracker.Type' {MOTION_ONLY}: only detections place its tracks, "
+                          "so every track would be removed before the next detection")

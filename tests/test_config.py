@@ -544,3 +544,66 @@ def test_the_library_tracker_s_defaults_are_the_config_s() -> None:
     shipped = tracker_settings(load_config(None).with_overrides(
         {"Tracker.HighScore": TrackerSettings().high_score}))
     assert shipped == TrackerSettings()
+
+
+# -- Tracker.MaxAge against the longest gap (check_run_settings) ------------------------------
+
+@pytest.mark.parametrize("kind", ["MEDIANFLOW", "KCF", "CORRELATION"])
+def test_max_age_under_the_gap_is_accepted_with_a_visual_tracker(kind: str) -> None:
+    """A visual tracker places a track on the frames between detections (MaxAge counts
+    frames neither it nor the detector placed the track), so a detection every 100000
+    frames and MaxAge 30 is a valid run: detection once, then the visual trackers."""
+    from objecttracker.pipeline.config import check_run_settings
+
+    lib = "dlib" if kind == "CORRELATION" else "opencv"
+    for scheduler, gap_key in (("interval", "Tracker.Interval"),
+                               ("adaptive", "Tracker.Adaptive.MaxInterval")):
+        check_run_settings(load_config(None).with_overrides({
+            "Tracker.Lib": lib, "Tracker.Type": kind, "Tracker.Scheduler": scheduler,
+            gap_key: 100000, "Tracker.MaxAge": 30}))
+
+
+@pytest.mark.parametrize("scheduler, gap_key", [("interval", "Tracker.Interval"),
+                                                ("adaptive", "Tracker.Adaptive.MaxInterval")])
+@pytest.mark.parametrize("spelling", ["NONE", "none"])
+def test_max_age_under_the_gap_is_refused_for_the_motion_model_alone(
+        scheduler: str, gap_key: str, spelling: str) -> None:
+    """With Tracker.Type NONE only detections place a track: MaxAge under the longest
+    gap would remove every track before the next detection.  One line naming both keys
+    and the type; MaxAge equal to the gap is accepted."""
+    from objecttracker.pipeline.config import check_run_settings
+
+    base = load_config(None).with_overrides({"Tracker.Type": spelling,
+                                             "Tracker.Scheduler": scheduler})
+    with pytest.raises(ConfigError) as info:
+        check_run_settings(base.with_overrides({gap_key: 100000, "Tracker.MaxAge": 30}))
+    message = str(info.value)
+    assert "\n" not in message
+    for fragment in ("'Tracker.MaxAge' (30)", f"'{gap_key}' (100000)", "'Tracker.Type' NONE"):
+        assert fragment in message, message
+    check_run_settings(base.with_overrides({gap_key: 30, "Tracker.MaxAge": 30}))
+
+
+def test_a_run_detecting_once_with_max_age_30_carries_its_tracks(tmp_path: Path,
+                                                                  tud_campus: Path,
+                                                                  yolox_model: Path) -> None:
+    """``--set Tracker.Interval=100000 --set Tracker.MaxAge=30`` headless on 40 frames of
+    TUD-Campus: accepted, one detection (frame 1), and MEDIANFLOW carries tracks of that
+    detection past frame 31, where MaxAge would have ended them without it."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, str(REPO_ROOT / "objecttracker.py"), "--no-gui", "--source",
+         str(tud_campus), "--output", str(out), "--set", f"Network.Model={yolox_model}",
+         "--set", "Tracker.Interval=100000", "--set", "Tracker.MaxAge=30",
+         "--set", "Source.MaxFrames=40"], cwd=REPO_ROOT, capture_output=True, text=True,
+        timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    summary = yaml.safe_load((out / "summary.yml").read_text())
+    assert summary["frames_out"] == 40 and summary["detections_run"] == 1
+    rows = [line.split(",") for line in (out / "results.txt").read_text().splitlines()]
+    first = {row[1] for row in rows if row[0] == "1"}
+    late = {row[1] for row in rows if int(row[0]) > 31}
+    assert first and late and late <= first, (first, late)

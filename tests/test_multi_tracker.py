@@ -13,7 +13,7 @@ MOSSE, the pipeline's bridging tracker, is also measured on the real TUD-Campus 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -22,8 +22,8 @@ import pytest
 
 from objecttracker.core.types import Detection
 from objecttracker.tracker.geometry import iou
-from objecttracker.tracker.multi import MultiObjectTracker, match
-from objecttracker.tracker.single import VisualTracker
+from objecttracker.tracker.multi import MultiObjectTracker, TrackerSettings, match
+from objecttracker.tracker.single import VisualTracker, create_visual_tracker
 from objecttracker.core.types import TrackedObject
 from objecttracker.core.types import Box
 
@@ -658,3 +658,192 @@ def test_a_visual_tracker_losing_confidence_is_reported_weak_before_lost() -> No
     assert reports == [(0, 0), (0, 0), (1, 0), (0, 1)]  # weak under 0.6, then lost
     mot.update(frame, [det((100.0, 100.0, 48.0, 96.0))])
     assert (mot.weak_in_last_frame, mot.lost_in_last_frame) == (0, 0)
+
+
+# --------------------------------------------------------------------------- real frames
+
+
+def read_gt(folder: Path) -> dict[int, dict[int, Box]]:
+    """A MOTChallenge ``gt/gt.txt`` as {frame: {pedestrian id: box}}."""
+    gt: dict[int, dict[int, Box]] = {}
+    for line in (folder / "gt" / "gt.txt").read_text().splitlines():
+        f, oid, x, y, w, h = (float(v) for v in line.split(",")[:6])
+        gt.setdefault(int(f), {})[int(oid)] = (x, y, w, h)
+    return gt
+
+
+def read_frame(folder: Path, index: int) -> np.ndarray:
+    frame = cv2.imread(str(folder / "img1" / f"{index:06d}.jpg"))
+    assert frame is not None, index
+    return frame
+
+
+@pytest.mark.parametrize("kind", ["NONE", "MEDIANFLOW"])
+def test_a_track_carried_out_of_the_frame_is_not_shown_and_ends(tud_campus: Path,
+                                                               kind: str) -> None:
+    """TUD-Campus: pedestrian 1 walks out on the right (frames 14-24); detected on
+    frames 14-22, then detection off.  The motion model carries the track out: shown
+    while its box is partly inside (as MOT ground truth is), never with a box wholly
+    outside (x >= width), not shown, followed or planned for from the frame it leaves,
+    and removed max_age frames later.  Before the fix the box went on to x = 645 ...
+    and the track was shown for max_age frames."""
+    gt, max_age = read_gt(tud_campus), 10
+    mot = MultiObjectTracker(kind=kind, max_age=max_age)
+    for f in range(14, 23):
+        frame = read_frame(tud_campus, f)
+        assert ids(mot.update(frame, [det(gt[f][1])])) == [1]
+    width = frame.shape[1]
+    partly_out = left = None
+    try:
+        for f in range(23, 23 + 3 * max_age):
+            shown = mot.track(read_frame(tud_campus, f))
+            assert all(t.box[0] < width and t.box[0] + t.box[2] > 0 for t in shown), (f, shown)
+            if shown and shown[0].box[0] + shown[0].box[2] > width:
+                partly_out = f
+            if not shown and left is None:
+                left = f
+            if left is not None:
+                assert shown == [] and mot.motion() == [] and mot.followed_visually == 0, f
+            if left is not None and f > left + max_age:
+                assert mot._tracks == [], f"frame {f}: removed max_age frames after leaving"
+    finally:
+        mot.close()
+    assert partly_out is not None and left is not None and partly_out < left < 40
+
+
+class RecordingFactory:
+    """The real visual trackers, noting each ``init``: (kind, frame, box)."""
+
+    def __init__(self) -> None:
+        self.inits: list[tuple[str, np.ndarray, Box]] = []
+
+    def __call__(self, lib: str, kind: str, **options) -> VisualTracker:
+        visual = create_visual_tracker(lib, kind, **options)
+        start = visual.init
+
+        def init(frame: np.ndarray, box: Box) -> None:
+            self.inits.append((visual.kind, frame, box))
+            start(frame, box)
+
+        visual.init = init
+        return visual
+
+
+def tud_run(folder: Path, last: int, switches: dict[int, dict[str, object]],
+            factory: RecordingFactory | None = None, **settings
+            ) -> tuple[MultiObjectTracker, dict[int, list[TrackedObject]]]:
+    """TUD-Campus: the ground truth of frame 1 as its detections, then ``track()``
+    alone to frame ``last``; before frame f, ``reconfigure`` with ``switches[f]``."""
+    gt = read_gt(folder)
+    mot = MultiObjectTracker(visual_factory=factory, **settings)
+    shown = {1: mot.update(read_frame(folder, 1), [det(b) for b in gt[1].values()])}
+    for f in range(2, last + 1):
+        if f in switches:
+            mot.reconfigure(replace(mot.settings, **switches[f]))
+        shown[f] = mot.track(read_frame(folder, f))
+    return mot, shown
+
+
+def close_to(got: list[TrackedObject], ref: list[TrackedObject]) -> float:
+    """Share of ``ref``'s tracks that ``got`` has, with the same ID, at IoU > 0.5."""
+    boxes = by_id(got)
+    return sum(t.id in boxes and iou(boxes[t.id].box, t.box) > 0.5 for t in ref) / len(ref)
+
+
+@pytest.mark.parametrize("new", ["MOSSE", "CSRT"])
+def test_reconfigure_to_another_visual_tracker_keeps_the_tracks(tud_campus: Path,
+                                                                new: str) -> None:
+    """KCF from frame 1, switched to ``new`` before frame 8 (as the GUI does): every
+    track that KCF followed gets a ``new`` tracker on frame 8, started on that frame
+    at the box shown there, the IDs go on, the boxes stay near a KCF-only run's, and
+    the next new track takes the next ID."""
+    try:
+        create_visual_tracker("opencv", new)
+    except Exception as exc:  # noqa: BLE001 - an OpenCV build without it
+        pytest.skip(f"{new} unavailable: {exc}")
+    switch, factory = 8, RecordingFactory()
+    ref, expected = tud_run(tud_campus, 11, {}, kind="KCF")
+    mot, shown = tud_run(tud_campus, switch - 1, {}, factory, kind="KCF")
+    try:
+        followed = mot.followed_visually
+        assert followed >= 4 and all(kind == "KCF" for kind, _, _ in factory.inits)
+        before = len(factory.inits)
+        mot.reconfigure(replace(mot.settings, kind=new))
+        assert mot.kind == new and mot.followed_visually == 0  # the KCF trackers dropped
+        frame = read_frame(tud_campus, switch)
+        shown[switch] = mot.track(frame)
+        started = factory.inits[before:]
+        assert len(started) == followed and all(kind == new for kind, _, _ in started)
+        assert all(seen is frame for _, seen, _ in started)
+        assert sorted(box for _, _, box in started) == sorted(t.box for t in shown[switch])
+        assert ids(shown[switch]) == ids(expected[switch]) == [1, 2, 3, 4, 5, 6]
+        for f in range(switch + 1, 12):
+            shown[f] = mot.track(read_frame(tud_campus, f))
+            assert close_to(shown[f], expected[f]) >= 0.8, f
+        assert {type(t.visual).__name__ for t in mot._tracks if t.visual} == {"OpenCVTracker"}
+        assert {t.visual.kind for t in mot._tracks if t.visual} == {new}
+        assert mot.followed_visually > 0
+        mot.update(frame, [det((560.0, 20.0, 40.0, 90.0))])  # somewhere no one is
+        assert 7 in ids(mot.detected)  # the ID counter goes on (not 1 again)
+    finally:
+        mot.close()
+        ref.close()
+
+
+def test_reconfigure_to_motion_only_and_back(tud_campus: Path) -> None:
+    """KCF, then NONE before frame 5 (the motion model alone: no visual tracker left,
+    the IDs go on), then KCF again before frame 9: every track not lost starts a KCF
+    tracker on frame 9 at its box there, and from frame 10 KCF carries them (their
+    boxes leave those of a run that stayed on the motion model)."""
+    factory = RecordingFactory()
+    blind, predicted = tud_run(tud_campus, 14, {5: {"kind": "NONE"}}, kind="KCF")
+    mot, shown = tud_run(tud_campus, 8, {5: {"kind": "NONE"}}, factory, kind="KCF")
+    try:
+        assert mot.kind == "NONE" and mot.followed_visually == 0
+        assert all(ids(shown[f]) == [1, 2, 3, 4, 5, 6] for f in range(5, 9))
+        before = len(factory.inits)
+        mot.reconfigure(replace(mot.settings, kind="KCF"))
+        frame = read_frame(tud_campus, 9)
+        shown[9] = mot.track(frame)
+        assert shown[9] == predicted[9]  # started on frame 9, first updated on frame 10
+        started = factory.inits[before:]
+        assert [kind for kind, _, _ in started] == ["KCF"] * 6
+        assert all(seen is frame for _, seen, _ in started)
+        assert sorted(box for _, _, box in started) == sorted(t.box for t in shown[9])
+        for f in range(10, 15):
+            shown[f] = mot.track(read_frame(tud_campus, f))
+            assert ids(shown[f]) == [1, 2, 3, 4, 5, 6] and mot.followed_visually >= 4, f
+            moved = sum(by_id(shown[f])[t.id].box != t.box for t in predicted[f])
+            assert moved >= 4, f
+    finally:
+        mot.close()
+        blind.close()
+
+
+def test_reconfigure_without_a_new_visual_tracker_keeps_the_visual_trackers(
+        tud_campus: Path) -> None:
+    """Only ``workers`` changes (a thread pool now): the KCF trackers are kept, so the
+    boxes are exactly a run's without the change."""
+    ref, expected = tud_run(tud_campus, 12, {}, kind="KCF")
+    mot, shown = tud_run(tud_campus, 12, {6: {"workers": 2, "iou_threshold": 0.3}},
+                         kind="KCF")
+    try:
+        assert mot.settings.workers == 2 and mot.settings.iou_threshold == 0.3
+        for f in range(2, 13):
+            assert [(t.id, t.box) for t in shown[f]] == [(t.id, t.box) for t in expected[f]], f
+    finally:
+        mot.close()
+        ref.close()
+
+
+def test_reconfigured_max_age_applies_from_the_next_frame(tud_campus: Path) -> None:
+    """The motion model alone, max_age 30: six frames unseen; max_age 3 from frame 8
+    removes every track on frame 8, with nothing left to recover."""
+    mot, shown = tud_run(tud_campus, 8, {8: {"max_age": 3}}, kind="NONE")
+    assert ids(shown[7]) == [1, 2, 3, 4, 5, 6] and shown[8] == [] and mot.motion() == []
+    with pytest.raises(TypeError, match="TrackerSettings"):
+        mot.reconfigure({"max_age": 3})
+    mot.reconfigure(TrackerSettings(kind="NONE"))
+    frame = read_frame(tud_campus, 9)
+    assert ids(mot.update(frame, [det((300.0, 200.0, 60.0, 150.0))])) == []
+    assert ids(mot.detected) == [7]  # tentative, with the next ID

@@ -46,6 +46,18 @@ tracker failed ends ``max_age`` frames later unless a detection finds it again. 
 frames since the last *detection* (``frames_since_detection``) still decay the score
 and tell :attr:`MultiObjectTracker.detected` which tracks a detection placed.
 
+A track whose box is wholly outside the frame on a frame without detections (carried
+out by its motion model) is *lost* there, as one a key frame missed: not shown or
+written, its visual tracker dropped, unseen from then on, so it ends ``max_age`` frames
+later unless a detection finds it again (a tentative one is removed at once).  A box
+partly inside stays as it is (people leaving are annotated so).  A confirmed track is
+not removed at once: every track takes part in the assignment's optimum (:func:`match`)
+and in re-identification, so removing it changes which detections the others get
+(PETS09-S2L1, adaptive scheduler: IDF1 81.6 % with the track lost, 76.2 % removed).
+
+:meth:`MultiObjectTracker.reconfigure` changes the settings between frames and keeps the
+tracks (a visual tracker of a new kind starts on the next frame, at the track's box).
+
 IDs start at 1 for each :class:`MultiObjectTracker` and are never reused.
 """
 
@@ -141,6 +153,9 @@ class _Track:
     # (frame, box) the visual tracker starts from, once a frame without detections
     # needs it: with a detection on every frame no visual tracker is ever built.
     seed: tuple[np.ndarray, Box] | None = field(default=None, repr=False)
+    # The visual-tracker kind changed (reconfigure): start one of the new kind on the
+    # next frame without detections, at the track's predicted box there.
+    reseed: bool = False
 
     def as_object(self, score_decay: float) -> TrackedObject:
         score = self.score * score_decay ** self.frames_since_detection
@@ -338,6 +353,35 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
+def _kind(settings: TrackerSettings) -> str:
+    """The visual-tracker kind to build, :data:`MOTION_ONLY` for any spelling of it."""
+    return MOTION_ONLY if settings.kind.strip().upper() == MOTION_ONLY else settings.kind
+
+
+def _visual_config(settings: TrackerSettings) -> tuple[str, str, float | None]:
+    """What a visual tracker is built from, normalised (``kcf`` is ``KCF``): the
+    visual trackers are rebuilt when it changes."""
+    if _kind(settings) == MOTION_ONLY:
+        return settings.lib.strip().lower(), MOTION_ONLY, None
+    lib, kind = validate_tracker(settings.lib, settings.kind)
+    return lib, kind, settings.psr_threshold if lib == "dlib" else None
+
+
+def _visual_pool(workers: int) -> ThreadPoolExecutor | None:
+    """The pool updating different tracks' visual trackers (none for one worker)."""
+    return ThreadPoolExecutor(workers, thread_name_prefix="visual") if workers > 1 else None
+
+
+def _off_screen(box: Box, frame: np.ndarray | None) -> bool:
+    """Whether ``box`` has no pixel in ``frame`` (never, without a frame: motion only
+    tracks boxes without pixels and knows no frame size)."""
+    if frame is None:
+        return False
+    height, width = frame.shape[:2]
+    x, y, w, h = box
+    return x >= width or y >= height or x + w <= 0 or y + h <= 0
+
+
 class MultiObjectTracker:
     """Keeps identities across frames; owned by the tracker thread alone."""
 
@@ -348,21 +392,50 @@ class MultiObjectTracker:
         settings = replace(settings or TrackerSettings(), **changes)
         self.settings = settings
         self.lib = settings.lib
-        self.kind = MOTION_ONLY if settings.kind.strip().upper() == MOTION_ONLY else settings.kind
+        self.kind = _kind(settings)
         self._visual_factory = visual_factory or create_visual_tracker
         self._tracks: list[_Track] = []
         self._ids = itertools.count(1)
         self._first_detections = True
         self.lost_in_last_frame = 0  # shown tracks whose visual tracker failed last frame
         self.weak_in_last_frame = 0  # shown tracks followed with confidence under WEAK
-        self._pool = ThreadPoolExecutor(settings.workers, thread_name_prefix="visual") \
-            if settings.workers > 1 else None
+        self._pool = _visual_pool(settings.workers)
 
     def close(self) -> None:
         """Stop the visual-tracker pool."""
         if self._pool is not None:
             self._pool.shutdown()
             self._pool = None
+
+    def reconfigure(self, settings: TrackerSettings) -> None:
+        """Track with ``settings`` from the next frame on, keeping every track: its ID,
+        Kalman state, appearance and lifetime counters (the GUI changes settings
+        mid-run; the ID counter goes on, so new tracks get new IDs).
+
+        Thresholds, ``max_age``, ``min_hits`` and the like apply from the next frame.  A
+        new visual tracker (``lib``, ``kind``, or dlib's ``psr_threshold``) drops the
+        old visual trackers: each track that had one (from ``NONE``: each track not
+        lost) starts one of the new kind on the next frame without detections, at its
+        box there after the Kalman prediction, so it is followed on without a detection;
+        a detection frame seeds them as usual.  A new ``workers`` replaces the thread
+        pool.  Call it between frames, from the thread that owns the tracker.
+        """
+        if not isinstance(settings, TrackerSettings):
+            raise TypeError(f"Tracker.reconfigure: settings must be TrackerSettings, got "
+                            f"{type(settings).__name__}")
+        old = self.settings
+        from_motion_only = self.kind == MOTION_ONLY
+        self.settings, self.lib, self.kind = settings, settings.lib, _kind(settings)
+        if settings.workers != old.workers:
+            self.close()  # idle between frames: shutting down waits for nothing
+            self._pool = _visual_pool(settings.workers)
+        if _visual_config(settings) == _visual_config(old):
+            return
+        for track in self._tracks:
+            had = track.visual is not None or track.reseed or (
+                from_motion_only and track.state is not TrackState.LOST)
+            # A pending seed starts the new kind from its detection frame by itself.
+            track.visual, track.reseed = None, had and track.seed is None
 
     def __enter__(self) -> MultiObjectTracker:
         return self
@@ -437,6 +510,7 @@ class MultiObjectTracker:
                         or track.frames_unseen > self.settings.max_age:
                     continue
                 track.state, track.visual, track.seed = TrackState.LOST, None, None
+                track.reseed = False
             kept.append(track)
         for j in new:
             kept.append(self._start(frame, high[j], confirm_new, looks.get(id(high[j]))))
@@ -528,7 +602,7 @@ class MultiObjectTracker:
         track.hits += 1
         if confirm or track.state is TrackState.LOST or track.hits >= self.settings.min_hits:
             track.state = TrackState.CONFIRMED
-        track.visual, track.seed = None, (frame, det.box)
+        track.visual, track.seed, track.reseed = None, (frame, det.box), False
 
     def _appearance(self, frame: np.ndarray | None,
                     detections: list[Detection]) -> np.ndarray | None:
@@ -555,7 +629,8 @@ class MultiObjectTracker:
         """Carry every track through a frame without detections.
 
         A track its visual tracker follows on this frame counts as seen; one that
-        nothing has placed for more than ``max_age`` frames is removed.
+        nothing has placed for more than ``max_age`` frames is removed.  One whose box
+        ends up wholly outside the frame is lost (see the module docstring).
         """
         frame = checked_frame(frame, "Tracker.track")
         alive: list[_Track] = []
@@ -566,12 +641,7 @@ class MultiObjectTracker:
                 continue
             track.box = track.kalman.predict()
             alive.append(track)
-        self._tracks = alive
-        for track in alive:
-            if track.seed is not None:
-                track.visual = self._new_visual(*track.seed)
-                track.seed = None
-        followed = [t for t in alive if t.visual is not None]
+        followed = self._start_visuals(frame, alive)
         if self._pool is not None and len(followed) > 1:
             updates = list(self._pool.map(lambda t: _safe_update(t.visual, frame), followed))
         else:
@@ -583,13 +653,37 @@ class MultiObjectTracker:
             1 for t, r in zip(followed, updates) if t.state is TrackState.CONFIRMED
             and r is not None and r.ok and r.confidence < WEAK_CONFIDENCE)
         for track, result in zip(followed, updates):
-            if result is not None and result.ok:
+            if result is not None and result.ok and not _off_screen(result.box, frame):
                 track.kalman.correct(result.box, _VISUAL_NOISE)
                 track.box = result.box
                 track.frames_unseen = 0  # the visual tracker still holds it
             else:  # the visual tracker lost it: the motion model bridges to the next detection
                 track.visual = None
+        kept: list[_Track] = []
+        for track in alive:
+            if _off_screen(track.box, frame):  # out of the picture: not shown
+                if track.state is TrackState.TENTATIVE:
+                    continue  # missed, as a tentative track a key frame misses: removed
+                track.state, track.visual = TrackState.LOST, None
+            kept.append(track)
+        self._tracks = kept
         return self.tracks
+
+    def _start_visuals(self, frame: np.ndarray | None, tracks: list[_Track]) -> list[_Track]:
+        """Start the visual trackers this frame needs; return the tracks to update.
+
+        A seeded track starts from its detection frame and is updated on this one; a
+        track reseeded by :meth:`reconfigure` starts on this frame at its predicted box,
+        which is all this frame can tell it, so its first update is on the next."""
+        started: set[int] = set()
+        for track in tracks:
+            if track.seed is not None:
+                track.visual = self._new_visual(*track.seed)
+            elif track.reseed:
+                track.visual = self._new_visual(frame, track.box)
+                started.add(id(track))
+            track.seed, track.reseed = None, False
+        return [t for t in tracks if t.visual is not None and id(t) not in started]
 
 
 def reidentify(tracks: list[_Track], detections: list[Detection], looks: list[np.ndarray],
