@@ -14,9 +14,11 @@ Three pieces, each usable on its own:
   bins the kinds for drawing, O(frames) in numpy.
 * :class:`TimelineWidget`, the drawing (GUI thread only): the kinds as a coloured strip
   (a lane each for detected, tracked, dropped), the three FPS figures as lines, both
-  over the frame index, and a marker on the current frame.  :meth:`~TimelineWidget.add`
-  only stores; the caller calls :meth:`~TimelineWidget.refresh` from its display timer,
-  which redraws only when something changed, and at most ``max_rate`` times a second.
+  over the frame index, a marker on the current frame, and the legend in a row of its
+  own above them (:class:`RowLegend`: it never covers a curve).
+  :meth:`~TimelineWidget.add` only stores; the caller calls
+  :meth:`~TimelineWidget.refresh` from its display timer, which redraws only when
+  something changed, and at most ``max_rate`` times a second.
 
 Typical use on the GUI thread, per display tick::
 
@@ -63,9 +65,9 @@ from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
-from PyQt5.QtCore import QRectF  # PyQt5 first: pyqtgraph then uses this binding
-from PyQt5.QtGui import QFont
-from PyQt5.QtWidgets import QVBoxLayout, QWidget
+from PyQt5.QtCore import QRectF, Qt  # PyQt5 first: pyqtgraph then uses this binding
+from PyQt5.QtGui import QFont, QResizeEvent
+from PyQt5.QtWidgets import QSizePolicy, QVBoxLayout, QWidget
 
 import pyqtgraph as pg  # isort: skip (after PyQt5 on purpose)
 
@@ -99,6 +101,8 @@ MIN_ALPHA = 110
 DOWNSAMPLE_FACTOR = 1.0
 #: Frames a :class:`FrameLog` holds for the GUI before it forgets the oldest.
 LOG_LIMIT = 100_000
+#: Legend columns tried, most first, until its row fits the widget's width.
+LEGEND_COLUMNS = (6, 3, 2)
 
 
 @dataclass(frozen=True)
@@ -309,6 +313,42 @@ def strip_image(counts: np.ndarray) -> np.ndarray:
     return image
 
 
+class RowLegend(pg.LegendItem):
+    """The timeline's legend, in a row of its own above the FPS plot.
+
+    Drawn inside the plot (pyqtgraph's ``addLegend``) it covered the curves: in the
+    GUI's 130-pixel timeline its 40 pixels were most of the FPS plot's height.  Here
+    the :class:`TimelineWidget`'s layout sizes and places it like a plot, so it never
+    overlaps a plot's data area; it cannot be dragged out of its row.  Clicking an
+    entry still hides or shows its curve."""
+
+    def __init__(self, columns: int = LEGEND_COLUMNS[0]) -> None:
+        super().__init__(colCount=columns, labelTextSize="8pt", frame=False)
+        self.layout.setContentsMargins(AXIS_WIDTH, 0, 0, 0)  # entries start over the data
+        self.layout.setHorizontalSpacing(4)
+        # As wide as its entries, never wider than the widget (fit_columns chooses the
+        # columns for its width); as tall as its rows.
+        self.setSizePolicy(QSizePolicy.Maximum, QSizePolicy.Fixed)
+        self.setMinimumWidth(0)
+
+    def updateSize(self) -> None:
+        """Its layout cell gives its size and place (pyqtgraph's moves it to 0, 0)."""
+        self.updateGeometry()
+
+    def fit_columns(self, width: float) -> None:
+        """As many columns (of :data:`LEGEND_COLUMNS`) as fit in ``width`` pixels."""
+        for columns in LEGEND_COLUMNS:
+            self.setColumnCount(columns)
+            if self.layout.effectiveSizeHint(Qt.PreferredSize).width() <= width:
+                return
+
+    def hoverEvent(self, ev: Any) -> None:
+        pass  # no drag offered
+
+    def mouseDragEvent(self, ev: Any) -> None:
+        ev.ignore()  # stays in its row
+
+
 class TimelineWidget(QWidget):
     """The timeline drawn with pyqtgraph: FPS lines above, the kind strip below.
 
@@ -341,10 +381,13 @@ class TimelineWidget(QWidget):
         self.graphics.setObjectName("timeline-graphics")
         self.graphics.ci.layout.setContentsMargins(2, 2, 2, 2)
         self.graphics.ci.layout.setSpacing(0)
-        self.fps_plot: pg.PlotItem = self.graphics.addPlot(row=0, col=0)
-        self.strip_plot: pg.PlotItem = self.graphics.addPlot(row=1, col=0)
-        self.graphics.ci.layout.setRowStretchFactor(0, 2)
-        self.graphics.ci.layout.setRowStretchFactor(1, 1)
+        self.legend = RowLegend()  # a row above the plots: it never covers a curve
+        self.graphics.ci.addItem(self.legend, row=0, col=0)
+        self.graphics.ci.layout.setAlignment(self.legend, Qt.AlignLeft | Qt.AlignVCenter)
+        self.fps_plot: pg.PlotItem = self.graphics.addPlot(row=1, col=0)
+        self.strip_plot: pg.PlotItem = self.graphics.addPlot(row=2, col=0)
+        self.graphics.ci.layout.setRowStretchFactor(1, 2)
+        self.graphics.ci.layout.setRowStretchFactor(2, 1)
 
         fps = self.fps_plot
         fps.setLabel("left", "FPS")
@@ -354,17 +397,16 @@ class TimelineWidget(QWidget):
         fps.getViewBox().setAutoVisible(y=True)  # the FPS axis fits the frames in view
         fps.setClipToView(True)
         fps.setDownsampling(auto=True, mode="peak")
-        legend = fps.addLegend(offset=(4, 4), colCount=6, labelTextSize="8pt",
-                               brush=(0, 0, 0, 150))
         self.curves: dict[str, pg.PlotDataItem] = {}
         for name, color in zip(FPS_NAMES, FPS_COLORS):
             self.curves[name] = fps.plot([], [], pen=pg.mkPen(color, width=1),
                                          name=f"{name} FPS", connect="finite",
                                          autoDownsampleFactor=DOWNSAMPLE_FACTOR)
+            self.legend.addItem(self.curves[name], f"{name} FPS")
         for kind in KINDS:  # legend entries for the strip's colours (no data)
-            legend.addItem(pg.ScatterPlotItem(symbol="s", size=8, pen=None,
-                                              brush=KIND_COLORS[kind]),
-                           KIND_NAMES[kind])
+            self.legend.addItem(pg.ScatterPlotItem(symbol="s", size=8, pen=None,
+                                                   brush=KIND_COLORS[kind]),
+                                KIND_NAMES[kind])
 
         strip = self.strip_plot
         strip.setXLink(fps)
@@ -396,6 +438,11 @@ class TimelineWidget(QWidget):
         layout.setContentsMargins(0, 0, 0, 0)
         layout.addWidget(self.graphics)
         self.setMinimumHeight(120)
+
+    def resizeEvent(self, event: QResizeEvent) -> None:
+        """Lay the legend out in as many columns as the new width takes."""
+        super().resizeEvent(event)
+        self.legend.fit_columns(event.size().width() - 4)  # less the layout's margins
 
     # -- data ------------------------------------------------------------------------
     def add(self, records: Iterable[TimelineRecord] | TimelineRecord) -> int:

@@ -16,7 +16,9 @@ import pytest
 pytest.importorskip("PyQt5.QtWidgets")
 pytest.importorskip("pyqtgraph")
 
+from PyQt5.QtCore import QRectF  # noqa: E402
 from PyQt5.QtGui import QImage  # noqa: E402
+from PyQt5.QtWidgets import QApplication  # noqa: E402
 
 from objecttracker.core.types import FrameResult  # noqa: E402
 from objecttracker.gui.timeline import (INITIAL_CAPACITY, KIND_COLORS, KINDS,  # noqa: E402
@@ -277,3 +279,34 @@ def test_refresh_is_throttled_to_max_rate_and_no_change_is_lost(qtbot) -> None:
     assert widget.refresh(force=True) and widget.refreshes == 3  # the end of a run
     now[0] += 1.0
     assert not widget.refresh()  # nothing new
+
+
+@pytest.mark.parametrize("width, height", [(800, 130), (1200, 220), (480, 130)])
+def test_the_legend_never_covers_the_plots(qtbot, width: int, height: int) -> None:
+    """The legend has a row of its own above the plots: its scene rectangle meets
+    neither plot's data area (its view box, where the curves and the strip are drawn),
+    at the GUI's height (130 px) and at other sizes; narrow, it takes more rows rather
+    than push the plots out of the widget.  It still names the three FPS curves and
+    the three kinds."""
+    widget = TimelineWidget(max_rate=None)
+    qtbot.addWidget(widget)
+    widget.resize(width, height)
+    widget.show()
+    qtbot.waitExposed(widget)
+    widget.add(records(1, 400))
+    assert widget.refresh()
+    QApplication.processEvents()  # the layout settles
+    legend = widget.legend.sceneBoundingRect()
+    inside = QRectF(0, 0, width, height)
+    assert not legend.isEmpty() and inside.contains(legend)
+    for plot in (widget.fps_plot, widget.strip_plot):
+        area = plot.getViewBox().sceneBoundingRect()
+        assert not legend.intersects(area), (legend, area)
+        assert inside.contains(area) and area.height() >= 15, area
+    view = widget.fps_plot.getViewBox().sceneBoundingRect()
+    for curve in widget.curves.values():  # what each line draws: clipped to its view box
+        line = curve.curve
+        drawn = line.mapRectToScene(line.boundingRect()).intersected(view)
+        assert not drawn.isEmpty() and not legend.intersects(drawn), curve.name()
+    assert [label.text for _, label in widget.legend.items] == [
+        "network FPS", "tracker FPS", "pipeline FPS", "detected", "tracked", "dropped"]
