@@ -9,8 +9,9 @@ cost per view does not grow with the source's resolution.
 from __future__ import annotations
 
 import colorsys
+from dataclasses import dataclass, replace
 from functools import lru_cache
-from typing import Iterable, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import cv2
 import numpy as np
@@ -37,6 +38,7 @@ def fit(frame_size: Size, box: Size) -> Size:
     return max(1, int(fw * scale)), max(1, int(fh * scale))
 
 
+@lru_cache(maxsize=4096)
 def id_color(track_id: int) -> tuple[int, int, int]:
     """A stable, well-separated BGR colour per track ID (golden-ratio hues)."""
     hue = (track_id * 0.618033988749895) % 1.0
@@ -83,18 +85,74 @@ def _label(canvas: np.ndarray, text: str, x: int, y: int, color: Sequence[int],
     return rect
 
 
+#: Box line widths with ``highlight``: the followed track's, and every other one's.
+HIGHLIGHT_THICKNESS, DIMMED_THICKNESS = 4, 1
+
+Trails = Mapping[int, Sequence[tuple[float, float]]]  # track ID -> points, image pixels
+
+
+@dataclass(frozen=True)
+class TrackStyle:
+    """How :func:`draw_tracks` draws: labels (``"7 person"``), with the score
+    (``"7 person 0.83"``), and the box line width in pixels."""
+
+    labels: bool = True
+    scores: bool = False
+    thickness: int = 2
+
+
+DEFAULT_STYLE = TrackStyle()
+
+
 def draw_tracks(canvas: np.ndarray, objects: Iterable, scale: float, *,
-                labels: bool = True, thickness: int = 2) -> np.ndarray:
-    """Tracked objects (``.id``, ``.box``, ``.label``) as boxes coloured by ID; labels
-    that would cover each other are moved apart."""
-    taken: list[Rect] = []
+                highlight: int | None = None, trails: Trails | None = None,
+                style: TrackStyle = DEFAULT_STYLE, **changes: Any) -> np.ndarray:
+    """Tracked objects (``.id``, ``.box``, ``.label``; ``.score`` with ``scores``) as
+    boxes coloured by ID.  ``style``, with ``changes`` to its fields
+    (``labels=False``, ``scores=True``, ``thickness=1``), says how.
+
+    ``trails`` (ID -> points in image pixels, oldest first, e.g.
+    :meth:`objecttracker.gui.tracks.TrackHistory.trails`) are drawn as lines in the ID's
+    colour.  ``highlight`` (an ID) draws that box thick and every other one thin, so a
+    followed person stands out.  Every line (trails, then boxes) is drawn before any
+    label, so in a crowd no box covers another's label; labels that would cover each
+    other are moved apart (the highlighted one keeps its place)."""
+    if changes:
+        style = replace(style, **changes)
+    objects = list(objects)
+    if trails:
+        _draw_trails(canvas, trails, scale, style.thickness, highlight)
     for obj in objects:
         x, y, w, h = (float(v) * scale for v in obj.box)
-        color = id_color(obj.id)
-        cv2.rectangle(canvas, (int(x), int(y)), (int(x + w), int(y + h)), color, thickness)
-        if labels:
-            _label(canvas, f"{obj.id} {obj.label}", int(x), int(y) - 1, color, taken)
+        cv2.rectangle(canvas, (int(x), int(y)), (int(x + w), int(y + h)), id_color(obj.id),
+                      _box_thickness(obj.id, style.thickness, highlight))
+    if style.labels:
+        taken: list[Rect] = []
+        # The highlighted label first: the others make way for it.
+        for obj in sorted(objects, key=lambda o: o.id != highlight):
+            text = f"{obj.id} {obj.label} {float(obj.score):.2f}" if style.scores \
+                else f"{obj.id} {obj.label}"
+            _label(canvas, text, int(float(obj.box[0]) * scale),
+                   int(float(obj.box[1]) * scale) - 1, id_color(obj.id), taken)
     return canvas
+
+
+def _box_thickness(track_id: int, thickness: int, highlight: int | None) -> int:
+    if highlight is None:
+        return thickness
+    return max(HIGHLIGHT_THICKNESS, thickness) if track_id == highlight else DIMMED_THICKNESS
+
+
+def _draw_trails(canvas: np.ndarray, trails: Trails, scale: float, thickness: int,
+                 highlight: int | None) -> None:
+    """Each trail as one open polyline (one OpenCV call per track, no Python per pixel);
+    thinner than the boxes, except the highlighted track's."""
+    for track_id, points in trails.items():
+        if len(points) < 2:
+            continue
+        path = np.rint(np.asarray(points, np.float32) * scale).astype(np.int32)
+        width = thickness if track_id == highlight else max(1, thickness // 2)
+        cv2.polylines(canvas, [path.reshape(-1, 1, 2)], False, id_color(track_id), width)
 
 
 def draw_detections(canvas: np.ndarray, detections: Iterable, scale: float) -> np.ndarray:
