@@ -372,6 +372,11 @@ class ImageListSource(FrameSource):
             is_live=False,
         )
 
+
+    @property
+    def files(self) -> tuple[Path, ...]:
+        """The image files, in frame order (the GUI's slider preview reads them)."""
+        return tuple(self._files)
     def read(self) -> np.ndarray | None:
         if self._closed:
             return None
@@ -732,6 +737,7 @@ class _StartedAt(FrameSource):
 
     def __init__(self, inner: FrameSource, skipped: int) -> None:
         self.inner = inner
+        self.skipped = skipped
         count = inner.info.frame_count
         self.info = replace(inner.info, first_index=inner.info.first_index + skipped,
                             frame_count=max(0, count - skipped) if count else count)
@@ -741,6 +747,14 @@ class _StartedAt(FrameSource):
 
     def close(self) -> None:
         self.inner.close()
+
+
+def continued(source: FrameSource, frames_read: int) -> FrameSource:
+    """``source`` after a run read ``frames_read`` frames from it: the same open source,
+    numbered on from there (a run that goes on with other settings)."""
+    if isinstance(source, _StartedAt):
+        source, frames_read = source.inner, frames_read + source.skipped
+    return _StartedAt(source, frames_read) if frames_read else source
 
 
 def start_at(source: FrameSource, frame: int) -> FrameSource:

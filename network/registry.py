@@ -142,13 +142,25 @@ def model_file(model: str | Path) -> Path:
     return path
 
 
-def create_detector(settings: DetectorSettings) -> Detector:
-    """Build the detector ``settings`` describe (``architecture``: a registered name or
-    ``auto``).  Raises :class:`UserError` for anything the user can fix.
-    """
+@dataclass(frozen=True)
+class CheckedSettings:
+    """Detector settings found usable without loading the model: the decoder class
+    (``None``: auto), the model file, the dataset's labels and the class filter."""
+
+    cls: type[Detector] | None
+    decoder: bool
+    path: Path
+    labels: list[str]
+    class_filter: set[int] | None
+
+
+def check_detector_settings(settings: DetectorSettings) -> CheckedSettings:
+    """What :func:`create_detector` checks before it loads the model (architecture,
+    backend, thresholds, the model file, the class names), cheap enough to run before
+    a running detector is replaced.  Raises :class:`UserError`."""
     from objecttracker.network.common import NetworkDetector
 
-    names = available()
+    names = available()  # imports the registered architectures
     architecture, backend = settings.architecture, settings.backend.name
     confidence, nms, input_size = settings.confidence, settings.nms, settings.input_size
     key = architecture.strip().lower()
@@ -176,23 +188,30 @@ def create_detector(settings: DetectorSettings) -> Detector:
     if settings.backend.threads < 0:
         raise UserError(f"threads must be 0 (default) or positive, got "
                         f"{settings.backend.threads}")
-
     path = model_file(settings.model)
-
     labels = load_labels(settings.dataset)
     class_filter = resolve_class_filter(labels, list(settings.classes),
                                         settings.dataset.strip().upper())
-    if not decoder:
+    return CheckedSettings(cls, decoder, path, labels, class_filter)
+
+
+def create_detector(settings: DetectorSettings) -> Detector:
+    """Build the detector ``settings`` describe (``architecture``: a registered name or
+    ``auto``).  Raises :class:`UserError` for anything the user can fix.
+    """
+    checked = check_detector_settings(settings)
+    if not checked.decoder:
         # Registered classes take the settings as keywords (see the module docstring).
-        factory: Callable[..., Detector] = cls  # type: ignore[assignment]
+        factory: Callable[..., Detector] = checked.cls  # type: ignore[assignment]
         return factory(
-            path,
-            labels=labels,
-            class_filter=class_filter,
-            confidence=confidence,
-            nms=nms,
+            checked.path,
+            labels=checked.labels,
+            class_filter=checked.class_filter,
+            confidence=settings.confidence,
+            nms=settings.nms,
         )
-    return _create_decoder(cls, path, settings, labels, class_filter)
+    return _create_decoder(checked.cls, checked.path, settings, checked.labels,
+                           checked.class_filter)
 
 
 def _create_decoder(cls: type[Detector] | None, path: Path, settings: DetectorSettings,

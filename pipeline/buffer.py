@@ -56,13 +56,26 @@ class Playback:
         self.steps = 0  # frames allowed while paused
         self.period: float | None = None  # None: as fast as possible
         self._next_due: float | None = None
+        self._paused_since: float | None = None
+        self._paused_total = 0.0
 
-    def set(self, paused: bool, period: float | None) -> None:
+    def set(self, paused: bool, period: float | None, now: float = 0.0) -> None:
+        """Pause or play (at ``now``), one frame per ``period`` s or as fast as possible."""
         if paused != self.paused or period != self.period:
             self._next_due = None  # the pace restarts from now
+        if paused and self._paused_since is None:
+            self._paused_since = now
+        elif not paused and self._paused_since is not None:
+            self._paused_total += max(0.0, now - self._paused_since)
+            self._paused_since = None
         self.paused, self.period = paused, period
         if not paused:
             self.steps = 0
+
+    def paused_seconds(self, now: float) -> float:
+        """Seconds spent paused up to ``now``: not the pipeline's time (its FPS)."""
+        running = now - self._paused_since if self._paused_since is not None else 0.0
+        return self._paused_total + max(0.0, running)
 
     def step(self) -> bool:
         """One more frame while paused; ``False`` (nothing to do) while playing."""
@@ -122,6 +135,7 @@ class DelayedRealTimeBuffer:
         self._playback = Playback()  # the GUI's transport: pause, step, pace
         self._ended = False
         self._end_reason = "end_of_stream"
+        self._input_end: str | None = None  # the camera reads no more: why (end_input)
         self._aborted: str | None = None
         self._results: deque[Any] = deque()  # tracker output, in frame order
         self._results_closed = False
@@ -157,8 +171,13 @@ class DelayedRealTimeBuffer:
         finish what they hold) or play it, as fast as possible (``frame_period`` None)
         or one frame per ``frame_period`` seconds."""
         with self._cond:
-            self._playback.set(paused, frame_period)
+            self._playback.set(paused, frame_period, time.monotonic())
             self._cond.notify_all()
+
+    def paused_seconds(self) -> float:
+        """Seconds the source has been paused so far (the GUI's transport)."""
+        with self._cond:
+            return self._playback.paused_seconds(time.monotonic())
 
     def step(self) -> None:
         """While paused: let the camera read one more frame."""
@@ -169,9 +188,9 @@ class DelayedRealTimeBuffer:
     def wait_for_turn(self) -> bool:
         """Camera side, before each read: wait while paused (until a step or play) and
         until the next frame is due; ``False`` once aborted.  Waiting here is on purpose:
-        the watchdog does not count it."""
+        the watchdog does not count it.  ``False`` too once :meth:`end_input` was called."""
         with self._cond:
-            while self._aborted is None:
+            while self._aborted is None and self._input_end is None:
                 wait = self._playback.turn(time.monotonic())
                 if wait == 0.0:
                     return True
@@ -219,11 +238,21 @@ class DelayedRealTimeBuffer:
             self._slots.append(DropRun(index, index, reason, timestamp, timestamp, now, now))
 
     def finish(self, reason: str = "end_of_stream") -> None:
-        """The source has no more frames; ``reason`` goes into the run's summary."""
+        """The source has no more frames; ``reason`` goes into the run's summary (the
+        one :meth:`end_input` gave, when the camera stopped for it)."""
         with self._cond:
             self._watchdog.reading(None, 0.0)
             self._ended = True
-            self._end_reason = reason
+            self._end_reason = self._input_end or reason
+            self._cond.notify_all()
+
+    def end_input(self, reason: str) -> None:
+        """Read no more frames, but finish the ones read: the camera stops before its
+        next read and every frame already in the buffer is detected and tracked as
+        usual, so the run ends cleanly on a frame boundary with ``reason``."""
+        with self._cond:
+            if self._input_end is None:
+                self._input_end = reason
             self._cond.notify_all()
 
     # -- what the scheduler reads (under the lock) --------------------------------------

@@ -46,6 +46,8 @@ from objecttracker.tracker.single import validate_tracker
 ResultSink = Callable[[FrameResult], None]
 #: ``Network.Workers: 0`` runs at most this many network threads.
 MAX_AUTO_WORKERS = 4
+#: The end reason of a run stopped by :meth:`Pipeline.hand_over`: its parts live on.
+HANDOVER = "handover"
 #: Seconds the stages get to finish their frame after the run ends or is stopped, after
 #: a second stop signal, and after the watchdog fired; a stage still inside a library
 #: call then is abandoned (``abandoned_stages`` in the summary).
@@ -214,10 +216,15 @@ def tracker_kind(config: Config) -> tuple[str, str]:
 
 @dataclass
 class RunParts:
-    """What a run is built from: its frame source and one detector per network thread."""
+    """What a run is built from: its frame source and one detector per network thread;
+    a run that goes on from one :meth:`Pipeline.hand_over` ended also has its tracker
+    (the tracks and their IDs) and, with the same detectors, the input sides' measured
+    costs (not measured again)."""
 
     source: FrameSource
     detectors: list[Detector]
+    tracker: MultiObjectTracker | None = None
+    input_costs: dict[int, float] | None = None
 
 
 def open_parts(config: Config, *, realtime: bool = False, source: FrameSource | None = None,
@@ -243,23 +250,37 @@ def open_parts(config: Config, *, realtime: bool = False, source: FrameSource | 
         undo.callback(source.close)
         if wrap_source is not None:
             source = wrap_source(source)
-        detectors: list[Detector] = []
         if detector is not None:
-            detectors.append(detector)
+            detectors = [detector]
             undo.callback(detector.close)
         else:
-            live = source.info.is_live or realtime
-            count = 1 if detector_factory else network_workers(config, live=live)
-            for _ in range(count):
-                built = detector_factory(config) if detector_factory \
-                    else build_detector(config, count)
+            detectors = open_detectors(config, live=source.info.is_live or realtime,
+                                       size=source.info.size,
+                                       detector_factory=detector_factory)
+            for built in detectors:
                 undo.callback(built.close)
-                detectors.append(built)
-            probe_detector(detectors[0], source.info.size, settings.network.model)
         if wrap_detector is not None:
             detectors = [wrap_detector(d) for d in detectors]
         undo.pop_all()
     return RunParts(source, detectors)
+
+
+def open_detectors(config: Config, *, live: bool, size: tuple[int, int] | None,
+                   detector_factory: Callable[[Config], Detector] | None = None
+                   ) -> list[Detector]:
+    """The run's detectors, one per network thread (one from ``detector_factory``),
+    the first probed on frames of ``size``; on failure those built are closed again."""
+    count = 1 if detector_factory else network_workers(config, live=live)
+    with ExitStack() as undo:
+        detectors: list[Detector] = []
+        for _ in range(count):
+            built = detector_factory(config) if detector_factory \
+                else build_detector(config, count)
+            undo.callback(built.close)
+            detectors.append(built)
+        probe_detector(detectors[0], size, config.settings.network.model)
+        undo.pop_all()
+    return detectors
 
 
 class Pipeline:
@@ -272,6 +293,7 @@ class Pipeline:
     detector this way).
     ``keep_images``: results carry their frame (``FrameResult.image``) for display
     sinks; without it a frame's image is released as soon as the tracker is done.
+    Without a tracker in ``parts`` the configured one is built.
     """
 
     def __init__(self, config: Config, *, realtime: bool = False,
@@ -284,6 +306,8 @@ class Pipeline:
         settings = self.settings = config.settings
         self.visual_factory = visual_factory
         self.keep_images = keep_images
+        self.tracker = parts.tracker  # built by the tracker thread when not given
+        self.realtime = realtime
         # From here on the pipeline owns the parts: close() releases them.
         self.source: FrameSource = parts.source
         self._workers = [_NetworkWorker(d, _Counters()) for d in parts.detectors]
@@ -299,10 +323,12 @@ class Pipeline:
             # Seconds between a live source's frames (0 when unknown): a read may take that
             # long on top of the watchdog, and the look-ahead releases a frame one period on.
             self.frame_period = 1.0 / info.fps if self.live and info.fps else 0.0
+            sizing = self._input_sizing(parts.input_costs)
+            self.input_costs = dict(sizing.calibrated_ms) if sizing is not None else None
             self.buffer = DelayedRealTimeBuffer(settings.source.buffer_size, self.policy,
                                                 live=self.live, read_slack=self.frame_period,
                                                 network_workers=len(self._workers),
-                                                sizing=self._input_sizing())
+                                                sizing=sizing)
         except BaseException:
             self.close()
             raise
@@ -360,10 +386,11 @@ class Pipeline:
         self.buffer.finish(reason)
 
     # -- input size (Network.InputSize: auto) ----------------------------------------
-    def _input_sizing(self) -> InputSizing | None:
+    def _input_sizing(self, costs: dict[int, float] | None) -> InputSizing | None:
         """The detector's input sides, the budget's frame period (a live source's, else
         ``1 / Tracker.TargetFps``; neither: no budget), a live run's latency cap and
-        each side's measured cost; ``None`` for a detector with one side."""
+        each side's measured cost (``costs``, else measured now); ``None`` for a
+        detector with one side."""
         detector = self._workers[0].detector
         sides = tuple(detector.input_sizes)
         if not sides:
@@ -375,7 +402,7 @@ class Pipeline:
             sides, detector.own_side or sides[0],
             None if period is None else round(period, 3),
             float(self.settings.live.max_latency) if self.live else None,
-            self._calibrate_sizes(detector))
+            costs if costs is not None else self._calibrate_sizes(detector))
 
     def _calibrate_sizes(self, detector: Detector) -> dict[int, float]:
         """Each input side's cost in ms (a blank frame of the source's size, the
@@ -409,12 +436,10 @@ class Pipeline:
             self.buffer.post_detections(slot, detections, error, seconds)
 
     def _tracker_body(self) -> None:
-        config = self.config
-        mot = build_tracker(config, self.tracker_lib, self.tracker_type, self.visual_factory)
-        try:
-            self._track_frames(mot)
-        finally:
-            mot.close()
+        if self.tracker is None:
+            self.tracker = build_tracker(self.config, self.tracker_lib, self.tracker_type,
+                                         self.visual_factory)
+        self._track_frames(self.tracker)
 
     def _track_frames(self, mot: MultiObjectTracker) -> None:
         regime_settings = self.settings.tracker.regime
@@ -544,7 +569,7 @@ class Pipeline:
         finally:
             self._join(stages, signals, stalled=isinstance(interrupted, StageStalled))
             self._wall = time.monotonic() - started
-            if not self.abandoned:
+            if not self.abandoned and not (interrupted is None and self.handed_over):
                 self.close()
         if interrupted is not None:
             raise interrupted
@@ -606,16 +631,41 @@ class Pipeline:
         neither the detector nor the visual tracker placed it)."""
         self.buffer.set_detection_enabled(enabled)
 
-    def set_playback(self, *, paused: bool, realtime: bool = False) -> None:
-        """The GUI's transport: pause the source or play it, a file at its own frame
-        rate (``realtime``) or as fast as the stages go; from any thread."""
+    def set_playback(self, *, paused: bool, speed: float | None = None) -> None:
+        """The GUI's transport: pause the source or play it, a file at ``speed`` times
+        its own frame rate or (``None``) as fast as the stages go; from any thread."""
         info = self.source.info
-        period = 1.0 / info.fps if realtime and info.fps and not info.is_live else None
+        period = 1.0 / (info.fps * speed) if speed and info.fps and not info.is_live \
+            else None
         self.buffer.set_playback(paused=paused, frame_period=period)
 
     def step(self) -> None:
         """While paused: one more frame from the source."""
         self.buffer.step()
+
+    def hand_over(self) -> None:
+        """End the run on a frame boundary and keep its parts for the next one (from
+        any thread): the camera reads no more, the frames it read are detected and
+        tracked as usual, and :meth:`run` returns without closing the source, the
+        detectors or the tracker (:attr:`handed_over`); the caller then owns them."""
+        self.buffer.end_input(HANDOVER)
+
+    @property
+    def handed_over(self) -> bool:
+        """The run ended by :meth:`hand_over`: its parts are open and the caller's."""
+        return self.buffer.end_reason == HANDOVER
+
+    @property
+    def parts(self) -> RunParts:
+        """The source, the detectors and the tracker of the run."""
+        return RunParts(self.source, [worker.detector for worker in self._workers],
+                        self.tracker, self.input_costs)
+
+    @property
+    def frames_read(self) -> int:
+        """Frames the camera has read from the source (the next one is
+        ``source.info.first_index + frames_read``)."""
+        return self._camera.frames
 
     def stop(self, reason: str = "stopped") -> None:
         """Ask a running pipeline to stop (from any thread, e.g. the GUI's); ``reason``
@@ -623,18 +673,24 @@ class Pipeline:
         self.buffer.abort(reason)
 
     def close(self) -> None:
-        """Release the source and the detector (also for a pipeline that never ran)."""
+        """Release the source, the detectors and the tracker (also for a pipeline that
+        never ran)."""
         self.source.close()
         for worker in self._workers:
             worker.detector.close()
+        if self.tracker is not None:
+            self.tracker.close()
 
     def summary(self) -> RunSummary:
         """Counters and rates of the run so far, plus the effective configuration."""
         def rate(counter: _Counters) -> float:
             return round(counter.frames / counter.busy_seconds, 2) if counter.busy_seconds else 0.0
+        paused = min(self.buffer.paused_seconds(), self._wall)  # the GUI's pause
+        active = self._wall - paused
         network = _Counters(sum(w.counters.frames for w in self._workers),
                             sum(w.counters.busy_seconds for w in self._workers))
         return {
+            "first_frame": self.source.info.first_index,
             "frames_in": self._camera.frames,
             "frames_out": self._frames_out,
             "frames_dropped": self._dropped,
@@ -644,8 +700,9 @@ class Pipeline:
             "first_detection_error": self._first_detection_error,
             "fps_network": rate(network),
             "fps_tracker": rate(self._tracker),
-            "fps_pipeline": round(self._frames_out / self._wall, 2) if self._wall else 0.0,
+            "fps_pipeline": round(self._frames_out / active, 2) if active > 0 else 0.0,
             "wall_seconds": round(self._wall, 3),
+            "paused_seconds": round(paused, 3),
             "end_reason": self.buffer.end_reason,
             "live": self.live,
             "source_fps": self.source.info.fps,

@@ -345,16 +345,30 @@ def test_playback_paces_frames_steps_when_paused_and_never_bursts_after_a_stall(
 
     playback = Playback()
     assert playback.turn(0.0) == 0.0  # no pace: read at once
-    playback.set(False, 0.1)
+    playback.set(False, 0.1, now=10.0)
     assert playback.turn(10.0) == 0.0 and playback.turn(10.0) == pytest.approx(0.1)
     assert playback.turn(10.1) == 0.0
     # 5 s late (a slow stage): one frame now, the next a period on, not 49 at once.
     assert playback.turn(15.0) == 0.0 and playback.turn(15.0) == pytest.approx(0.1)
-    playback.set(True, 0.1)
+    playback.set(True, 0.1, now=16.0)
     assert playback.turn(16.0) is None  # paused: wait for a change
     assert playback.step() and playback.turn(16.0) == 0.0 and playback.turn(16.0) is None
-    playback.set(False, None)
-    assert not playback.step() and playback.turn(17.0) == 0.0
+    playback.set(False, None, now=18.5)
+    assert not playback.step() and playback.turn(19.0) == 0.0
+
+
+def test_playback_counts_the_time_spent_paused():
+    """Paused time is not the pipeline's (its FPS leaves it out), on a fake clock."""
+    from objecttracker.pipeline.buffer import Playback
+
+    playback = Playback()
+    playback.set(True, None, now=2.0)
+    assert playback.paused_seconds(5.0) == pytest.approx(3.0)
+    playback.set(True, 0.1, now=6.0)  # another pace while paused: still paused
+    playback.set(False, None, now=7.0)
+    assert playback.paused_seconds(100.0) == pytest.approx(5.0)
+    playback.set(True, None, now=101.0)
+    assert playback.paused_seconds(102.5) == pytest.approx(6.5)
 
 
 def test_watchdog_gives_a_read_the_source_s_frame_period_and_says_when_to_look_again():
