@@ -207,6 +207,8 @@ class OutputFolder:
             if snapshots.is_dir():  # an earlier run's: they are not of this one
                 for old in snapshots.glob(SNAPSHOT_FILES):
                     old.unlink()
+                if not any(snapshots.iterdir()):
+                    snapshots.rmdir()  # made again by the first snapshot of this run
             frames = self.path / FRAMES
             leftovers = chain(self.path.glob(".*.tmp"), frames.glob(FRAME_FILES),
                               frames.glob(".*.tmp")) if frames.is_dir() \
