@@ -1,13 +1,14 @@
 """The main window (thesis Figure 4.4) and :func:`run_gui`, the command line's GUI mode.
 
-Threads: the pipeline runs in a :class:`~objecttracker.gui.worker.PipelineWorker` (its own thread plus
-the Camera, Network and Tracker threads); this module runs in the GUI thread only.  A
-``QTimer`` at the screen's refresh rate takes the latest
-:class:`~objecttracker.gui.worker.Snapshot` from the worker's mailbox and, when it is new, redraws
-the views: each frame is scaled to its view, the overlays are drawn on that copy, and
-the QImage is built from it with its row stride and deep-copied
-(:func:`objecttracker.gui.views.bgr_to_qimage`).  Frames the timer does not get to are simply not
-shown; the pipeline and its writer never wait for the display.
+Widgets only: what a click or a key means is the
+:class:`~objecttracker.gui.controller.RunController`'s, which pytest drives without a
+window.  Threads: the pipeline runs in a :class:`~objecttracker.gui.worker.PipelineWorker`
+(its own thread plus the Camera, Network and Tracker threads); this module runs in the
+GUI thread only.  A ``QTimer`` at the screen's refresh rate polls the controller and,
+when something is new, redraws the views: each frame is scaled to its view, the
+overlays are drawn on that copy, and the QImage is built from it with its row stride and
+deep-copied (:func:`objecttracker.gui.views.bgr_to_qimage`).  Frames the timer does not
+get to are simply not shown; the pipeline and its writer never wait for the display.
 """
 
 from __future__ import annotations
@@ -16,32 +17,39 @@ import json
 import os
 import signal
 import sys
+import threading
 import time
 import traceback
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from PyQt5.QtCore import Qt, QTimer, QUrl
-from PyQt5.QtGui import QDesktopServices, QFontMetrics, QGuiApplication, QKeySequence
-from PyQt5.QtWidgets import (QAction, QApplication, QComboBox, QDockWidget, QDoubleSpinBox,
-                             QFileDialog, QFormLayout, QGridLayout, QHBoxLayout, QLabel, QLineEdit,
-                             QMainWindow, QPushButton, QSlider, QSpinBox, QVBoxLayout, QWidget)
+from PyQt5.QtCore import QSettings, Qt, QTimer, QUrl
+from PyQt5.QtGui import QDesktopServices, QGuiApplication, QKeySequence
+from PyQt5.QtWidgets import (QAction, QApplication, QCheckBox, QComboBox, QDockWidget,
+                             QFileDialog, QGridLayout, QHBoxLayout, QLabel, QMainWindow,
+                             QPushButton, QSlider, QSpinBox, QVBoxLayout, QWidget)
 
 from objecttracker.core.errors import UserError
-from objecttracker.core.types import FrameResult, RunSummary
-from objecttracker.gui.recorder import OutputRecording, annotate, save_snapshot
+from objecttracker.core.types import FrameResult
+from objecttracker.gui.controller import (SPEEDS, ControllerOptions, RunController, Snapshot,
+                                          format_status, summary_line)
+from objecttracker.gui.export import export_annotated
+from objecttracker.gui.preview import FramePreview
+from objecttracker.gui.recorder import annotate, save_snapshot
 from objecttracker.gui.render import draw_caption, draw_detections, draw_tracks, fit, scaled
-from objecttracker.gui.timeline import FrameLog, TimelineRecord, TimelineWidget
+from objecttracker.gui.settings_panel import SettingsPanel
+from objecttracker.gui.timeline import TimelineRecord, TimelineWidget
+from objecttracker.gui.tracks import TrackListWidget
 from objecttracker.gui.views import FrameView, bgr_to_qimage
-from objecttracker.gui.worker import OpenedRun, PipelineWorker, Snapshot, Status, open_run
+from objecttracker.gui.worker import OpenedRun, PipelineWorker, open_run
 from objecttracker.logger.folder import RECORDING, SNAPSHOTS
-from objecttracker.network.backends import BACKENDS
 from objecttracker.network.base import Detector
-from objecttracker.pipeline.config import KEYS, Config, score_thresholds
+from objecttracker.pipeline.config import Config
 from objecttracker.pipeline.exits import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
 from objecttracker.pipeline.signals import STOP_SIGNALS
-from objecttracker.pipeline.schedulers import scheduler_names
+
+__all__ = ["MainWindow", "WindowOptions", "format_status", "run_gui", "summary_line"]
 
 #: Seconds to wait for a stopped pipeline's threads (a stream read may block for 5 s).
 STOP_TIMEOUT = 30.0
@@ -57,66 +65,32 @@ SECONDARY_DISPLAY_FPS = 10.0
 #: Scaled frames kept for the next ticks (the input runs a few frames ahead).
 RESIZED_KEPT = 8
 STOPPING_TEXT = "stopping the running pipeline (the new run starts when it has ended)"
-#: Seconds between updates of the status line (its figures are 2-s averages anyway).
+#: Seconds between updates of the status line while frames flow (2-s averages anyway).
 STATUS_PERIOD = 0.25
 #: Frames the timeline follows (the user may pan back to older ones).
 TIMELINE_WINDOW = 600
 #: Timeline redraws per second: pyqtgraph draws in Python, under the GIL the pipeline's
 #: threads need (bench.gui_fps: at 20 Hz a run lost a third of its FPS).
 TIMELINE_RATE = 4.0
+#: Track-list refreshes per second (a table of a few dozen rows).
+TRACK_LIST_RATE = 4.0
+#: Slider previews per second while it is dragged (each decodes a frame).
+PREVIEW_RATE = 10.0
 VIDEO_FILTER = ("Videos and images (*.avi *.mp4 *.mkv *.mov *.mpg *.mpeg *.webm *.jpg "
                 "*.jpeg *.png *.bmp *.tif *.tiff *.webp);;All files (*)")
 MODEL_FILTER = "ONNX models (*.onnx);;All files (*)"
-#: Above this, a stage's rate says only that it had next to nothing to do.
-MAX_SHOWN_FPS = 1000.0
-#: On and off look different: detection on is green.
+EXPORT_FILTER = "MPEG-4 video (*.mp4);;Motion-JPEG AVI (*.avi);;All files (*)"
 #: A recording of a source without a frame rate (an image folder) plays at this rate.
 DEFAULT_RECORDING_FPS = 10.0
+#: Sources the File menu offers again.
+RECENT_KEPT = 8
 DETECTION_BUTTON_STYLE = ("QPushButton#continuous:checked { background: #2e7d32; color: white; "
                           "font-weight: bold; } QPushButton#continuous { color: #555; }")
+CONTINUOUS_TEXT = "Run continuous"
 
 
-def setting_tooltip(name: str) -> str:
-    """The config reference's text for key ``name`` (docs/configuration.md says the same)."""
-    key = KEYS[name]
-    return f"{name}: {key.help}"
-
-
-def tracker_choices() -> list[tuple[str, str, str]]:
-    """(label, Tracker.Lib, Tracker.Type) for every tracker the registry offers."""
-    from objecttracker.tracker.multi import MOTION_ONLY
-    from objecttracker.tracker.single import TRACKER_TYPES
-
-    choices = [(f"{kind} ({lib})", lib, kind)
-               for lib, kinds in TRACKER_TYPES.items() for kind in kinds]
-    choices.append(("NONE (motion model only)", "opencv", MOTION_ONLY))
-    return choices
-
-
-def _rate(fps: float) -> str:
-    return f">{MAX_SHOWN_FPS:.0f}" if fps > MAX_SHOWN_FPS else f"{fps:.1f}"
-
-
-def format_status(status: Status) -> str:
-    """The status line: FPS of network, tracker and pipeline, regime, buffer, drops, frame."""
-    total = status.total if status.total else "?"
-    state = status.state
-    if state == "finished":
-        state = f"finished ({status.end_reason})"
-    elif state == "failed":
-        state = "failed"
-    return (f"network {_rate(status.fps_network)} FPS | tracker {_rate(status.fps_tracker)} FPS | "
-            f"pipeline {_rate(status.fps_pipeline)} FPS | regime {status.regime} | "
-            f"buffer {status.buffer_len} | dropped {status.dropped} | "
-            f"detections {status.detections} | frame {status.frame}/{total} | {state}")
-
-
-def summary_line(summary: RunSummary, output: str | None) -> str:
-    """The one line a headless run prints at its end."""
-    return (f"objecttracker: {summary['frames_out']} frames "
-            f"({summary['frames_dropped']} dropped, {summary['detections_run']} detections) "
-            f"in {summary['wall_seconds']:.1f} s, {summary['fps_pipeline']:.1f} FPS; "
-            f"end: {summary['end_reason']}" + (f"; output in {output}" if output else ""))
+def speed_label(speed: float | None) -> str:
+    return "fastest" if speed is None else f"{speed:g}×"
 
 
 @dataclass(frozen=True)
@@ -126,7 +100,8 @@ class WindowOptions:
     :func:`objecttracker.pipeline.runner.build_detector`; ``extra_sinks`` get every
     result in the worker thread (tests); ``display_fps`` caps the views' redraws
     (default: the screen's rate); ``screenshot`` is a PNG written when the window
-    closes; ``verbose`` prints each run's summary line on stderr."""
+    closes; ``verbose`` prints each run's summary line on stderr; ``settings_file``
+    keeps the recent sources (default: Qt's user settings)."""
 
     realtime: bool = False
     continuous: bool = True
@@ -135,13 +110,24 @@ class WindowOptions:
     display_fps: float | None = None
     screenshot: str | Path | None = None
     verbose: bool = False
+    settings_file: str | Path | None = None
+
+
+@dataclass
+class _Overlay:
+    """What the Output view draws on a frame (View menu)."""
+
+    labels: bool = True
+    scores: bool = False
+    trails: bool = True
 
 
 class MainWindow(QMainWindow):
-    """Input, Output, Network and Tracker views, the two run buttons and the settings.
+    """Input, Output, Network and Tracker views, the transport, *Run now* and *Run
+    continuous*, the settings, the track list and the timeline.
 
-    ``opened`` is a first run already built (:func:`objecttracker.gui.worker.open_run`); without it
-    the window builds one from ``config``; :class:`WindowOptions` says how it starts.
+    ``opened`` is a first run already built (:func:`objecttracker.gui.worker.open_run`);
+    without it the window builds one from ``config``; :class:`WindowOptions` says how.
     """
 
     def __init__(self, config: Config, *, opened: OpenedRun | None = None,
@@ -149,133 +135,149 @@ class MainWindow(QMainWindow):
         """``options`` with ``changes`` to its fields."""
         super().__init__()
         options = replace(options, **changes)
-        screenshot, display_fps = options.screenshot, options.display_fps
-        self.config = config
-        self.realtime = options.realtime
         self.exit_status = EXIT_OK  # final once the window has closed
         self.crashed = False  # an exception escaped a slot (set by run_gui's hook)
         self._signal_status: int | None = None
-        self.screenshot_path = Path(screenshot) if screenshot else None
-        self.verbose = options.verbose  # print each run's summary line on stderr (command line)
+        self.screenshot_path = Path(options.screenshot) if options.screenshot else None
+        self.verbose = options.verbose  # print each run's summary line on stderr
         self.stop_reason = "stopped"
-        self.runs_started = 0
-        self._detector_factory = options.detector_factory
-        self._extra_sinks = list(options.extra_sinks)
+        self.pending_signal: int | None = None  # set by a signal handler, acted on by the timer
+        self.overlay = _Overlay()
+        self.timeline_enabled = True
+        self.last_recording: Any = None  # the RecordingInfo of the last recording
+        self.export_thread: threading.Thread | None = None
+        self._export_progress: list[Any] = []  # [done, total, result-or-error] (export thread)
         self._closed = False
         self._seq = -1
+        self._redraw = False  # the views must be drawn again (resized, toggled)
         self._views_behind = False  # a view skipped for its rate waits for a tick
-        self._reported = False
-        self._status_shown_at = 0.0
-        self.pending_signal: int | None = None  # set by a signal handler, acted on by the timer
-        self.worker: PipelineWorker | None = None
-        self.playback_realtime = False  # files: as fast as possible (the speed choice)
-        self._pending: tuple[Config, int, bool] | None = None  # a restart waiting for the old run
-        self.frame_log = FrameLog()  # every result's kind, for the timeline (worker thread)
-        self.recording = OutputRecording()  # the Record button's video (worker thread)
-        self.timeline_enabled = True
-        self._timeline_drawn_at = 0.0
-        # Frames scaled to their views, kept across ticks: the Input view's frame comes
-        # back in the Output and Tracker views a tick or two later.
+        self._timeline_behind = False
+        self._drawn_at = {"status": 0.0, "timeline": 0.0, "tracks": 0.0, "preview": 0.0}
         self._resized: dict[tuple[int, tuple[int, int]], tuple[Any, Any]] = {}
-        self.last_recording: Any = None  # the RecordingInfo of the last recording
-        self._stopping_since: float | None = None
+        self._preview: FramePreview | None = None
+        self._single_view: FrameView | None = None
+        self._recent = QSettings(str(options.settings_file), QSettings.IniFormat) \
+            if options.settings_file else QSettings("objecttracker", "objecttracker")
 
         self.setWindowTitle("objecttracker")
+        self.setAcceptDrops(True)
+        self.controller = RunController(
+            config, opened=opened, options=ControllerOptions(
+                realtime=options.realtime, continuous=options.continuous,
+                detector_factory=options.detector_factory, extra_sinks=options.extra_sinks))
         self._build_widgets(options.continuous)
+        self._build_docks()
         self._build_menu()
         self.resize(1280, 900)
+        self._started()
 
         refresh = QGuiApplication.primaryScreen().refreshRate() or MAX_DISPLAY_FPS
-        self.display_fps = max(1.0, float(display_fps or min(refresh, MAX_DISPLAY_FPS)))
+        self.display_fps = max(1.0, float(options.display_fps
+                                          or min(refresh, MAX_DISPLAY_FPS)))
         self._timer = QTimer(self)
         self._timer.setTimerType(Qt.PreciseTimer)
         self._timer.setInterval(max(1, round(1000.0 / self.display_fps)))
         self._timer.timeout.connect(self._tick)
-        self._start_worker(config, opened)
         self._timer.start()
         app = QApplication.instance()
         if app is not None:  # however the event loop ends, the pipeline stops with it
             app.aboutToQuit.connect(self.close)
 
+    # -- what tests and the command line read --------------------------------------------
+    @property
+    def config(self) -> Config:
+        """The settings chosen in the window (the pipeline takes them a frame later)."""
+        return self.controller.config
+
+    @property
+    def worker(self) -> PipelineWorker | None:
+        return self.controller.worker
+
+    @property
+    def runs_started(self) -> int:
+        return self.controller.runs_started
+
+    @property
+    def views(self) -> dict[str, FrameView]:
+        return {"input": self.input_view, "output": self.output_view,
+                "network": self.network_view, "tracker": self.tracker_view}
+
     # -- layout --------------------------------------------------------------------------
-    def _build_widgets(self, continuous: bool) -> None:
-        self.run_now_button = QPushButton("Run now")
-        self.run_now_button.setToolTip("one detection on the newest frame; its objects "
-                                       "show at once and are tracked from there (R)")
-        self.run_now_button.clicked.connect(self.run_now)
-        self.continuous_button = QPushButton()
+    def _build_widgets(self, continuous: bool) -> None:  # a widget builder
+        self.play_button = self._button("Pause", "pause or play the source (Space)",
+                                        self.toggle_pause)
+        self.back_button = self._button("◀ Step", "one frame back, among the frames kept "
+                                        "(Left)", self.step_back)
+        self.step_button = self._button("Step ▶", "one more frame while paused (Right)",
+                                        self.step)
+        self.stop_button = self._button("Stop", "end the run: the output files are "
+                                        "written (Ctrl+.)", self.stop_run)
+        self.frame_slider = QSlider(Qt.Horizontal)
+        self.frame_slider.setToolTip("the source's frame; drag to preview, release to "
+                                     "go there (files and image folders)")
+        self.frame_slider.setMinimum(1)
+        self.frame_slider.setMinimumWidth(80)
+        self.frame_slider.sliderReleased.connect(self._slider_released)
+        self.frame_slider.sliderMoved.connect(self._slider_moved)
+        self.frame_label = QLabel("frame 0")
+        self.frame_label.setMinimumWidth(70)
+        self.goto_spin = QSpinBox()
+        self.goto_spin.setRange(1, 10_000_000)
+        self.goto_spin.setKeyboardTracking(False)
+        self.goto_spin.setToolTip("type a frame number and press Enter to go there (Ctrl+G)")
+        self.goto_spin.editingFinished.connect(lambda: self.go_to(self.goto_spin.value()))
+        self.speed_combo = QComboBox()
+        for speed in SPEEDS:
+            self.speed_combo.addItem(speed_label(speed), speed)
+        self.speed_combo.setToolTip("files: as fast as the pipeline goes, or a multiple "
+                                    "of the source's frame rate")
+        self.speed_combo.activated.connect(
+            lambda i: self.controller.set_speed(self.speed_combo.itemData(i)))
+        self.loop_box = QCheckBox("Loop")
+        self.loop_box.setToolTip("at the end of a file, play it again from frame 1")
+        self.loop_box.toggled.connect(self.controller.set_loop)
+        transport = _hbox(self.play_button, self.back_button, self.step_button,
+                          self.stop_button)
+        transport.addWidget(self.frame_slider, 1)
+        for widget in (self.frame_label, QLabel("Speed:"), self.speed_combo, self.loop_box):
+            transport.addWidget(widget)
+
+        self.run_now_button = self._button("Run now", "one detection on the newest frame; "
+                                           "its objects show at once and are tracked from "
+                                           "there (R)", self.run_now)
+        self.continuous_button = QPushButton(CONTINUOUS_TEXT)
         self.continuous_button.setCheckable(True)
         self.continuous_button.setObjectName("continuous")
         self.continuous_button.setStyleSheet(DETECTION_BUTTON_STYLE)
         self.continuous_button.setChecked(continuous)
-        self.continuous_button.setToolTip("scheduled detection on or off; off, the visual "
-                                          "trackers keep every object they hold (D)")
+        self.continuous_button.setToolTip("scheduled detection on (checked) or off; off, "
+                                          "the visual trackers keep every object they hold (D)")
         self.continuous_button.toggled.connect(self.set_continuous)
-        self._label_continuous(continuous)
-        bold = self.continuous_button.font()
-        bold.setBold(True)  # the checked style: sized for its widest text
-        self.continuous_button.setMinimumWidth(
-            QFontMetrics(bold).horizontalAdvance("Detection: off") + 24)
-
-        self.play_button = QPushButton("Pause")
-        self.play_button.setToolTip("pause or play the source (Space)")
-        self.play_button.clicked.connect(self.toggle_pause)
-        self.step_button = QPushButton("Step")
-        self.step_button.setToolTip("one more frame from the source while paused (Right)")
-        self.step_button.clicked.connect(self.step)
-        self.stop_button = QPushButton("Stop")
-        self.stop_button.setToolTip("end the run: the output files are written (Esc)")
-        self.stop_button.clicked.connect(self.stop_run)
-        self.frame_slider = QSlider(Qt.Horizontal)
-        self.frame_slider.setToolTip("the source's frame; drag to seek (files and image "
-                                     "folders: the run restarts there)")
-        self.frame_slider.setMinimum(1)
-        self.frame_slider.setMinimumWidth(120)
-        self.frame_slider.sliderReleased.connect(self._slider_released)
-        self.frame_label = QLabel("frame 0")
-        self.frame_label.setMinimumWidth(80)
-        self.speed_combo = QComboBox()
-        self.speed_combo.addItem("fastest", False)
-        self.speed_combo.addItem("real time", True)
-        self.speed_combo.setToolTip("files: as fast as the pipeline goes, or at the "
-                                    "source's frame rate")
-        self.speed_combo.setCurrentIndex(1 if self.playback_realtime else 0)
-        self.speed_combo.activated.connect(self._speed_chosen)
-
-        transport = QHBoxLayout()
-        for widget in (self.play_button, self.step_button, self.stop_button):
-            transport.addWidget(widget)
-        transport.addWidget(self.frame_slider, 1)
-        transport.addWidget(self.frame_label)
-        transport.addWidget(QLabel("Speed:"))
-        transport.addWidget(self.speed_combo)
-        actions = QHBoxLayout()
-        actions.addWidget(self.run_now_button)
-        actions.addWidget(self.continuous_button)
         self.record_button = QPushButton("Record")
         self.record_button.setCheckable(True)
         self.record_button.setToolTip("save the annotated Output view, every frame, as "
                                       f"OUTPUT/{RECORDING} (Ctrl+Shift+R)")
         self.record_button.toggled.connect(self.set_recording)
-        self.snapshot_button = QPushButton("Snapshot")
-        self.snapshot_button.setToolTip("save the Output view's frame as a PNG in "
-                                        "OUTPUT/snapshots/ (S)")
-        self.snapshot_button.clicked.connect(self.save_snapshot_now)
+        self.snapshot_button = self._button("Snapshot", "save the Output view's frame as a "
+                                            "PNG in OUTPUT/snapshots/ (S)",
+                                            self.save_snapshot_now)
+        actions = _hbox(self.run_now_button, self.continuous_button)
         actions.addSpacing(12)
-        actions.addWidget(self.record_button)
-        actions.addWidget(self.snapshot_button)
+        for widget in (self.record_button, self.snapshot_button):
+            actions.addWidget(widget)
         actions.addStretch(1)
+        actions.addWidget(QLabel("Go to frame:"))
+        actions.addWidget(self.goto_spin)
 
-        self.input_view = FrameView("Input")
-        self.output_view = FrameView("Output")
-        self.network_view = FrameView("Network")
-        self.tracker_view = FrameView("Tracker")
         grid = QGridLayout()
         grid.setSpacing(4)
-        grid.addWidget(self.input_view, 0, 0)
-        grid.addWidget(self.output_view, 0, 1)
-        grid.addWidget(self.network_view, 1, 0)
-        grid.addWidget(self.tracker_view, 1, 1)
+        for (row, column), title in zip(((0, 0), (0, 1), (1, 0), (1, 1)),
+                                        ("Input", "Output", "Network", "Tracker")):
+            view = FrameView(title)
+            setattr(self, f"{title.lower()}_view", view)
+            view.double_clicked.connect(lambda v=view: self.toggle_single_view(v))
+            view.canvas.resized.connect(self._views_resized)
+            grid.addWidget(view, row, column)
         for i in range(2):
             grid.setRowStretch(i, 1)
             grid.setColumnStretch(i, 1)
@@ -287,8 +289,12 @@ class MainWindow(QMainWindow):
         self.error_label = QLabel("")
         self.error_label.setStyleSheet("color: #c00000")
         self.error_label.setWordWrap(True)
+        self.error_label.setTextInteractionFlags(Qt.TextSelectableByMouse)
         self.error_label.hide()
-
+        self.notice_label = QLabel("")  # what a command did that shows nowhere else
+        self.notice_label.setWordWrap(True)
+        self.notice_label.setTextInteractionFlags(Qt.TextSelectableByMouse)
+        self.notice_label.hide()
         self.timeline = TimelineWidget(window=TIMELINE_WINDOW, max_rate=TIMELINE_RATE)
         self.timeline.setToolTip("per frame: detected / tracked / dropped, and the network, "
                                  "tracker and pipeline FPS")
@@ -300,112 +306,69 @@ class MainWindow(QMainWindow):
         layout.addLayout(transport)
         layout.addLayout(actions)
         layout.addLayout(grid, 1)
-        layout.addWidget(self.timeline)
-        layout.addWidget(self.status_label)
-        layout.addWidget(self.error_label)
+        for widget in (self.timeline, self.status_label, self.error_label, self.notice_label):
+            layout.addWidget(widget)
         self.setCentralWidget(central)
-        self._build_settings()
 
-    def _build_settings(self) -> None:
-        """The settings panel (a dock): every value shown is the running config's."""
-        self.model_label = QLabel()
-        self.model_label.setWordWrap(True)
-        self.model_button = QPushButton("Model…")
-        self.model_button.clicked.connect(self.open_model)
-        self.backend_combo = self._choice_setting("Network.Backend", BACKENDS)
-        self.classes_edit = QLineEdit()
-        self.classes_edit.setPlaceholderText("all classes")
-        self.classes_edit.editingFinished.connect(self._classes_edited)
-        self.confidence_spin = QDoubleSpinBox()
-        self.confidence_spin.setRange(0.01, 1.0)
-        self.confidence_spin.setSingleStep(0.05)
-        self.confidence_spin.setDecimals(2)
-        self.confidence_spin.editingFinished.connect(
-            lambda: self._setting("Network.Confidence", round(self.confidence_spin.value(), 2)))
-        self.scheduler_combo = self._choice_setting("Tracker.Scheduler", scheduler_names())
-        self.interval_spin = QSpinBox()
-        self.interval_spin.setRange(1, 1000)
-        self.interval_spin.editingFinished.connect(
-            lambda: self._setting("Tracker.Interval", int(self.interval_spin.value())))
-        self.tracker_combo = QComboBox()
-        for label, lib, kind in tracker_choices():
-            self.tracker_combo.addItem(label, (lib, kind))
-        self.tracker_combo.activated.connect(self._tracker_chosen)
-        self.device_spin = QSpinBox()
-        self.device_spin.setRange(0, 63)
-        self.camera_button = QPushButton("Open camera")
-        self.camera_button.clicked.connect(self.open_camera)
-        self.output_label = QLabel()
-        self.output_label.setWordWrap(True)
-        self.output_label.setTextInteractionFlags(Qt.TextSelectableByMouse)
-        self.open_output_button = QPushButton("Open output folder")
-        self.open_output_button.clicked.connect(self.open_output_folder)
+    def _button(self, text: str, tip: str, slot: Callable[[], Any]) -> QPushButton:
+        button = QPushButton(text)
+        button.setToolTip(tip)
+        button.clicked.connect(lambda _=False: slot())
+        return button
 
-        for widget, key in ((self.model_label, "Network.Model"),
-                            (self.model_button, "Network.Model"),
-                            (self.backend_combo, "Network.Backend"),
-                            (self.classes_edit, "Network.Classes"),
-                            (self.confidence_spin, "Network.Confidence"),
-                            (self.scheduler_combo, "Tracker.Scheduler"),
-                            (self.interval_spin, "Tracker.Interval"),
-                            (self.tracker_combo, "Tracker.Type"),
-                            (self.device_spin, "Source.Path"),
-                            (self.output_label, "Logger.Path")):
-            widget.setToolTip(setting_tooltip(key))
-        model_row = QHBoxLayout()
-        model_row.addWidget(self.model_label, 1)
-        model_row.addWidget(self.model_button)
-        camera_row = QHBoxLayout()
-        camera_row.addWidget(self.device_spin)
-        camera_row.addWidget(self.camera_button)
-        form = QFormLayout()
-        form.addRow("Model:", model_row)
-        form.addRow("Backend:", self.backend_combo)
-        form.addRow("Classes:", self.classes_edit)
-        form.addRow("Confidence:", self.confidence_spin)
-        form.addRow("Scheduler:", self.scheduler_combo)
-        form.addRow("Interval:", self.interval_spin)
-        form.addRow("Tracker:", self.tracker_combo)
-        form.addRow("Camera:", camera_row)
-        form.addRow("Output:", self.output_label)
-        form.addRow("", self.open_output_button)
-        panel = QWidget()
-        panel.setLayout(form)
-        panel.setMinimumWidth(270)
-        self.settings_dock = QDockWidget("Settings", self)
-        self.settings_dock.setObjectName("settings")
-        self.settings_dock.setFeatures(QDockWidget.DockWidgetMovable
-                                       | QDockWidget.DockWidgetClosable)
-        self.settings_dock.setWidget(panel)
-        self.addDockWidget(Qt.RightDockWidgetArea, self.settings_dock)
-        self._sync_choices()
-
-    @property
-    def views(self) -> dict[str, FrameView]:
-        return {"input": self.input_view, "output": self.output_view,
-                "network": self.network_view, "tracker": self.tracker_view}
+    def _build_docks(self) -> None:
+        """The settings and the track list, docked on the right."""
+        self.settings_panel = SettingsPanel()
+        self.settings_panel.changed.connect(self.change_settings)
+        self.settings_panel.open_model.connect(self.open_model)
+        self.settings_panel.open_camera.connect(self.open_source)
+        self.settings_panel.choose_output.connect(self.choose_output_folder)
+        self.settings_panel.open_output.connect(self.open_output_folder)
+        self.track_list = TrackListWidget()
+        self.track_list.track_selected.connect(self._track_selected)
+        self.docks: dict[str, QDockWidget] = {}
+        for name, title, widget in (("settings", "Settings", self.settings_panel),
+                                    ("tracks", "Tracks", self.track_list)):
+            dock = QDockWidget(title, self)
+            dock.setObjectName(name)
+            dock.setFeatures(QDockWidget.DockWidgetMovable | QDockWidget.DockWidgetClosable)
+            dock.setWidget(widget)
+            self.addDockWidget(Qt.RightDockWidgetArea, dock)
+            self.docks[name] = dock
+        self.settings_dock = self.docks["settings"]
+        self._show_settings()
 
     def _build_menu(self) -> None:
         menus = {name: self.menuBar().addMenu(name) for name in ("&File", "&Run", "&View")}
+        self.recent_menu = menus["&File"].addMenu("Open &recent")
+        self.recent_menu.aboutToShow.connect(self._fill_recent)
         entries = (
             ("&File", "Open &video or image…", self.open_video, QKeySequence.Open),
             ("&File", "Open &folder (images or MOT sequence)…", self.open_folder, "Ctrl+Shift+O"),
-            ("&File", "Open &camera (device index)", self.open_camera, None),
+            ("&File", "Open &camera (device index)",
+             lambda: self.open_source(int(self.settings_panel.device_spin.value())), None),
             ("&File", "Open &model…", self.open_model, "Ctrl+M"),
+            ("&File", "Choose output &folder…", self.choose_output_folder, None),
             ("&File", "Open &output folder", self.open_output_folder, None),
+            ("&File", "&Export annotated video…", self.export_video, "Ctrl+E"),
             ("&File", None, None, None),
             ("&File", "&Quit", self.close, QKeySequence.Quit),
             ("&Run", "&Play / pause", self.toggle_pause, "Space"),
             ("&Run", "&Step one frame", self.step, "Right"),
-            ("&Run", "S&top", self.stop_run, "Esc"),
+            ("&Run", "Step &back one frame", self.step_back, "Left"),
+            ("&Run", "&Go to frame…", self._focus_goto, "Ctrl+G"),
+            ("&Run", "S&top", self.stop_run, "Ctrl+."),
             ("&Run", "&Restart", self.restart_run, "Ctrl+R"),
             ("&Run", "Run &now", self.run_now, "R"),
-            ("&Run", "&Detection on/off", self.continuous_button.toggle, "D"),
+            ("&Run", "Run &continuous", self.continuous_button.toggle, "D"),
             ("&Run", "Re&cord the output", self.record_button.toggle, "Ctrl+Shift+R"),
             ("&Run", "Snapshot", self.save_snapshot_now, "S"),
-            ("&View", "&Settings", self.settings_dock.toggleViewAction().trigger, "Ctrl+,"),
+            ("&View", "&Settings", self.docks["settings"].toggleViewAction().trigger, "Ctrl+,"),
+            ("&View", "Track &list", self.docks["tracks"].toggleViewAction().trigger, "Ctrl+L"),
             ("&View", "&Timeline", lambda: self.set_timeline_visible(not self.timeline_enabled),
              "Ctrl+T"),
+            ("&View", "&Full screen", self.toggle_full_screen, "F11"),
+            ("&View", "Back to all &views", self.leave_single_view, "Esc"),
         )
         self.actions: dict[str, QAction] = {}
         for menu, text, slot, key in entries:
@@ -415,166 +378,76 @@ class MainWindow(QMainWindow):
             action = QAction(text, self)
             if key is not None:
                 action.setShortcut(QKeySequence(key))
-            action.triggered.connect(slot)
+            action.triggered.connect(lambda _=False, s=slot: s())
             menus[menu].addAction(action)
             self.actions[text.replace("&", "")] = action
+        # Esc belongs to whatever has the focus (a drop-down, a text field) first.
+        self.actions["Back to all views"].setShortcutContext(Qt.WidgetShortcut)
+        for name, text in (("labels", "&Labels"), ("scores", "S&cores"), ("trails", "T&rails")):
+            action = QAction(text, self, checkable=True)
+            action.setChecked(getattr(self.overlay, name))
+            action.toggled.connect(lambda on, n=name: self.set_overlay(n, on))
+            menus["&View"].addAction(action)
+            self.actions[text.replace("&", "")] = action
 
-    def _sync_choices(self) -> None:
-        """Show the running config's values in the settings, the title and the buttons."""
-        config, settings = self.config, self.config.settings
-        wanted = (settings.tracker.lib.lower(), settings.tracker.type.upper())
-        for i in range(self.tracker_combo.count()):
-            lib, kind = self.tracker_combo.itemData(i)
-            if (lib, kind) == wanted or (kind == wanted[1] == "NONE"):
-                self.tracker_combo.setCurrentIndex(i)
-                break
-        self.backend_combo.setCurrentIndex(
-            max(0, self.backend_combo.findData(settings.network.backend)))
-        self.scheduler_combo.setCurrentIndex(
-            max(0, self.scheduler_combo.findData(settings.tracker.scheduler)))
-        self.interval_spin.setValue(int(settings.tracker.interval))
-        self.interval_spin.setEnabled(settings.tracker.scheduler == "interval")
-        self.confidence_spin.setValue(score_thresholds(config)[0])  # auto: the model's
-        self.classes_edit.setText(", ".join(settings.network.classes))
-        self.model_label.setText(os.path.basename(settings.network.model))
-        output = settings.logger.path if settings.logger.status else None
-        self.output_label.setText(output or "(not written: Logger.Status is false)")
-        self.open_output_button.setEnabled(output is not None)
-        source = settings.source.path
-        if isinstance(source, int):
-            self.device_spin.setValue(source)
-            name = f"camera {source}"
-        else:
-            name = os.path.basename(os.path.normpath(str(source)))
+    # -- settings ------------------------------------------------------------------------
+    def change_settings(self, overrides: Mapping[str, Any]) -> bool:
+        """Hand changed settings to the controller; a refused one is shown in red and
+        the panel shows the running values again (nothing else changes)."""
+        error = self.controller.change(overrides)
+        self._show_settings()
+        if error is not None:
+            self._show_error(error)
+            return False
+        self._show_error(None)
+        return True
+
+    def _show_settings(self) -> None:
+        """The chosen settings in the panel and the title."""
+        self.settings_panel.show_config(self.config)
+        source = self.config.settings.source.path
+        name = f"camera {source}" if isinstance(source, int) \
+            else os.path.basename(os.path.normpath(str(source)))
         self.setWindowTitle(f"{name} — objecttracker")
 
-    def _label_continuous(self, enabled: bool) -> None:
-        self.continuous_button.setText("Detection: on" if enabled else "Detection: off")
-
-    # -- commands ------------------------------------------------------------------------
-    def run_now(self) -> None:
-        """*Run now*: ask for one detection; returns at once."""
-        if self.worker is not None:
-            self.worker.request_detection()
-
-    def set_continuous(self, enabled: bool) -> None:
-        self._label_continuous(bool(enabled))
-        if self.worker is not None:
-            self.worker.set_continuous(bool(enabled))
-
-    def toggle_pause(self) -> None:
-        """Pause the source (the pipeline finishes the frames it holds) or play on."""
-        if self.worker is None or not self.worker.alive:
-            self.restart_run()
-            return
-        paused = not self.worker.paused
-        self.worker.set_paused(paused)
-        self.play_button.setText("Play" if paused else "Pause")
-
-    def step(self) -> None:
-        """One more frame from the source; pauses first when playing."""
-        if self.worker is None or not self.worker.alive:
-            return
-        if not self.worker.paused:
-            self.worker.set_paused(True)
-            self.play_button.setText("Play")
-        self.worker.step()
-
-    def stop_run(self) -> None:
-        """End the run as the window's closing would: output written, window stays."""
-        if self.worker is not None and self.worker.alive:
-            self.worker.stop("stopped")
+    def restart(self, overrides: Mapping[str, Any], *, start_frame: int = 1) -> bool:
+        """A new run from ``start_frame`` with ``overrides`` applied, once the running
+        one has ended; a bad setting is shown and changes nothing."""
+        error = self.controller.change({}) if not overrides else None
+        if overrides:
+            try:
+                config = self.config.with_overrides(dict(overrides), origin="GUI")
+            except UserError as exc:
+                error = str(exc)
+            else:
+                self.controller.config = config
+        if error is not None:
+            self._show_error(error)
+            return False
+        self._show_settings()
+        self.controller.restart(start_frame=start_frame)
+        self._stopping_shown()
+        return True
 
     def restart_run(self) -> None:
         """Run the current settings again from the start of the source."""
         self.restart({})
 
-    def output_folder(self) -> Path:
-        """Where recordings and snapshots go: the run's output folder (or here)."""
-        logger = self.config.settings.logger
-        return Path(logger.path) if logger.status else Path.cwd()
+    def open_source(self, source: str | int) -> bool:
+        """Another source: a new run from its first frame, with *Run continuous* on."""
+        self.continuous_button.setChecked(True)
+        error = self.controller.open_source(source)
+        self._show_settings()
+        self._show_error(error)
+        if error is None:
+            self._remember_recent(source)
+            self._stopping_shown()
+            self._preview_close()
+        return error is None
 
-    def set_recording(self, enabled: bool) -> None:
-        """Start or stop saving every annotated output frame to ``annotated.mp4``."""
-        if enabled == self.recording.recording:
-            return
-        if enabled:
-            info = self.worker.opened_info() if self.worker is not None else None
-            if info is None or info.size is None:
-                self._show_error("nothing to record yet: the source is not open")
-                self.record_button.setChecked(False)
-                return
-            try:
-                self.recording.start(self.output_folder() / RECORDING,
-                                     info.fps or DEFAULT_RECORDING_FPS, info.size)
-            except UserError as exc:
-                self._show_error(str(exc))
-                self.record_button.setChecked(False)
-                return
-            self.record_button.setText("Recording…")
-        else:
-            self._finish_recording()
-
-    def _finish_recording(self) -> None:
-        try:
-            info = self.recording.stop()
-        except UserError as exc:
-            self._show_error(str(exc))
-            info = None
-        self.record_button.setText("Record")
-        if self.record_button.isChecked():
-            self.record_button.setChecked(False)
-        if info is not None:
-            self.last_recording = info
-            self.statusBar().showMessage(f"recorded {info.frames} frames to {info.path}", 10_000)
-
-    def save_snapshot_now(self) -> Path | None:
-        """The Output view's newest frame, annotated, as ``snapshots/frame_NNNNNN.png``."""
-        latest = self.output_view.source
-        if latest is None:
-            return None
-        path = self.output_folder() / SNAPSHOTS / f"frame_{latest.index:06d}.png"
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            saved = save_snapshot(path, annotate(latest))
-        except (OSError, UserError) as exc:
-            self._show_error(str(exc))
-            return None
-        self.statusBar().showMessage(f"snapshot saved to {saved}", 10_000)
-        return saved
-
-    def set_timeline_visible(self, visible: bool) -> None:
-        """Show or hide the timeline; hidden, it is not drawn (its data still grows)."""
-        self.timeline_enabled = visible
-        self.timeline.setVisible(visible)
-
-    def _speed_chosen(self, index: int) -> None:
-        self.playback_realtime = bool(self.speed_combo.itemData(index))
-        if self.worker is not None:
-            self.worker.set_realtime_playback(self.playback_realtime)
-
-    def _slider_released(self) -> None:
-        self.seek(int(self.frame_slider.value()))
-
-    def seek(self, frame: int) -> bool:
-        """Restart the run at source frame ``frame`` (files and image folders)."""
-        return self.restart({}, start_frame=frame)
-
-    def _choice_setting(self, name: str, choices: Sequence[str]) -> QComboBox:
-        """A list of ``choices`` for setting ``name``; picking one restarts the run."""
-        combo = QComboBox()
-        for choice in choices:
-            combo.addItem(choice, choice)
-        combo.activated.connect(lambda _: self._setting(name, combo.currentData()))
-        return combo
-
-    def _setting(self, name: str, value: Any) -> None:
-        if self.config[name] != value:
-            self.restart({name: value})
-
-    def _classes_edited(self) -> None:
-        names = [part.strip() for part in self.classes_edit.text().split(",") if part.strip()]
-        self._setting("Network.Classes", names)
+    def _stopping_shown(self) -> None:
+        if self.controller.stopping:
+            self.status_label.setText(STOPPING_TEXT)
 
     def open_video(self) -> None:
         path, _ = QFileDialog.getOpenFileName(self, "Open video or image",
@@ -588,24 +461,18 @@ class MainWindow(QMainWindow):
         if path:
             self.open_source(path)
 
-    def open_camera(self) -> None:
-        self.open_source(int(self.device_spin.value()))
-
-    def open_source(self, source: str | int) -> bool:
-        """A new source starts with detection on, whatever the last one was left at."""
-        self.continuous_button.setChecked(True)
-        return self.restart({"Source.Path": source})
-
     def open_model(self) -> None:
         path, _ = QFileDialog.getOpenFileName(self, "Open ONNX model",
                                               os.path.dirname(self.config.settings.network.model),
                                               MODEL_FILTER)
         if path:  # the architecture is read from the model's outputs, as `auto` does
-            self.restart({"Network.Model": path, "Network.Architecture": "auto"})
+            self.change_settings({"Network.Model": path, "Network.Architecture": "auto"})
 
-    def open_output_folder(self) -> None:
-        if self.config.settings.logger.status:
-            QDesktopServices.openUrl(QUrl.fromLocalFile(str(self.config.settings.logger.path)))
+    def choose_output_folder(self) -> None:
+        path = QFileDialog.getExistingDirectory(self, "Output folder of the run",
+                                                str(self.output_folder()))
+        if path:
+            self.change_settings({"Logger.Path": path, "Logger.Status": True})
 
     def _dialog_dir(self) -> str:
         source = self.config.settings.source.path
@@ -613,208 +480,465 @@ class MainWindow(QMainWindow):
             return os.path.dirname(os.path.normpath(source))
         return os.getcwd()
 
-    def _tracker_chosen(self, index: int) -> None:
-        lib, kind = self.tracker_combo.itemData(index)
-        if (lib, kind) != (self.config.settings.tracker.lib.lower(),
-                           self.config.settings.tracker.type.upper()):
-            self.restart({"Tracker.Lib": lib, "Tracker.Type": kind})
+    def _remember_recent(self, source: str | int) -> None:
+        entry = str(source)
+        recent = [entry] + [s for s in self.recent_sources() if s != entry]
+        self._recent.setValue("recent_sources", recent[:RECENT_KEPT])
+        self._recent.sync()
 
-    def restart(self, overrides: Mapping[str, Any], *, start_frame: int = 1) -> bool:
-        """Start a new run with ``overrides`` applied, once the running one has ended
-        (its threads joined, its logs written): never two pipelines at once, and the Qt
-        thread never waits for one.  A bad setting is shown and changes nothing."""
+    def recent_sources(self) -> list[str]:
+        """The sources opened last, newest first (kept across sessions)."""
+        value = self._recent.value("recent_sources", [])
+        return [value] if isinstance(value, str) else [str(v) for v in value or []]
+
+    def _fill_recent(self) -> None:
+        self.recent_menu.clear()
+        for entry in self.recent_sources():
+            source: str | int = int(entry) if entry.isdigit() else entry
+            action = self.recent_menu.addAction(entry)
+            action.triggered.connect(lambda _=False, s=source: self.open_source(s))
+        if not self.recent_menu.actions():
+            self.recent_menu.addAction("(none yet)").setEnabled(False)
+
+    def dragEnterEvent(self, event) -> None:  # noqa: N802 - Qt's name
+        if any(url.isLocalFile() for url in event.mimeData().urls()):
+            event.acceptProposedAction()
+
+    def dropEvent(self, event) -> None:  # noqa: N802 - Qt's name
+        """A dropped model is loaded; any other file or folder is opened as the source."""
+        paths = [url.toLocalFile() for url in event.mimeData().urls() if url.isLocalFile()]
+        if not paths:
+            return
+        event.acceptProposedAction()
+        if paths[0].lower().endswith(".onnx"):
+            self.change_settings({"Network.Model": paths[0], "Network.Architecture": "auto"})
+        else:
+            self.open_source(paths[0])
+
+    # -- transport -----------------------------------------------------------------------
+    def run_now(self) -> None:
+        """*Run now*: ask for one detection; returns at once."""
+        self.controller.run_now()
+
+    def set_continuous(self, enabled: bool) -> None:
+        self.controller.set_continuous(bool(enabled))
+
+    def toggle_pause(self) -> None:
+        """Pause or play the source; a run that has ended plays again from frame 1."""
+        self.controller.toggle_pause()
+        self._transport_shown()
+
+    def step(self) -> None:
+        """One frame on (the next kept frame while stepping back); pauses first."""
+        self.controller.step()
+        self._after_transport()
+
+    def step_back(self) -> None:
+        """One frame back among the frames kept; pauses first."""
+        if not self.controller.step_back(self._shown_index()):
+            self._notice("no earlier frame kept to step back to")
+        self._after_transport()
+
+    def go_to(self, frame: int) -> None:
+        """Show source frame ``frame``: at once if kept, else the run restarts there."""
+        error = self.controller.go_to(int(frame))
+        if error:
+            self._show_error(error)
+        self._stopping_shown()
+        self._after_transport()
+
+    def seek(self, frame: int) -> bool:
+        """Restart the run at source frame ``frame`` (files and image folders)."""
+        error = self.controller.seek(int(frame))
+        if error:
+            self._show_error(error)
+        self._stopping_shown()
+        return error is None
+
+    def stop_run(self) -> None:
+        """End the run as the window's closing would: output written, window stays."""
+        self.controller.stop()
+
+    def _after_transport(self) -> None:
+        self._transport_shown()
+        self._redraw = True
+        self._tick(force_status=True)
+
+    def _transport_shown(self) -> None:
+        paused = self.controller.state.paused or not self.controller.alive
+        self.play_button.setText("Play" if paused else "Pause")
+
+    def _focus_goto(self) -> None:
+        self.goto_spin.setFocus()
+        self.goto_spin.selectAll()
+
+    def _slider_released(self) -> None:
+        self._preview_close()
+        self.go_to(int(self.frame_slider.value()))
+
+    def _slider_moved(self, value: int) -> None:
+        """While dragging: the source's frame there, in the Input view."""
+        now = time.monotonic()
+        if now - self._drawn_at["preview"] < 1.0 / PREVIEW_RATE:
+            return
+        self._drawn_at["preview"] = now
+        if self._preview is None:
+            self._preview = FramePreview(str(self.config.settings.source.path))
+        image = self._preview.frame_at(int(value))
+        self.frame_label.setText(f"frame {value}")
+        if image is None:
+            return
+        picture, _ = self._fitted(image, self._canvas_size())
+        draw_caption(picture, f"preview: frame {value}")
+        self.input_view.show_image(bgr_to_qimage(picture), int(value))
+        self.input_view.source = None  # the live input shows again after the drag
+
+    def _preview_close(self) -> None:
+        if self._preview is not None:
+            self._preview.close()
+            self._preview = None
+
+    # -- view modes ----------------------------------------------------------------------
+    def toggle_single_view(self, view: FrameView) -> None:
+        """Show ``view`` alone (double-click), or all four again."""
+        self._single_view = None if self._single_view is view else view
+        for other in self.views.values():
+            other.setVisible(self._single_view in (None, other))
+        self.actions["Back to all views"].setShortcutContext(
+            Qt.WindowShortcut if self._single_view else Qt.WidgetShortcut)
+        self._views_resized()
+
+    def leave_single_view(self) -> None:
+        """Esc: all four views again, and out of full screen."""
+        if self._single_view is not None:
+            self.toggle_single_view(self._single_view)
+        if self.isFullScreen():
+            self.toggle_full_screen()
+
+    def toggle_full_screen(self) -> None:
+        if self.isFullScreen():
+            self.showNormal()
+        else:
+            self.showFullScreen()
+        self.actions["Back to all views"].setShortcutContext(
+            Qt.WindowShortcut if self.isFullScreen() or self._single_view else Qt.WidgetShortcut)
+
+    def set_overlay(self, name: str, on: bool) -> None:
+        """Labels, scores or trails on the Output view on or off."""
+        setattr(self.overlay, name, bool(on))
+        self._redraw = True
+
+    def _track_selected(self, track_id: int | None) -> None:
+        self._redraw = True
+
+    def _views_resized(self) -> None:
+        """A view changed size: draw its frame again at the new size (not stretched)."""
+        self._redraw = True
+
+    def set_timeline_visible(self, visible: bool) -> None:
+        """Show or hide the timeline; hidden, it is not drawn (its data still grows)."""
+        self.timeline_enabled = visible
+        self.timeline.setVisible(visible)
+
+    # -- output --------------------------------------------------------------------------
+    def output_folder(self) -> Path:
+        """Where recordings and snapshots go: the run's output folder (or here)."""
+        logger = self.config.settings.logger
+        return Path(logger.path) if logger.status else Path.cwd()
+
+    def open_output_folder(self) -> None:
+        """The output folder in the desktop's file manager; without one, say where it is."""
+        folder = self.output_folder()
+        if not folder.is_dir():
+            self._notice(f"the output folder {folder} does not exist yet")
+        elif not QDesktopServices.openUrl(QUrl.fromLocalFile(str(folder))):
+            self._notice(f"no file manager to open it here; the output folder is {folder}")
+        else:
+            self._notice(f"opened {folder}")
+
+    def set_recording(self, enabled: bool) -> None:
+        """Start or stop saving every annotated output frame to ``annotated.mp4``."""
+        recording = self.controller.recording
+        if enabled == recording.recording:
+            return
+        if not enabled:
+            self._finish_recording()
+            return
+        info = self.worker.opened_info() if self.worker is not None else None
+        if info is None or info.size is None:
+            self._show_error("nothing to record yet: the source is not open")
+            self.record_button.setChecked(False)
+            return
         try:
-            config = self.config.with_overrides(dict(overrides), origin="GUI")
+            recording.start(self.output_folder() / RECORDING,
+                            info.fps or DEFAULT_RECORDING_FPS, info.size)
         except UserError as exc:
             self._show_error(str(exc))
-            self._sync_choices()
+            self.record_button.setChecked(False)
+            return
+        self.record_button.setText("Recording…")
+
+    def _finish_recording(self) -> None:
+        try:
+            info = self.controller.recording.stop()
+        except UserError as exc:
+            self._show_error(str(exc))
+            info = None
+        self.record_button.setText("Record")
+        if self.record_button.isChecked():
+            self.record_button.setChecked(False)
+        if info is not None:
+            self.last_recording = info
+            self._notice(f"recorded {info.frames} frames to {info.path}")
+
+    @property
+    def recording(self) -> Any:
+        return self.controller.recording
+
+    def save_snapshot_now(self) -> Path | None:
+        """The Output view's frame, annotated, as ``snapshots/frame_NNNNNN.png``."""
+        shown = self.output_view.source
+        if not isinstance(shown, FrameResult) or shown.image is None:
+            return None
+        path = self.output_folder() / SNAPSHOTS / f"frame_{shown.index:06d}.png"
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            saved = save_snapshot(path, annotate(shown))
+        except (OSError, UserError) as exc:
+            self._show_error(str(exc))
+            return None
+        self._notice(f"snapshot saved to {saved}")
+        return saved
+
+    def export_video(self, destination: str | Path | None = None) -> bool:
+        """The finished run, annotated, as a video (on a thread of its own; the status
+        line shows its progress)."""
+        if self.controller.alive:
+            self._show_error("the run is still going: stop it or let it finish, then export")
             return False
-        self.config = config
-        self._sync_choices()
-        paused = bool(self.worker and self.worker.alive and self.worker.paused)
-        self._pending = (config, start_frame, paused and start_frame > 1)  # a seek stays paused
-        if self.worker is not None and self.worker.alive:
-            self.worker.stop("stopped")
-            self._stopping_since = time.monotonic()
-            self.status_label.setText(STOPPING_TEXT)
-        else:
-            self._start_pending()
+        if self.export_thread is not None and self.export_thread.is_alive():
+            self._show_error("an export is already running")
+            return False
+        if destination is None:
+            chosen, _ = QFileDialog.getSaveFileName(
+                self, "Export annotated video", str(self.output_folder() / "export.mp4"),
+                EXPORT_FILTER)
+            if not chosen:
+                return False
+            destination = chosen
+        folder, progress = self.output_folder(), [0, None, None]
+        self._export_progress = progress
+
+        def report(done: int, total: int | None) -> bool:
+            progress[0], progress[1] = done, total
+            return not self._closed
+
+        def body() -> None:
+            try:
+                progress[2] = export_annotated(folder, Path(destination), progress=report)
+            except UserError as exc:
+                progress[2] = exc
+        self.export_thread = threading.Thread(target=body, name="gui-export", daemon=True)
+        self.export_thread.start()
         return True
 
-    # -- the worker ----------------------------------------------------------------------
-    def _start_pending(self) -> None:
-        pending, self._pending = self._pending, None
-        if pending is None:
+    def _show_export(self) -> None:
+        progress = self._export_progress
+        if not progress:
             return
-        config, start_frame, paused = pending
-        self._start_worker(config, start_frame=start_frame, paused=paused)
-
-    def _start_worker(self, config: Config, opened: OpenedRun | None = None, *,
-                      start_frame: int = 1, paused: bool = False) -> None:
-        for view in self.views.values():
-            view.clear()
-        self._show_error(None)
-        self._seq = -1
-        self._reported = False
-        self._stopping_since = None
-        if self.recording.recording:
-            self._finish_recording()  # a recording is of one run
-        self.frame_log.drain()
-        self.timeline.clear()
-        self.worker = PipelineWorker(config, realtime=self.realtime,
-                                     continuous=self.continuous_button.isChecked(),
-                                     opened=opened, detector_factory=self._detector_factory,
-                                     extra_sinks=[self.frame_log, self.recording,
-                                                  *self._extra_sinks],
-                                     start_frame=start_frame,
-                                     realtime_playback=self.playback_realtime,
-                                     paused=paused)
-        self.runs_started += 1
-        self.play_button.setText("Play" if paused else "Pause")
-        for widget in (self.run_now_button, self.continuous_button, self.step_button,
-                       self.stop_button):
-            widget.setEnabled(True)
-        self.worker.start()
-
-    def _stop_worker(self, reason: str) -> None:
-        """Stop the worker and wait for it (closing only: restarts never wait)."""
-        worker = self.worker
-        if worker is None:
+        done, total, outcome = progress
+        if outcome is None:
+            self._notice(f"exporting: frame {done}/{total or '?'}")
             return
-        worker.stop(reason)
-        if not worker.join(STOP_TIMEOUT):
-            print(f"objecttracker: the pipeline did not stop within {STOP_TIMEOUT:.0f} s",
-                  file=sys.stderr)
-            return
-        self._tick()  # show and report its end
+        self._export_progress = []
+        if isinstance(outcome, UserError):
+            self._show_error(str(outcome))
+        else:
+            self._notice(f"exported {outcome.frames} frames to {outcome.path}")
 
     # -- display -------------------------------------------------------------------------
     def _tick(self, force_status: bool = False) -> None:
-        """Timer slot: act on signals, then show the newest snapshot if it is new."""
+        """Timer slot: act on signals, poll the controller, show what is new."""
         if self.pending_signal is not None and not self._closed:
             self.stop_reason, self._signal_status = STOP_SIGNALS[self.pending_signal]
             self.pending_signal = None
             self.close()
             return
-        worker = self.worker
-        if worker is None:
+        poll = self.controller.poll()
+        snap = poll.snapshot
+        if snap is None:
             return
-        if self._pending is not None and not worker.alive:
-            self._tick_ended(worker)  # the old run's end, then the new run
-            self._start_pending()
-            return
-        snap = worker.mailbox.snapshot()
-        if snap.seq == self._seq and not force_status and not self._views_behind:
-            return
+        if poll.started:
+            self._started()
+        if poll.refused is not None:
+            self._show_error(poll.refused)
+            self._show_settings()
+        new = snap.seq != self._seq
         self._seq = snap.seq
-        if self.isVisible():
+        if self.isVisible() and (new or self._redraw or self._views_behind):
             self._show(snap)
-        ended = snap.status.state in ("finished", "failed")
-        now = time.monotonic()
-        if ended or force_status or now - self._status_shown_at >= STATUS_PERIOD:
-            self._status_shown_at = now
-            text = format_status(snap.status)
-            if self._pending is not None:  # a restart waits for this run to end
-                stuck = self._stopping_since is not None \
-                    and now - self._stopping_since > STOP_TIMEOUT
-                text = (f"the previous run has not stopped in {STOP_TIMEOUT:.0f} s (a call "
-                        "inside a library); the new run starts when it has" if stuck
-                        else f"{STOPPING_TEXT} | {text}")
-            if text != self.status_label.text():
-                self.status_label.setText(text)
-        self._feed_timeline(snap, ended)
-        # The slider and its label follow the Input view, at its rate.
-        camera = self.input_view.source if self.isVisible() else snap.camera
-        if camera is not None and not self.frame_slider.isSliderDown():
-            total = snap.status.total
-            self.frame_slider.setMaximum(total or max(self.frame_slider.maximum(), camera.index))
-            self.frame_slider.setValue(camera.index)
-            self.frame_label.setText(f"frame {camera.index}")
-        if snap.status.state in ("finished", "failed") and not self._reported:
-            self._reported = True
-            self._run_ended(worker, snap)
+        self._show_status(snap, force_status or not new
+                          or snap.status.state != "running" or self.controller.stopping)
+        self._feed_timeline(snap)
+        self._show_tracks(snap)
+        self._follow_slider(snap)
+        self._show_export()
+        if poll.ended:
+            self._run_ended(snap)
+        self._transport_shown()
 
-    def _feed_timeline(self, snap: Snapshot, ended: bool) -> None:
-        """The frames out since the last tick, with the rates of now (GUI thread)."""
+    def _started(self) -> None:
+        """A new run: its views, slider and timeline start empty."""
+        for view in self.views.values():
+            view.clear()
+        self._seq = -1
+        if self.controller.recording.recording:
+            self._finish_recording()  # a recording is of one run
+        self.timeline.clear()
+        self.frame_slider.setRange(1, 1)
+        self.frame_label.setText("frame 0")
+        self._show_error(None)
+        for widget in (self.run_now_button, self.continuous_button, self.step_button,
+                       self.stop_button):
+            widget.setEnabled(True)
+        self._transport_shown()
+
+    def _show_status(self, snap: Snapshot, force: bool) -> None:
+        now = time.monotonic()
+        if not force and now - self._drawn_at["status"] < STATUS_PERIOD:
+            return
+        self._drawn_at["status"] = now
+        text = self.controller.status_text(snap)
+        if self.controller.stopping:
+            worker = self.controller.worker
+            since = self.controller.state.stopping_since
+            stuck = since is not None and now - since > STOP_TIMEOUT and worker is not None \
+                and worker.alive
+            text = (f"the previous run has not stopped in {STOP_TIMEOUT:.0f} s (a call "
+                    "inside a library); the new run starts when it has" if stuck
+                    else f"{STOPPING_TEXT} | {text}")
+        if text != self.status_label.text():
+            self.status_label.setText(text)
+
+    def _feed_timeline(self, snap: Snapshot) -> None:
+        """The frames out since the last tick, with the rates of now; redrawn at
+        :data:`TIMELINE_RATE` (a redraw skipped for the rate comes on a later tick)."""
         status = snap.status
         fps = (status.fps_network, status.fps_tracker, status.fps_pipeline)
-        records = [TimelineRecord(index, kind, *fps) for index, kind in self.frame_log.drain()]
+        records = [TimelineRecord(index, kind, *fps)
+                   for index, kind in self.controller.frame_log.drain()]
         if records:
             self.timeline.add(records)
+            self._timeline_behind = True
         now = time.monotonic()
-        if self.timeline_enabled and (ended or now - self._timeline_drawn_at
-                                      >= 1.0 / TIMELINE_RATE):
-            # The marker moves only with a redraw: moving it repaints the whole plot.
-            self._timeline_drawn_at = now
-            self.timeline.set_current(snap.latest.index if snap.latest else None)
+        if self.timeline_enabled and self._timeline_behind \
+                and now - self._drawn_at["timeline"] >= 1.0 / TIMELINE_RATE:
+            self._drawn_at["timeline"] = now
+            self._timeline_behind = False
+            self.timeline.set_current(self._shown_index())
             self.timeline.refresh(force=True)
-        if self.recording.error:
-            self._show_error(f"recording stopped: {self.recording.error}")
-            self.recording.error = None
+        recording = self.controller.recording
+        if recording.error:
+            self._show_error(f"recording stopped: {recording.error}")
+            recording.error = None
             self._finish_recording()
 
-    def _tick_ended(self, worker: PipelineWorker) -> None:
-        """Report a run that ended while a restart waited for it."""
-        if not self._reported:
-            self._reported = True
-            self._run_ended(worker, worker.mailbox.snapshot())
+    def _show_tracks(self, snap: Snapshot) -> None:
+        now = time.monotonic()
+        if not self.docks["tracks"].isVisible() \
+                or now - self._drawn_at["tracks"] < 1.0 / TRACK_LIST_RATE:
+            return
+        self._drawn_at["tracks"] = now
+        self.track_list.show_rows(self.controller.tracks.rows(self._shown_index()))
+
+    def _follow_slider(self, snap: Snapshot) -> None:
+        """The slider and its label follow the Input view (the source's position)."""
+        camera = snap.camera
+        if camera is None or self.frame_slider.isSliderDown():
+            return
+        total = snap.status.total
+        self.frame_slider.setMaximum(total or max(self.frame_slider.maximum(), camera.index))
+        if self.frame_slider.value() != camera.index:
+            self.frame_slider.setValue(camera.index)
+        label = f"frame {camera.index}"
+        if self.frame_label.text() != label:
+            self.frame_label.setText(label)
+
+    def _shown_index(self) -> int | None:
+        shown = self.output_view.source
+        return shown.index if isinstance(shown, FrameResult) else None
+
+    def _canvas_size(self) -> tuple[int, int]:
+        """One size for every view (the smallest visible canvas): a frame scaled for
+        one view serves the others, this tick and the next ones."""
+        return min((view.canvas.width(), view.canvas.height())
+                   for view in self.views.values() if view.isVisible()) \
+            if any(v.isVisible() for v in self.views.values()) else (160, 120)
+
+    def _fitted(self, image: Any, canvas: tuple[int, int]) -> tuple[Any, float]:
+        size = fit((image.shape[1], image.shape[0]), canvas)
+        key = (id(image), size)
+        entry = self._resized.get(key)
+        if entry is None or entry[0] is not image:  # (an id can be reused)
+            entry = self._resized[key] = (image, scaled(image, size))
+            while len(self._resized) > RESIZED_KEPT:
+                self._resized.pop(next(iter(self._resized)))
+        return entry[1].copy(), size[0] / image.shape[1]
 
     def _show(self, snap: Snapshot) -> None:
-        """Redraw the views whose content is new: Output on every tick, the others at
-        most :data:`SECONDARY_DISPLAY_FPS` times a second.  A frame is scaled once for
-        the views showing it (Output and Tracker usually show the same frame)."""
-        resized = self._resized
+        """Redraw the views whose content is new (all of them after a resize): Output
+        on every tick, the others at most :data:`SECONDARY_DISPLAY_FPS` times a second."""
         now = time.monotonic()
-        # One size for every view (the smallest canvas): a frame scaled for one view
-        # serves the others, this tick and the next ones.
-        canvas = min((view.canvas.width(), view.canvas.height()) for view in self.views.values())
-
-        def fitted(image: Any) -> tuple[Any, float]:
-            size = fit((image.shape[1], image.shape[0]), canvas)
-            key = (id(image), size)
-            entry = resized.get(key)
-            if entry is None or entry[0] is not image:  # (an id can be reused)
-                entry = resized[key] = (image, scaled(image, size))
-                while len(resized) > RESIZED_KEPT:
-                    resized.pop(next(iter(resized)))
-            return entry[1].copy(), size[0] / image.shape[1]
-
+        canvas = self._canvas_size()
+        redraw, self._redraw = self._redraw, False
         self._views_behind = False
-        contents = ((self.output_view, snap.latest), (self.input_view, snap.camera),
-                    (self.tracker_view, snap.tracker), (self.network_view, snap.network))
+        shown = self.controller.shown_result(snap)
+        tracker = shown if self.controller.state.reviewing is not None else snap.tracker
+        contents = ((self.output_view, shown), (self.input_view, snap.camera),
+                    (self.tracker_view, tracker), (self.network_view, snap.network))
         for view, content in contents:
-            if content is None or content is view.source:
+            if content is None or not view.isVisible() \
+                    or (content is view.source and not redraw):
                 continue
-            if view is not self.output_view \
+            if view is not self.output_view and not redraw \
                     and now - view.shown_at < 1.0 / SECONDARY_DISPLAY_FPS:
                 self._views_behind = True  # drawn on a later tick
                 continue
-            picture, scale = fitted(content.image)
-            if view is self.input_view:
-                caption = f"frame {content.index}"
-            elif view is self.output_view:
-                draw_tracks(picture, content.objects, scale)
-                caption = f"frame {content.index}  {content.source}  " \
-                          f"{len(content.objects)} objects"
-            elif view is self.tracker_view:
-                draw_tracks(picture, content.objects, scale, labels=False)
-                caption = f"frame {content.index}  {len(content.objects)} tracks"
-            else:
-                draw_detections(picture, content.detections, scale)
-                caption = f"frame {content.index}  {len(content.detections)} " \
-                          f"detections  {content.seconds * 1000:.0f} ms"
+            picture, scale = self._fitted(content.image, canvas)
+            caption = self._draw(view, picture, content, scale)
             draw_caption(picture, caption)
             view.show_image(bgr_to_qimage(picture), content.index)
             view.source, view.shown_at = content, now
 
-    def _run_ended(self, worker: PipelineWorker, snap: Snapshot) -> None:
-        if self.recording.recording:
+    def _draw(self, view: FrameView, picture: Any, content: Any, scale: float) -> str:
+        """The overlay of ``view`` on ``picture``; its caption."""
+        if view is self.input_view:
+            return f"frame {content.index}"
+        if view is self.output_view:
+            overlay = self.overlay
+            trails = self.controller.tracks.trails(content.index) if overlay.trails else None
+            draw_tracks(picture, content.objects, scale, labels=overlay.labels,
+                        scores=overlay.scores, highlight=self.track_list.selected_id,
+                        trails=trails)
+            return f"frame {content.index}  {content.source}  {len(content.objects)} objects"
+        if view is self.tracker_view:
+            draw_tracks(picture, content.objects, scale, labels=False)
+            return f"frame {content.index}  {len(content.objects)} tracks"
+        draw_detections(picture, content.detections, scale)
+        return f"frame {content.index}  {len(content.detections)} detections  " \
+               f"{content.seconds * 1000:.0f} ms"
+
+    def _run_ended(self, snap: Snapshot) -> None:
+        if self.controller.recording.recording:
             self._finish_recording()
+        worker = self.controller.worker
+        if worker is None or worker.alive:
+            return  # a loop's next run has begun
         for widget in (self.run_now_button, self.continuous_button, self.step_button,
                        self.stop_button):
             widget.setEnabled(False)
-        self.play_button.setText("Play")  # plays the source again from the start
-        output = self.config.settings.logger.path if self.config.settings.logger.status else None
+        output = self.config.settings.logger.path if self.config.settings.logger.status \
+            else None
         if worker.summary is not None and self.verbose:
             print(summary_line(worker.summary, output), file=sys.stderr)
         if worker.error:
@@ -830,6 +954,11 @@ class MainWindow(QMainWindow):
         else:
             self.error_label.clear()
             self.error_label.hide()
+
+    def _notice(self, message: str) -> None:
+        """A line under the status that says what a command did (selectable)."""
+        self.notice_label.setText(message)
+        self.notice_label.show()
 
     # -- screenshot and closing ----------------------------------------------------------
     def view_rects(self) -> dict[str, list[int]]:
@@ -863,7 +992,15 @@ class MainWindow(QMainWindow):
                 self._tick(force_status=True)
                 self.save_screenshot(self.screenshot_path)
             self._timer.stop()
-            self._stop_worker(self.stop_reason)
+            self._preview_close()
+            self.controller.stop(self.stop_reason)
+            if not self.controller.join(STOP_TIMEOUT):
+                print(f"objecttracker: the pipeline did not stop within {STOP_TIMEOUT:.0f} s",
+                      file=sys.stderr)
+            else:
+                self._tick()  # show and report its end
+            if self.export_thread is not None:
+                self.export_thread.join(STOP_TIMEOUT)
             self.exit_status = self._final_status()
         event.accept()
 
@@ -877,6 +1014,13 @@ class MainWindow(QMainWindow):
         if worker is not None and worker.error:
             return EXIT_BAD_INPUT if worker.error_is_user else EXIT_FAILED
         return EXIT_OK
+
+
+def _hbox(*widgets: QWidget) -> QHBoxLayout:
+    row = QHBoxLayout()
+    for widget in widgets:
+        row.addWidget(widget)
+    return row
 
 
 def run_gui(config: Config, args: Any) -> int:

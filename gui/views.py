@@ -6,7 +6,7 @@ import sys
 
 import cv2
 import numpy as np
-from PyQt5.QtCore import QRect, QSize, Qt
+from PyQt5.QtCore import QRect, QSize, Qt, pyqtSignal
 from PyQt5.QtGui import QColor, QImage, QPalette, QPixmap
 from PyQt5.QtWidgets import QFrame, QLabel, QSizePolicy, QVBoxLayout, QWidget
 
@@ -50,8 +50,11 @@ class ImageCanvas(QLabel):
     A ``QLabel`` showing a ``QPixmap``: its painting is Qt's own C++ code, which runs
     without Python's GIL, so redrawing never holds up the pipeline's Python threads.
     Pictures normally arrive already rendered at the fitting size; when the view is
-    resized the last one is rescaled until the next frame comes.
+    resized the last one is stretched and :attr:`resized` tells the window to render
+    it again at the new size.
     """
+
+    resized = pyqtSignal()
 
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
@@ -95,11 +98,15 @@ class ImageCanvas(QLabel):
     def resizeEvent(self, event) -> None:  # noqa: N802 - Qt's name
         super().resizeEvent(event)
         if self._image is not None:
-            self.set_image(self._image)
+            self.set_image(self._image)  # stretched until the window draws it anew
+        self.resized.emit()
 
 
 class FrameView(QFrame):
-    """A titled view: the title above, the picture below (aspect ratio kept)."""
+    """A titled view: the title above, the picture below (aspect ratio kept).
+    A double click emits :attr:`double_clicked` (the window shows this view alone)."""
+
+    double_clicked = pyqtSignal()
 
     def __init__(self, title: str, parent: QWidget | None = None) -> None:
         super().__init__(parent)
@@ -127,3 +134,7 @@ class FrameView(QFrame):
         self.canvas.set_image(None)
         self.source = None
         self.last_index = None
+
+    def mouseDoubleClickEvent(self, event) -> None:  # noqa: N802 - Qt's name
+        self.double_clicked.emit()
+        event.accept()

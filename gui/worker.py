@@ -32,6 +32,7 @@ from objecttracker.core.types import Detection, FrameResult, RunSummary
 from objecttracker.logger.writers import RunWriter
 from objecttracker.network.base import Detector
 from objecttracker.pipeline.config import Config
+from objecttracker.pipeline.continuation import Segment, changed_keys, continue_run, merged_summary
 
 #: Seconds of results the running FPS figures average over.
 RATE_WINDOW = 2.0
@@ -145,6 +146,8 @@ class Snapshot:
     network: NetworkOutput | None  # newest detector output (Network view)
     status: Status
     summary: RunSummary | None = None
+    config: Config | None = None  # the settings the pipeline runs with now
+    notice: tuple[int, str] | None = None  # (number, text): a change that was refused
 
 
 class Mailbox:
@@ -174,6 +177,8 @@ class Mailbox:
         self._started_at = time.monotonic()
         self._summary: RunSummary | None = None
         self._error: str | None = None
+        self._config: Config | None = None
+        self._notice: tuple[int, str] | None = None
 
     # -- writers (pipeline side) -------------------------------------------------------
     def started(self, total: int | None) -> None:
@@ -214,6 +219,19 @@ class Mailbox:
             self._detections += 1
             self._detection_seconds.append(output.seconds)
 
+    def running_with(self, config: Config) -> None:
+        """The pipeline runs with ``config`` from now on (a segment began)."""
+        with self._lock:
+            self._seq += 1
+            self._config = config
+
+    def refused(self, message: str) -> None:
+        """A settings change could not be applied; the run goes on as it was."""
+        with self._lock:
+            self._seq += 1
+            number = self._notice[0] + 1 if self._notice else 1
+            self._notice = (number, message)
+
     def finished(self, summary: RunSummary | None, error: str | None) -> None:
         with self._lock:
             self._seq += 1
@@ -230,7 +248,8 @@ class Mailbox:
     def snapshot(self) -> Snapshot:
         with self._lock:
             return Snapshot(self._seq, self._camera, self._latest, self._tracker,
-                            self._network, self._status(), self._summary)
+                            self._network, self._status(), self._summary, self._config,
+                            self._notice)
 
     def _status(self) -> Status:
         summary = self._summary
@@ -300,16 +319,18 @@ class _Controls:
 
     continuous: bool
     paused: bool = False
-    realtime_playback: bool = False
+    speed: float | None = None  # files: times the source's rate; None: as fast as possible
     steps: int = 0
     run_now: int = 0
     stop_reason: str | None = None
+    next_config: Config | None = None  # settings to go on with from the next frame
     pipeline: Any = None
 
-    def apply(self, pipeline: Any) -> None:
+    def apply(self, pipeline: Any, *, first: bool = True) -> None:
+        """Hand the commands to ``pipeline``, the run's first or a continuing one."""
         pipeline.set_detection_enabled(self.continuous)
-        pipeline.set_playback(paused=self.paused, realtime=self.realtime_playback)
-        if self.paused:  # paused from the start: the first frame still shows
+        pipeline.set_playback(paused=self.paused, speed=self.speed)
+        if self.paused and first:  # paused from the start: the first frame still shows
             self.steps = max(self.steps, 1)
         for _ in range(self.steps):
             pipeline.step()
@@ -317,6 +338,8 @@ class _Controls:
             pipeline.request_detection()
         if self.stop_reason is not None:
             pipeline.stop(self.stop_reason)
+        elif self.next_config is not None:
+            pipeline.hand_over()
         self.steps = self.run_now = 0
         self.pipeline = pipeline
 
@@ -327,15 +350,32 @@ class WorkerOptions:
     the initial *Run continuous*; ``detector_factory`` replaces
     :func:`objecttracker.pipeline.runner.build_detector`; ``extra_sinks`` get every
     result in the worker thread after the writer; ``start_frame`` > 1 seeks there;
-    ``realtime_playback`` plays a file at its frame rate; ``paused`` starts paused."""
+    ``speed`` plays a file at that many times its frame rate (``None``: as fast as
+    possible); ``paused`` starts paused."""
 
     realtime: bool = False
     continuous: bool = True
     detector_factory: Callable[[Config], Detector] | None = None
     extra_sinks: Sequence[Callable[[FrameResult], None]] = ()
     start_frame: int = 1
-    realtime_playback: bool = False
+    speed: float | None = None
     paused: bool = False
+
+
+@dataclass
+class _Outcome:
+    """How a run (or one of its segments) ended: its summary and its error
+    (``user``: one the user can fix; ``write_failed``: the output cannot be kept)."""
+
+    summary: RunSummary | None = None
+    error: str | None = None
+    user: bool = False
+    write_failed: bool = False
+
+    def failed(self, message: str, *, user: bool = False, replace: bool = False) -> None:
+        """Record ``message`` as the error (the first one, unless ``replace``)."""
+        if self.error is None or replace:
+            self.error, self.user = message, user
 
 
 class PipelineWorker:
@@ -364,7 +404,7 @@ class PipelineWorker:
         self._extra_sinks = list(options.extra_sinks)
         self._lock = threading.Lock()
         self._controls = _Controls(options.continuous, paused=options.paused,
-                                   realtime_playback=options.realtime_playback)
+                                   speed=options.speed)
         self._thread = threading.Thread(target=self._body, name=THREAD_NAME, daemon=True)
 
     # -- commands (any thread) ---------------------------------------------------------
@@ -395,19 +435,19 @@ class PipelineWorker:
         """Pause the source (the pipeline finishes the frames it holds) or play on."""
         self._set_playback(paused=paused)
 
-    def set_realtime_playback(self, realtime: bool) -> None:
-        """Files: deliver frames at the source's rate (``True``) or as fast as possible."""
-        self._set_playback(realtime_playback=realtime)
+    def set_speed(self, speed: float | None) -> None:
+        """Files: deliver frames at ``speed`` times the source's rate, or (``None``) as
+        fast as possible."""
+        self._set_playback(speed=speed)
 
-    def _set_playback(self, **changes: bool) -> None:
+    def _set_playback(self, **changes: Any) -> None:
         """Record a playback setting and hand both to the pipeline once it exists."""
         with self._lock:
             controls = self._controls
             for name, value in changes.items():
                 setattr(controls, name, value)
             if controls.pipeline is not None:
-                controls.pipeline.set_playback(paused=controls.paused,
-                                               realtime=controls.realtime_playback)
+                controls.pipeline.set_playback(paused=controls.paused, speed=controls.speed)
 
     def opened_info(self) -> Any:
         """The opened source's :class:`~objecttracker.camera.sources.SourceInfo` (size,
@@ -420,6 +460,16 @@ class PipelineWorker:
     def paused(self) -> bool:
         with self._lock:
             return self._controls.paused
+
+    def change_settings(self, config: Config) -> None:
+        """Go on with ``config`` from the next frame: the running pipeline ends on a
+        frame boundary and the next one continues its source, tracks and output
+        (:mod:`objecttracker.pipeline.continuation`); never blocks.  A change that
+        cannot be applied is reported by :meth:`Mailbox.refused` and the run goes on."""
+        with self._lock:
+            self._controls.next_config = config
+            if self._controls.pipeline is not None and self._controls.stop_reason is None:
+                self._controls.pipeline.hand_over()
 
     def step(self) -> None:
         """While paused: one more frame from the source."""
@@ -477,6 +527,7 @@ class PipelineWorker:
         self._opened = None
         pipeline, writer = opened.pipeline, opened.writer
         opened.attach(self.mailbox)
+        self.mailbox.running_with(pipeline.config)
         with self._lock:
             self._controls.apply(pipeline)
         total = pipeline.total_frames  # counted from the first frame read: a seek's
@@ -484,33 +535,92 @@ class PipelineWorker:
         self.mailbox.started(first - 1 + total if total is not None else None)
         sinks = ([writer.write_frame] if writer else []) + [self.mailbox.result,
                                                             *self._extra_sinks]
-        summary: RunSummary | None = None
-        error: str | None = None
-        user = False
-        try:
-            summary = pipeline.run(sinks)
-        except OSError as exc:  # a writer failed (disk full, folder removed)
-            if writer:
-                writer.abandon()
-                writer = None
-            error, user = (f"cannot write output in {self.config.settings.logger.path}: "
-                           f"{exc.strerror or exc}"), True
-        except UserError as exc:
-            error, user = str(exc), True
-        except BaseException as exc:  # noqa: BLE001 - reported in the window and on exit
-            error = f"{type(exc).__name__}: {exc}"
-        if summary is None:
-            summary = pipeline.summary()
+        outcome = self._run_segments(pipeline, sinks)
         if writer is not None:
+            self._close_writer(writer, outcome)
+        self.summary, self.error, self.error_is_user = \
+            outcome.summary, outcome.error, outcome.user
+        self.mailbox.finished(outcome.summary, outcome.error)
+
+    def _run_segments(self, pipeline: Any, sinks: list[Callable[[FrameResult], None]]
+                      ) -> _Outcome:
+        """Run ``pipeline`` and every one that continues it after a settings change."""
+        segments: list[Segment] = []
+        first_frame = pipeline.source.info.first_index
+        changes: dict[str, Any] = {}
+        while True:
+            outcome = self._run_one(pipeline, sinks)
+            segments.append(Segment(first_frame, changes, outcome.summary))
+            outcome.summary = merged_summary(segments)
+            if outcome.error is not None or not pipeline.handed_over:
+                return outcome
+            with self._lock:
+                config, self._controls.next_config = self._controls.next_config, None
+            following = self._next_pipeline(pipeline, config or pipeline.config, outcome)
+            if following is None:
+                pipeline.close()
+                return outcome
+            first_frame = following.source.info.first_index
+            changes = changed_keys(pipeline.config, following.config)
+            pipeline = following
+
+    def _run_one(self, pipeline: Any, sinks: list[Callable[[FrameResult], None]]) -> _Outcome:
+        """One segment: its summary, and what went wrong."""
+        outcome = _Outcome()
+        try:
+            outcome.summary = pipeline.run(sinks)
+        except OSError as exc:  # a writer failed (disk full, folder removed)
+            outcome.failed(self._cannot_write(exc), user=True)
+            outcome.write_failed = True
+        except UserError as exc:
+            outcome.failed(str(exc), user=True)
+        except BaseException as exc:  # noqa: BLE001 - reported in the window and on exit
+            outcome.failed(f"{type(exc).__name__}: {exc}")
+        if outcome.summary is None:
+            outcome.summary = pipeline.summary()
+        return outcome
+
+    def _next_pipeline(self, previous: Any, config: Config, outcome: _Outcome) -> Any | None:
+        """The pipeline that continues ``previous`` with ``config`` — or, when that
+        cannot be built, with ``previous``'s own settings (the refusal is in the
+        mailbox); ``None``, with ``outcome`` failed, if not even that can be built."""
+        config = config.with_overrides({"Tracker.Lookahead": False}, origin="GUI")
+        for attempt in (config, previous.config):
             try:
-                writer.close(summary)
-            except OSError as exc:
-                error, user = (f"cannot write output in {self.config.settings.logger.path}: "
-                               f"{exc.strerror or exc}"), True
-            except Exception as exc:  # noqa: BLE001 - a bug: the run failed, say so
-                error = f"cannot finish the output: {type(exc).__name__}: {exc}"
-        self.summary, self.error, self.error_is_user = summary, error, user
-        self.mailbox.finished(summary, error)
+                following = continue_run(previous, attempt,
+                                         detector_factory=self._detector_factory,
+                                         wrap_detector=RecordingDetector)
+            except UserError as exc:
+                self.mailbox.refused(str(exc))
+                continue
+            except Exception:  # noqa: BLE001 - a bug: the run fails, with its traceback
+                outcome.failed(traceback.format_exc())
+                return None
+            cast(RecordingDetector, following.detector).listener = self.mailbox.network
+            self.mailbox.running_with(following.config)
+            with self._lock:
+                self._controls.apply(following, first=False)
+            return following
+        outcome.failed("the run cannot go on with its own settings", user=True)
+        return None
+
+    def _cannot_write(self, exc: OSError) -> str:
+        return f"cannot write output in {self.config.settings.logger.path}: " \
+               f"{exc.strerror or exc}"
+
+    def _close_writer(self, writer: RunWriter, outcome: _Outcome) -> None:
+        """Finish the output with the run's summary (or throw it away when writing
+        failed); a failure here is the run's error."""
+        if outcome.write_failed:
+            writer.abandon()
+            return
+        try:
+            writer.close(outcome.summary)
+        except OSError as exc:
+            outcome.failed(self._cannot_write(exc), user=True, replace=True)
+        except Exception as exc:  # noqa: BLE001 - a bug: the run failed, say so
+            outcome.failed(f"cannot finish the output: {type(exc).__name__}: {exc}",
+                           replace=True)
 
     def _fail(self, message: str, user: bool = False) -> None:
         self.error, self.error_is_user = message, user

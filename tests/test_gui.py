@@ -153,14 +153,16 @@ def pipeline_threads() -> list[str]:
 
 
 @pytest.fixture
-def open_window(qtbot):
+def open_window(qtbot, tmp_path):
     """Opens a main window with a :class:`Recorder`; closes it after the test (qtbot
     only keeps a weak reference, and a window deleted unclosed would leave its
-    pipeline running) and checks that no pipeline thread is left."""
+    pipeline running) and checks that no pipeline thread is left.  The recent sources
+    go to a file of the test's."""
     windows: list[MainWindow] = []
 
     def factory(config, sinks=(), **kwargs) -> tuple[MainWindow, Recorder]:
         recorder = Recorder()
+        kwargs.setdefault("settings_file", tmp_path / "gui-settings.ini")
         window = MainWindow(config, extra_sinks=[recorder, *sinks], **kwargs)
         qtbot.addWidget(window)
         windows.append(window)
@@ -224,9 +226,9 @@ def test_views_receive_frames_and_keep_aspect_ratio(qtbot, open_window, tud_camp
                                                     yolox_model, tmp_path) -> None:
     config = make_config(tud_campus, yolox_model, tmp_path / "out")
     window, recorder = open_window(config)
-    assert window.model_label.text() == "yolox_nano.onnx"  # the loaded model, by name
+    assert window.settings_panel.model_label.text() == "yolox_nano.onnx"  # the loaded model, by name
     assert window.windowTitle() == "TUD-Campus — objecttracker"
-    assert window.tracker_combo.currentData() == ("opencv", "MEDIANFLOW")
+    assert window.settings_panel.tracker_combo.currentData() == ("opencv", "MEDIANFLOW")
     qtbot.waitUntil(lambda: not window.worker.alive, timeout=60_000)
     views = window.views
     qtbot.waitUntil(lambda: views["input"].last_index == 71  # the last snapshot is shown
@@ -378,29 +380,39 @@ def test_closing_stops_every_thread_and_writes_the_logs(qtbot, open_window, tud_
     assert window.exit_status == 0
 
 
-def test_tracker_choice_restarts_the_pipeline(qtbot, open_window, tud_campus, yolox_model,
-                                              tmp_path) -> None:
+def test_a_tracker_choice_continues_the_run_and_a_bad_source_is_shown(
+        qtbot, open_window, tud_campus, yolox_model, tmp_path) -> None:
+    """Another tracker applies from the next frame: the same worker, run and output go
+    on (no frame written twice, none missing); another source starts a new run."""
     config = make_config(tud_campus, yolox_model, tmp_path / "out", Source_Fps=15)
     window, recorder = open_window(config, realtime=True)
     qtbot.waitUntil(lambda: len(recorder.rows) >= 3, timeout=30_000)
     first = window.worker
-    combo = window.tracker_combo
+    combo = window.settings_panel.tracker_combo
     index = combo.findText("KCF (opencv)")
     assert index >= 0 and combo.currentText() == "MEDIANFLOW (opencv)"
     combo.setCurrentIndex(index)
-    combo.activated.emit(index)  # returns at once; the new run starts once the old ended
-    qtbot.waitUntil(lambda: window.runs_started == 2, timeout=30_000)
-    assert not first.alive and first.summary["end_reason"] == "stopped"
-    assert window.worker is not first
+    combo.activated.emit(index)  # returns at once; applies from the next frame read
     assert window.config["Tracker.Type"] == "KCF"
+    qtbot.waitUntil(lambda: (first.mailbox.snapshot().config or config)["Tracker.Type"]
+                    == "KCF", timeout=30_000)
     count = len(recorder.rows)
     qtbot.waitUntil(lambda: len(recorder.rows) >= count + 3, timeout=30_000)
-    assert window.worker.summary is None  # still running, with the new tracker
+    assert window.worker is first and first.alive and window.runs_started == 1
+    qtbot.waitUntil(lambda: not first.alive, timeout=60_000)
+    assert [row[0] for row in recorder.rows] == list(range(1, 72))
+    summary = yaml.safe_load((tmp_path / "out" / "summary.yml").read_text())
+    assert summary["frames_out"] == 71 and summary["end_reason"] == "end_of_stream"
+    [change] = summary["settings_changes"]
+    assert change["set"] == {"Tracker.Type": "KCF"} and 3 < change["frame"] <= 71
+    assert summary["config"]["Tracker"]["Type"] == "KCF"
     # A source that cannot be opened is shown in the window; nothing crashes.
-    window.restart({"Source.Path": str(tmp_path / "missing.avi")})
-    qtbot.waitUntil(lambda: not window.worker.alive, timeout=10_000)
+    window.open_source(str(tmp_path / "missing.avi"))
+    qtbot.waitUntil(lambda: window.runs_started == 2 and not window.worker.alive,
+                    timeout=10_000)
     qtbot.waitUntil(lambda: window.error_label.isVisible(), timeout=5_000)
     assert "missing.avi" in window.error_label.text()
+    assert window.frame_label.text() == "frame 0" and window.frame_slider.maximum() == 1
     assert pipeline_threads() == []
 
 
@@ -555,7 +567,8 @@ def test_detection_off_keeps_the_tracks_to_the_end(qtbot, open_window, tud_campu
     ``Tracker.MaxAge`` 30), with the IDs of that detection."""
     config = make_config(tud_campus, yolox_model, tmp_path / "out", Tracker_Type="MEDIANFLOW")
     window, recorder = open_window(config, continuous=False)
-    assert window.continuous_button.text() == "Detection: off"
+    assert window.continuous_button.text() == "Run continuous"
+    assert not window.continuous_button.isChecked()
     window.run_now()
     qtbot.waitUntil(lambda: not window.worker.alive, timeout=60_000)
     rows = [row for row in recorder.rows if row[1] != "dropped"]
@@ -631,28 +644,40 @@ def test_seek_lands_on_the_requested_frame(qtbot, open_window, tud_campus, yolox
     assert min(map(int, rows)) >= 40
 
 
-def test_settings_take_effect(qtbot, open_window, tud_campus, yolox_model, tmp_path) -> None:
-    """Interval 2 and confidence 0.5 from the settings panel: the new run detects on
-    frames 1, 3, 5, ... and keeps no detection under 0.5; the panel shows the values."""
+def test_settings_take_effect_from_the_next_frame(qtbot, open_window, tud_campus, yolox_model,
+                                                  tmp_path) -> None:
+    """Interval 2 and confidence 0.5 from the settings panel while paused, through the
+    spin boxes' arrow keys: the same run goes on, detecting on every 2nd frame from the
+    next one and keeping no detection under 0.5; the panel shows the running values."""
     config = make_config(tud_campus, yolox_model, tmp_path / "out")
     window, recorder = open_window(config)
+    qtbot.mouseClick(window.play_button, Qt.LeftButton)
+    held, _ = settle(qtbot, window)
+    panel = window.settings_panel
+    assert panel.interval_spin.value() == 4
+    panel.interval_spin.setFocus()
+    for _ in range(2):
+        qtbot.keyClick(panel.interval_spin, Qt.Key_Down)  # 4 -> 2, applied once settled
+    panel.confidence_spin.setFocus()
+    while round(panel.confidence_spin.value(), 2) < 0.5:
+        qtbot.keyClick(panel.confidence_spin, Qt.Key_Up)
+    snapshot = window.worker.mailbox.snapshot
+    qtbot.waitUntil(lambda: window.config["Network.Confidence"] == 0.5
+                    and (snapshot().config or config)["Network.Confidence"] == 0.5,
+                    timeout=30_000)
+    assert window.config["Tracker.Interval"] == 2 and window.runs_started == 1
+    assert panel.interval_spin.value() == 2 and panel.confidence_spin.value() == 0.5
+    assert "Network.Confidence" in panel.confidence_spin.toolTip()
     window.toggle_pause()
-    window.interval_spin.setValue(2)
-    window.interval_spin.editingFinished.emit()
-    qtbot.waitUntil(lambda: window.runs_started == 2, timeout=30_000)
-    window.confidence_spin.setValue(0.5)
-    window.confidence_spin.editingFinished.emit()
-    qtbot.waitUntil(lambda: window.runs_started == 3, timeout=30_000)
-    assert window.config["Tracker.Interval"] == 2 and window.config["Network.Confidence"] == 0.5
-    assert window.interval_spin.value() == 2 and window.confidence_spin.value() == 0.5
-    assert "Network.Confidence" in window.confidence_spin.toolTip()
-    start = len(recorder.rows)
-    if window.worker.paused:
-        window.toggle_pause()
     qtbot.waitUntil(lambda: not window.worker.alive, timeout=60_000)
-    keyed = [i for i, src, _ in recorder.rows[start:] if src == "network"]
-    assert keyed[:4] == [1, 3, 5, 7]
-    assert window.worker.summary["config"]["Network"]["Confidence"] == 0.5
+    assert [row[0] for row in recorder.rows] == list(range(1, 72))
+    summary = window.worker.summary
+    changes = summary["settings_changes"]
+    first = changes[-1]["frame"]
+    assert first == held + 1  # paused: the next frame the camera reads
+    keyed = [i for i, src, _ in recorder.rows if src == "network" and i >= first]
+    assert keyed[:4] == [first, first + 2, first + 4, first + 6]
+    assert summary["config"]["Network"]["Confidence"] == 0.5
     snap = window.worker.mailbox.snapshot()
     assert snap.network is not None and all(d.score >= 0.5 for d in snap.network.detections)
 
@@ -706,7 +731,8 @@ def test_a_new_source_starts_with_detection_on(qtbot, open_window, tud_campus, y
                                                tmp_path) -> None:
     config = make_config(tud_campus, yolox_model, tmp_path / "out", Source_MaxFrames=5)
     window, _ = open_window(config, continuous=False)
-    assert window.continuous_button.text() == "Detection: off"
+    assert window.continuous_button.text() == "Run continuous"
+    assert not window.continuous_button.isChecked()
     window.open_source(str(tud_campus))
     assert window.continuous_button.isChecked()
     qtbot.waitUntil(lambda: window.runs_started == 2 and not window.worker.alive,

@@ -213,7 +213,7 @@ def test_no_module_reads_the_config_by_string_key_outside_config_py() -> None:
 
 #: Functions that lay out Qt widgets one by one (the window's panels, the timeline
 #: widget's constructor): long by nature, and exempt from the length limit.
-WIDGET_BUILDERS = {("gui/app.py", "_build_widgets"), ("gui/app.py", "_build_settings"),
+WIDGET_BUILDERS = {("gui/app.py", "_build_widgets"), ("gui/settings_panel.py", "_build"),
                    ("gui/timeline.py", "__init__")}
 MAX_FUNCTION_LINES, MAX_PARAMETERS = 60, 7
 
