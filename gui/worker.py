@@ -32,7 +32,8 @@ from objecttracker.core.types import Detection, FrameResult, RunSummary
 from objecttracker.logger.writers import RunWriter
 from objecttracker.network.base import Detector
 from objecttracker.pipeline.config import Config
-from objecttracker.pipeline.continuation import Segment, changed_keys, continue_run, merged_summary
+from objecttracker.pipeline.continuation import (Segment, continue_run, merged_summary,
+                                                 segment_after)
 
 #: Seconds of results the running FPS figures average over.
 RATE_WINDOW = 2.0
@@ -546,11 +547,10 @@ class PipelineWorker:
                       ) -> _Outcome:
         """Run ``pipeline`` and every one that continues it after a settings change."""
         segments: list[Segment] = []
-        first_frame = pipeline.source.info.first_index
-        changes: dict[str, Any] = {}
+        segment = Segment(pipeline.source.info.first_index, {}, {})
         while True:
             outcome = self._run_one(pipeline, sinks)
-            segments.append(Segment(first_frame, changes, outcome.summary))
+            segments.append(replace(segment, summary=outcome.summary))
             outcome.summary = merged_summary(segments)
             if outcome.error is not None or not pipeline.handed_over:
                 return outcome
@@ -560,8 +560,7 @@ class PipelineWorker:
             if following is None:
                 pipeline.close()
                 return outcome
-            first_frame = following.source.info.first_index
-            changes = changed_keys(pipeline.config, following.config)
+            segment = segment_after(pipeline, following, {})
             pipeline = following
 
     def _run_one(self, pipeline: Any, sinks: list[Callable[[FrameResult], None]]) -> _Outcome:

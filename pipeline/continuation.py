@@ -13,7 +13,7 @@ from which frame each segment's settings apply.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 from objecttracker.camera.sources import continued
@@ -35,12 +35,35 @@ class Segment:
     first_frame: int
     changes: dict[str, Any]
     summary: RunSummary
+    was: dict[str, Any] = field(default_factory=dict)  # the changed keys' values before
 
 
 def changed_keys(before: Config, after: Config) -> dict[str, Any]:
     """The dotted keys whose value differs, with their new value."""
     old, new = flat_keys(before.as_dict()), flat_keys(after.as_dict())
     return {key: value for key, value in new.items() if old.get(key) != value}
+
+
+def segment_after(previous: Pipeline, following: Pipeline, summary: RunSummary) -> Segment:
+    """The segment ``following`` begins (``summary``: filled in once it has run)."""
+    changes = changed_keys(previous.config, following.config)
+    old = flat_keys(previous.config.as_dict())
+    return Segment(following.source.info.first_index, changes, summary,
+                   {key: old.get(key) for key in changes})
+
+
+def segment_configs(summary: RunSummary) -> list[tuple[int, dict[str, Any]]]:
+    """``(first frame, dotted settings)`` of each segment of a run, from its summary:
+    the last segment's settings are the summary's ``config``; each earlier one's are
+    those with a change's ``was`` values put back."""
+    changes = summary.get("settings_changes") or []
+    settings = flat_keys(summary["config"])
+    configs = [settings]
+    for change in reversed(changes):
+        settings = {**settings, **(change.get("was") or {})}
+        configs.insert(0, settings)
+    starts = [int(summary.get("first_frame") or 1)] + [int(c["frame"]) for c in changes]
+    return list(zip(starts, configs))
 
 
 def needs_restart(before: Config, after: Config) -> bool:
@@ -105,5 +128,5 @@ def merged_summary(segments: list[Segment]) -> RunSummary:
             "fps_pipeline": round(total["frames_out"] / (wall - paused), 2)
             if wall > paused else 0.0,
             "wall_seconds": round(wall, 3), "paused_seconds": round(paused, 3),
-            "settings_changes": [{"frame": s.first_frame, "set": s.changes}
+            "settings_changes": [{"frame": s.first_frame, "set": s.changes, "was": s.was}
                                  for s in segments[1:]]}

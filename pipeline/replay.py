@@ -5,7 +5,8 @@
 Every frame file of a run holds, under ``schedule.decisions``, each observation the
 scheduling policy was given and what it decided (:mod:`objecttracker.pipeline.policies`).  This
 rebuilds the policy from the run's ``summary.yml`` (its configuration, whether it was
-live, the source's frame rate), feeds it every recorded observation — no frames, no
+live, the source's frame rate; one policy per stretch of a GUI run whose settings
+changed mid-run, ``settings_changes``), feeds it every recorded observation — no frames, no
 threads, no clock — and reports the decisions that come out differently; with
 ``Network.InputSize: auto`` the recorded input-side decisions are among them.  With no
 ``--set`` that must be none (exit 0); with ``--set`` it shows how another policy or
@@ -29,6 +30,7 @@ from objecttracker.core.types import RunSummary
 from objecttracker.core.yamlcheck import read_own_yaml
 from objecttracker.logger.folder import FRAMES, INCOMPLETE, SUMMARY
 from objecttracker.pipeline.config import flat_keys, load_config, parse_override
+from objecttracker.pipeline.continuation import segment_configs
 from objecttracker.pipeline.policies import (INPUT_SIZE, Decision, Observation, SchedulingPolicy,
                                              replay)
 from objecttracker.pipeline.schedulers import make_policy
@@ -47,10 +49,14 @@ class ReplayReport:
 
 
 def policy_for_run(summary: RunSummary, overrides: Mapping[str, Any] | None = None, *,
-                   origin: str = SUMMARY) -> SchedulingPolicy:
+                   origin: str = SUMMARY, settings: Mapping[str, Any] | None = None
+                   ) -> SchedulingPolicy:
     """The policy a run used, from its summary (``overrides`` change settings first;
-    ``origin``: the summary's path, for errors in its configuration)."""
-    config = load_config(None).with_overrides(flat_keys(summary["config"]), origin=origin)
+    ``origin``: the summary's path, for errors in its configuration; ``settings``: a
+    segment's dotted settings instead of the summary's ``config``)."""
+    if settings is None:
+        settings = flat_keys(summary["config"])
+    config = load_config(None).with_overrides(dict(settings), origin=origin)
     if overrides:
         config = config.with_overrides(overrides)
     return make_policy(config.settings, live=bool(summary["live"]),
@@ -159,10 +165,16 @@ def replay_run(folder: str | Path, overrides: Mapping[str, Any] | None = None) -
         raise UserError(f"{folder}: no frame files (run with Logger.FrameFiles: true)")
     _check_complete(folder, numbers, frames_out)
     frames = load_frames(folder)
-    policy = policy_for_run(summary, overrides, origin=str(summary_path))
+    mismatches = []
+    segments = segment_configs(summary)  # a GUI run's settings changed mid-run
+    for number, (first, settings) in enumerate(segments):
+        last = segments[number + 1][0] if number + 1 < len(segments) else math.inf
+        policy = policy_for_run(summary, overrides, origin=str(summary_path),
+                                settings=settings)
+        mismatches += replay(policy, [f for f in frames if first <= f["frame"] < last])
     records = [d for f in frames for d in (f.get("schedule") or {}).get("decisions", ())]
     sizes = sum(1 for d in records if d.get("event") == INPUT_SIZE)
-    return ReplayReport(len(records), replay(policy, frames), sizes)
+    return ReplayReport(len(records), mismatches, sizes)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

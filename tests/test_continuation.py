@@ -3,6 +3,7 @@ tracks and output, on the real PETS09-S2L1 video and TUD-Campus."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,8 @@ from objecttracker.logger.writers import RunWriter
 from objecttracker.pipeline.assembly import open_run
 from objecttracker.pipeline.config import load_config
 from objecttracker.pipeline.continuation import (Segment, changed_keys, continue_run,
-                                                 merged_summary, needs_restart)
+                                                 merged_summary, needs_restart,
+                                                 segment_after, segment_configs)
 from tests.conftest import demo_video
 
 
@@ -34,7 +36,7 @@ def run_with_changes(config, out: Path, changes: dict[int, dict]) -> tuple[list[
     assert isinstance(writer, RunWriter)
     results: list[FrameResult] = []
     segments: list[Segment] = []
-    first, applied = 1, {}
+    segment = Segment(1, {}, {})
 
     def sink(result: FrameResult) -> None:
         results.append(result)
@@ -43,19 +45,18 @@ def run_with_changes(config, out: Path, changes: dict[int, dict]) -> tuple[list[
 
     while True:
         summary = pipeline.run([writer.write_frame, sink])
-        segments.append(Segment(first, applied, summary))
+        segments.append(replace(segment, summary=summary))
         if not pipeline.handed_over:
             break
         done = results[-1].index
         # The frames the camera had read are tracked before the run hands over.
         assert done == pipeline.source.info.first_index - 1 + pipeline.frames_read
-        overrides = next(c for frame, c in changes.items() if frame <= done
-                         and frame > first - 1)
+        overrides = next(c for frame, c in changes.items()
+                         if segment.first_frame <= frame <= done)
         previous, config = pipeline, config.with_overrides(overrides, origin="test")
         pipeline = continue_run(previous, config)
-        applied = changed_keys(previous.config, config)
-        first = pipeline.source.info.first_index
-        assert first == done + 1
+        segment = segment_after(previous, pipeline, {})
+        assert segment.first_frame == done + 1
     merged = merged_summary(segments)
     writer.close(merged)
     return results, merged
@@ -172,4 +173,26 @@ def test_a_merged_summary_sums_the_counts_and_keeps_the_rates_honest() -> None:
     assert merged["fps_network"] == round(35 / 2.25, 2)
     assert merged["fps_tracker"] == round(140 / 3.0, 2)
     assert merged["fps_pipeline"] == round(150 / 6.0, 2)  # paused time left out
-    assert merged["settings_changes"] == [{"frame": 101, "set": {"Tracker.Type": "KCF"}}]
+    assert merged["settings_changes"] == [{"frame": 101, "set": {"Tracker.Type": "KCF"},
+                                           "was": {}}]
+
+
+def test_a_run_whose_interval_changed_replays_segment_by_segment(tmp_path, yolox_model,
+                                                                 tud_campus) -> None:
+    """Interval 4, then 2 from frame ~20 on: the replay rebuilds each segment's policy
+    from settings_changes and reproduces every decision; the last segment's policy
+    alone would not."""
+    from objecttracker.pipeline.replay import load_frames, policy_for_run, replay, replay_run
+
+    out = tmp_path / "out"
+    config = load_config(None).with_overrides(
+        {"Source.Path": str(tud_campus), "Network.Model": str(yolox_model),
+         "Logger.Path": str(out), "Tracker.Lookahead": False}, origin="test")
+    results, summary = run_with_changes(config, out, {20: {"Tracker.Interval": 2}})
+    assert [r.index for r in results] == list(range(1, 72))
+    [change] = summary["settings_changes"]
+    assert change["set"] == {"Tracker.Interval": 2} and change["was"] == {"Tracker.Interval": 4}
+    assert segment_configs(summary)[0][1]["Tracker.Interval"] == 4
+    report = replay_run(out)
+    assert report.decisions > 20 and report.mismatches == []
+    assert replay(policy_for_run(summary), load_frames(out))  # one policy: wrong
