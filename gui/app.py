@@ -170,6 +170,7 @@ class MainWindow(QMainWindow):
         self._build_menu()
         self.resize(1280, 900)
         self._started()
+        self.output_view.setFocus()  # the transport keys work from the start
 
         refresh = QGuiApplication.primaryScreen().refreshRate() or MAX_DISPLAY_FPS
         self.display_fps = max(1.0, float(options.display_fps

@@ -112,6 +112,8 @@ class FrameView(QFrame):
         super().__init__(parent)
         self.setObjectName(title.lower())
         self.setFrameShape(QFrame.StyledPanel)
+        # A click on the picture takes the focus from a field: keys are the window's.
+        self.setFocusPolicy(Qt.ClickFocus)
         self.title = QLabel(f"<b>{title}</b>")
         self.title.setObjectName(f"{title.lower()}-title")
         self.canvas = ImageCanvas()
