@@ -3,7 +3,8 @@
 
     python scripts/gui_screenshots.py OUT_DIR [--source VIDEO] [--model MODEL]
 
-Writes ``OUT_DIR/gui.png`` (the window at 1280x900, the demo video run to its end) and
+Writes ``OUT_DIR/gui.png`` (the window at 1280x900, the demo video run to its end, the
+track list and trails on, the first track on screen selected and highlighted) and
 ``OUT_DIR/gui_min.png`` (the same run at the window's minimum size).  Prints the sizes
 and whether the status line fits (its wrapped height against the label's height).
 """
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -35,17 +37,20 @@ def main() -> int:
         "Source.Path": args.source, "Network.Model": args.model, "Logger.Status": False,
         "Source.MaxFrames": args.frames}, origin="screenshots")
     args.out.mkdir(parents=True, exist_ok=True)
+    settings = Path(tempfile.mkdtemp()) / "gui-settings.ini"  # not the user's recent list
     for name, minimum in (("gui.png", False), ("gui_min.png", True)):
-        window = MainWindow(config)
+        window = MainWindow(config, settings_file=settings)
         window.show()
         if minimum:
             window.resize(window.minimumSizeHint())
         while window.worker.alive or window.worker.mailbox.snapshot().status.state == "running":
             app.processEvents()
             time.sleep(0.01)
-        for _ in range(50):  # the last snapshot drawn, the layout settled
-            app.processEvents()
-            time.sleep(0.02)
+        settle(app)  # the last snapshot drawn, the layout settled
+        rows = [row for row in window.controller.tracks.rows() if row.on_screen]
+        if rows and not minimum:
+            window.track_list.selected_id = rows[0].id  # drawn highlighted
+            settle(app)
         label = window.status_label
         fits = label.heightForWidth(label.width()) <= label.height() + 1
         window.grab().save(str(args.out / name), "PNG")
@@ -53,6 +58,12 @@ def main() -> int:
               f"{label.text()}")
         window.close()
     return 0
+
+
+def settle(app) -> None:
+    for _ in range(50):
+        app.processEvents()
+        time.sleep(0.02)
 
 
 if __name__ == "__main__":
