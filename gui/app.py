@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from PyQt5.QtCore import QSettings, Qt, QTimer, QUrl
-from PyQt5.QtGui import QDesktopServices, QGuiApplication, QKeySequence
+from PyQt5.QtGui import QDesktopServices, QFontMetrics, QGuiApplication, QKeySequence
 from PyQt5.QtWidgets import (QAction, QApplication, QCheckBox, QComboBox, QDockWidget,
                              QFileDialog, QGridLayout, QHBoxLayout, QLabel, QMainWindow,
                              QPushButton, QSlider, QSpinBox, QVBoxLayout, QWidget)
@@ -37,7 +37,8 @@ from objecttracker.gui.controller import (SPEEDS, ControllerOptions, RunControll
 from objecttracker.gui.export import export_annotated
 from objecttracker.gui.preview import FramePreview
 from objecttracker.gui.recorder import annotate, save_snapshot
-from objecttracker.gui.render import draw_caption, draw_detections, draw_tracks, fit, scaled
+from objecttracker.gui.render import (draw_caption, draw_detections, draw_tracks, fit,
+                                      follow_window, scaled)
 from objecttracker.gui.settings_panel import SettingsPanel
 from objecttracker.gui.timeline import TimelineRecord, TimelineWidget
 from objecttracker.gui.tracks import TrackListWidget
@@ -120,6 +121,7 @@ class _Overlay:
     labels: bool = True
     scores: bool = False
     trails: bool = True
+    follow: bool = False  # zoom in on the track selected in the list
 
 
 class MainWindow(QMainWindow):
@@ -254,6 +256,10 @@ class MainWindow(QMainWindow):
         self.continuous_button.setToolTip("scheduled detection on (checked) or off; off, "
                                           "the visual trackers keep every object they hold (D)")
         self.continuous_button.toggled.connect(self.set_continuous)
+        bold = self.continuous_button.font()
+        bold.setBold(True)  # the checked style: sized for its bold text
+        self.continuous_button.setMinimumWidth(
+            QFontMetrics(bold).horizontalAdvance(CONTINUOUS_TEXT) + 24)
         self.record_button = QPushButton("Record")
         self.record_button.setCheckable(True)
         self.record_button.setToolTip("save the annotated Output view, every frame, as "
@@ -384,8 +390,12 @@ class MainWindow(QMainWindow):
             self.actions[text.replace("&", "")] = action
         # Esc belongs to whatever has the focus (a drop-down, a text field) first.
         self.actions["Back to all views"].setShortcutContext(Qt.WidgetShortcut)
-        for name, text in (("labels", "&Labels"), ("scores", "S&cores"), ("trails", "T&rails")):
+        for name, text, key in (("labels", "&Labels", None), ("scores", "S&cores", None),
+                                ("trails", "T&rails", None),
+                                ("follow", "F&ollow the selected track", "F")):
             action = QAction(text, self, checkable=True)
+            if key is not None:
+                action.setShortcut(QKeySequence(key))
             action.setChecked(getattr(self.overlay, name))
             action.toggled.connect(lambda on, n=name: self.set_overlay(n, on))
             menus["&View"].addAction(action)
@@ -905,23 +915,45 @@ class MainWindow(QMainWindow):
                     and now - view.shown_at < 1.0 / SECONDARY_DISPLAY_FPS:
                 self._views_behind = True  # drawn on a later tick
                 continue
-            picture, scale = self._fitted(content.image, canvas)
-            caption = self._draw(view, picture, content, scale)
+            image, objects, origin = self._followed(content) if view is self.output_view \
+                else (content.image, None, (0, 0))
+            picture, scale = self._fitted(image, canvas)
+            caption = self._draw(view, picture, content, scale, (objects, origin))
             draw_caption(picture, caption)
             view.show_image(bgr_to_qimage(picture), content.index)
             view.source, view.shown_at = content, now
 
-    def _draw(self, view: FrameView, picture: Any, content: Any, scale: float) -> str:
-        """The overlay of ``view`` on ``picture``; its caption."""
+    def _followed(self, content: FrameResult) -> tuple[Any, list[Any], tuple[int, int]]:
+        """The Output view's frame, its objects and the frame's origin in the source:
+        the whole frame, or (View → Follow) the part around the selected track."""
+        selected = self.track_list.selected_id
+        target = next((o for o in content.objects if o.id == selected), None) \
+            if self.overlay.follow else None
+        if target is None:
+            return content.image, content.objects, (0, 0)
+        height, width = content.image.shape[:2]
+        x1, y1, x2, y2 = follow_window((width, height), target.box)
+        objects = [replace(o, box=(o.box[0] - x1, o.box[1] - y1, o.box[2], o.box[3]))
+                   for o in content.objects]
+        return content.image[y1:y2, x1:x2], objects, (x1, y1)
+
+    def _draw(self, view: FrameView, picture: Any, content: Any, scale: float,
+              followed: tuple[Any, tuple[int, int]]) -> str:
+        """The overlay of ``view`` on ``picture`` (the Output view's ``followed``
+        objects, moved to the part of the frame shown); its caption."""
         if view is self.input_view:
             return f"frame {content.index}"
         if view is self.output_view:
-            overlay = self.overlay
-            trails = self.controller.tracks.trails(content.index) if overlay.trails else None
-            draw_tracks(picture, content.objects, scale, labels=overlay.labels,
+            overlay, (objects, (x1, y1)) = self.overlay, followed
+            trails = {track: [(x - x1, y - y1) for x, y in points] for track, points
+                      in self.controller.tracks.trails(content.index).items()} \
+                if overlay.trails else None
+            draw_tracks(picture, objects, scale, labels=overlay.labels,
                         scores=overlay.scores, highlight=self.track_list.selected_id,
                         trails=trails)
-            return f"frame {content.index}  {content.source}  {len(content.objects)} objects"
+            zoom = "  following" if (x1, y1) != (0, 0) or objects is not content.objects else ""
+            return f"frame {content.index}  {content.source}  " \
+                   f"{len(content.objects)} objects{zoom}"
         if view is self.tracker_view:
             draw_tracks(picture, content.objects, scale, labels=False)
             return f"frame {content.index}  {len(content.objects)} tracks"

@@ -38,6 +38,27 @@ def fit(frame_size: Size, box: Size) -> Size:
     return max(1, int(fw * scale)), max(1, int(fh * scale))
 
 
+#: Following a track, the Output view shows this many times its box around it ...
+FOLLOW_ZOOM = 3.0
+#: ... and never less than this part of the frame's width and height.
+FOLLOW_MIN_PART = 1 / 3
+
+
+def follow_window(frame_size: Size, box: Sequence[float]) -> Rect:
+    """The part of the frame (``x1, y1, x2, y2``) that keeps ``box`` (x, y, w, h) in its
+    centre, :data:`FOLLOW_ZOOM` times its size, with the frame's aspect ratio, inside
+    the frame."""
+    width, height = frame_size
+    x, y, w, h = (float(v) for v in box)
+    side_w = min(width, max(width * FOLLOW_MIN_PART, w * FOLLOW_ZOOM, h * FOLLOW_ZOOM
+                            * width / height))
+    side_h = side_w * height / width
+    cx = min(max(x + w / 2, side_w / 2), width - side_w / 2)
+    cy = min(max(y + h / 2, side_h / 2), height - side_h / 2)
+    x1, y1 = int(round(cx - side_w / 2)), int(round(cy - side_h / 2))
+    return x1, y1, min(width, x1 + int(round(side_w))), min(height, y1 + int(round(side_h)))
+
+
 @lru_cache(maxsize=4096)
 def id_color(track_id: int) -> tuple[int, int, int]:
     """A stable, well-separated BGR colour per track ID (golden-ratio hues)."""

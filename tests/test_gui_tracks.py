@@ -441,3 +441,20 @@ def test_no_horizontal_scrollbar_at_270_pixels(qtbot, table) -> None:
     assert table.verticalScrollBar().maximum() > 0
     assert table.horizontalScrollBar().maximum() == 0
     assert table.horizontalHeader().length() <= table.viewport().width()
+
+
+def test_the_follow_window_keeps_the_track_centred_inside_the_frame() -> None:
+    """View → Follow: three times the box around it, the frame's aspect ratio, never
+    less than a third of the frame, never outside it (a box at the edge moves off
+    centre instead)."""
+    from objecttracker.gui.render import follow_window
+
+    x1, y1, x2, y2 = follow_window((768, 576), (300, 200, 40, 100))
+    assert (x2 - x1) / (y2 - y1) == pytest.approx(768 / 576, rel=0.01)
+    assert ((x1 + x2) / 2, (y1 + y2) / 2) == pytest.approx((320, 250), abs=1)
+    assert y2 - y1 == pytest.approx(300, abs=1)  # 3 x the box's height
+    small = follow_window((768, 576), (10, 10, 4, 4))
+    assert small == (0, 0, 256, 192)  # a third of the frame, kept inside it
+    edge = follow_window((768, 576), (740, 500, 28, 76))
+    assert edge[2] == 768 and edge[3] == 576 and edge[0] > 0
+    assert follow_window((640, 480), (0, 0, 640, 480)) == (0, 0, 640, 480)
