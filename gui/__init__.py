@@ -9,8 +9,9 @@ recording, snapshots and export, a status line.  The pipeline runs on a worker t
 commands (:mod:`objecttracker.gui.app`).  Importing this package imports nothing from
 Qt: headless runs never load it; :mod:`~objecttracker.gui.app`,
 :mod:`~objecttracker.gui.settings_panel`, :mod:`~objecttracker.gui.views`,
-:mod:`~objecttracker.gui.tracks` (and through it the controller) and
-:mod:`~objecttracker.gui.timeline` import PyQt5 (the timeline pyqtgraph), while
+:mod:`~objecttracker.gui.track_list` and :mod:`~objecttracker.gui.timeline` import PyQt5 (the timeline pyqtgraph), while
 :mod:`~objecttracker.gui.render`, :mod:`~objecttracker.gui.recorder`,
-:mod:`~objecttracker.gui.export` and :mod:`~objecttracker.gui.preview` are numpy/OpenCV.
+:mod:`~objecttracker.gui.export`, :mod:`~objecttracker.gui.preview` and
+:mod:`~objecttracker.gui.tracks` are not; the controller uses no widget and needs no
+window (it imports the timeline's frame log).
 """

@@ -41,7 +41,7 @@ from objecttracker.gui.render import (draw_caption, draw_detections, draw_tracks
                                       follow_window, scaled)
 from objecttracker.gui.settings_panel import SettingsPanel
 from objecttracker.gui.timeline import TimelineRecord, TimelineWidget
-from objecttracker.gui.tracks import TrackListWidget
+from objecttracker.gui.track_list import TrackListWidget
 from objecttracker.gui.views import FrameView, bgr_to_qimage
 from objecttracker.gui.worker import OpenedRun, PipelineWorker, open_run
 from objecttracker.logger.folder import RECORDING, SNAPSHOTS

@@ -3,7 +3,7 @@
 :class:`RunController` holds the settings the user chose, the running
 :class:`~objecttracker.gui.worker.PipelineWorker` and the transport (pause, step,
 step back through the kept frames, seek, speed, loop), and turns the worker's
-snapshots into what the window shows.  No Qt here: pytest drives it without a window,
+snapshots into what the window shows.  No widget here: pytest drives it without a window,
 and :mod:`objecttracker.gui.app` only connects widgets to it and draws what it says.
 
 Settings apply from the next frame (:mod:`objecttracker.pipeline.continuation`): the

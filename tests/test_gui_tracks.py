@@ -27,8 +27,9 @@ from PyQt5.QtCore import QPoint, Qt  # noqa: E402
 from objecttracker.core.types import FrameResult, TrackedObject  # noqa: E402
 from objecttracker.gui.render import (DIMMED_THICKNESS, HIGHLIGHT_THICKNESS,  # noqa: E402
                                       TrackStyle, draw_tracks, id_color)
+from objecttracker.gui.track_list import TrackListWidget  # noqa: E402
 from objecttracker.gui.tracks import (MAX_ROWS, MAX_TRACKS, TRAIL_FRAMES,  # noqa: E402
-                                      TrackHistory, TrackListWidget, TrackRow)
+                                      TrackHistory, TrackRow)
 
 
 # -- a real run ------------------------------------------------------------------------------
