@@ -1,7 +1,7 @@
 """The track list (GUI thread only): ID, class, age and score per row, tracks off
 screen greyed out; clicking a row follows that track
 (:attr:`TrackListWidget.track_selected`), clicking it again lets it go.  Its rows are
-:class:`~objecttracker.gui.tracks.TrackRow`\ s of a
+:class:`~objecttracker.gui.tracks.TrackRow` objects of a
 :class:`~objecttracker.gui.tracks.TrackHistory`.
 """
 
