@@ -450,6 +450,20 @@ class PipelineWorker:
             if controls.pipeline is not None:
                 controls.pipeline.set_playback(paused=controls.paused, speed=controls.speed)
 
+    @property
+    def speed(self) -> float | None:
+        """The speed asked for (times the source's rate; ``None``: the fastest)."""
+        with self._lock:
+            return self._controls.speed
+
+    @property
+    def read_period(self) -> float | None:
+        """Seconds between the running pipeline's reads of the source (``None``: not
+        paced, or no pipeline yet)."""
+        with self._lock:
+            pipeline = self._controls.pipeline
+        return pipeline.read_period if pipeline is not None else None
+
     def opened_info(self) -> Any:
         """The opened source's :class:`~objecttracker.camera.sources.SourceInfo` (size,
         frame rate), or ``None`` before the source is open."""

@@ -47,9 +47,12 @@ NOTHING_YET = object()  # next_result: no result within ``wait_at_most``
 
 
 class Playback:
-    """When the camera may read its next frame (the GUI's transport): paused, with the
-    steps asked for, or played as fast as possible or at one frame per ``period``.
-    No lock: the buffer calls it under its own."""
+    """When the camera may read its next frame (the GUI's transport, a real-time
+    replay's pace): paused, with the steps asked for, or played as fast as possible or
+    at one frame per ``period``.  Behind by more than a frame (a slow stage), the pace
+    goes on from now, or with ``catch_up`` (a replay standing in for a camera, which
+    goes on producing frames) reads the frames due at once.  A pause or another pace
+    starts the schedule again from then.  No lock: the buffer calls it under its own."""
 
     def __init__(self) -> None:
         self.paused = False
@@ -58,11 +61,14 @@ class Playback:
         self._next_due: float | None = None
         self._paused_since: float | None = None
         self._paused_total = 0.0
+        self.catch_up = False
 
-    def set(self, paused: bool, period: float | None, now: float = 0.0) -> None:
+    def set(self, paused: bool, period: float | None, now: float = 0.0, *,
+            catch_up: bool = False) -> None:
         """Pause or play (at ``now``), one frame per ``period`` s or as fast as possible."""
         if paused != self.paused or period != self.period:
             self._next_due = None  # the pace restarts from now
+        self.catch_up = catch_up
         if paused and self._paused_since is None:
             self._paused_since = now
         elif not paused and self._paused_since is not None:
@@ -95,9 +101,8 @@ class Playback:
             return 0.0
         if self._next_due is not None and self._next_due > now:
             return self._next_due - now
-        # Behind by more than a frame (a slow stage): go on from now, no burst.
         due = self._next_due if self._next_due is not None \
-            and self._next_due > now - self.period else now
+            and (self.catch_up or self._next_due > now - self.period) else now
         self._next_due = due + self.period
         return 0.0
 
@@ -166,12 +171,13 @@ class DelayedRealTimeBuffer:
                        for s in self._slots)
 
     # -- playback ------------------------------------------------------------------------
-    def set_playback(self, *, paused: bool, frame_period: float | None) -> None:
+    def set_playback(self, *, paused: bool, frame_period: float | None,
+                     catch_up: bool = False) -> None:
         """Pause the source (the camera waits before its next read; the other stages
         finish what they hold) or play it, as fast as possible (``frame_period`` None)
-        or one frame per ``frame_period`` seconds."""
+        or one frame per ``frame_period`` seconds (``catch_up``: see :class:`Playback`)."""
         with self._cond:
-            self._playback.set(paused, frame_period, time.monotonic())
+            self._playback.set(paused, frame_period, time.monotonic(), catch_up=catch_up)
             self._cond.notify_all()
 
     def paused_seconds(self) -> float:

@@ -332,6 +332,10 @@ class Pipeline:
         except BaseException:
             self.close()
             raise
+        #: Seconds between the camera's reads of a file (``None``: unpaced); see
+        #: :meth:`set_playback`.
+        self.read_period: float | None = None
+        self.set_playback(paused=False)
         self.max_frames: int | None = settings.source.max_frames
         self._camera = _Counters()
         self._tracker = _Counters()
@@ -372,11 +376,7 @@ class Pipeline:
             if frame is None:
                 break
             index += 1
-            self.buffer.reading(None)  # pacing below is waiting on purpose, not a stall
-            if self.pace_source and fps:
-                delay = start + (index - first) / fps - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
+            self.buffer.reading(None)
             timestamp = (index - 1) / fps if fps and not self.source.info.is_live \
                 else time.monotonic() - start
             thumb = thumbnail(frame) if self.policy.needs_change else None
@@ -633,11 +633,24 @@ class Pipeline:
 
     def set_playback(self, *, paused: bool, speed: float | None = None) -> None:
         """The GUI's transport: pause the source or play it, a file at ``speed`` times
-        its own frame rate or (``None``) as fast as the stages go; from any thread."""
+        its own frame rate or (``None``) at its own rate when replayed in real time,
+        else as fast as the stages go; from any thread."""
+        self.read_period = self._read_period(speed)
+        # A real-time replay stands in for a camera: frames a slow stage held up are
+        # read at once (and a live buffer drops them), as a camera's would be waiting.
+        self.buffer.set_playback(paused=paused, frame_period=self.read_period,
+                                 catch_up=self.pace_source)
+
+    def _read_period(self, speed: float | None) -> float | None:
+        """Seconds between the camera's reads of a file (``None``: no pace; a live
+        source paces itself).  One pace for the real-time replay and the GUI's speed,
+        so a pause or a speed change restarts it from then."""
         info = self.source.info
-        period = 1.0 / (info.fps * speed) if speed and info.fps and not info.is_live \
-            else None
-        self.buffer.set_playback(paused=paused, frame_period=period)
+        if info.is_live or not info.fps:
+            return None
+        if speed:
+            return 1.0 / (info.fps * speed)
+        return 1.0 / info.fps if self.pace_source else None
 
     def step(self) -> None:
         """While paused: one more frame from the source."""

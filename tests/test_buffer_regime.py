@@ -355,6 +355,22 @@ def test_playback_paces_frames_steps_when_paused_and_never_bursts_after_a_stall(
     assert playback.step() and playback.turn(16.0) == 0.0 and playback.turn(16.0) is None
     playback.set(False, None, now=18.5)
     assert not playback.step() and playback.turn(19.0) == 0.0
+    # Played again after a 2 s pause (a real-time replay's pace): the next read is one
+    # period after the first, not the frames "due" during the pause at once.
+    playback.set(False, 0.1, now=20.0)
+    assert playback.turn(20.0) == 0.0
+    playback.set(True, 0.1, now=20.05)
+    playback.set(False, 0.1, now=22.05)
+    assert playback.turn(22.05) == 0.0 and playback.turn(22.06) == pytest.approx(0.09)
+    # A replay standing in for a camera catches up after a slow stage (the frames a
+    # camera would have sent meanwhile), but still not after a pause.
+    playback = Playback()
+    playback.set(False, 0.1, now=30.0, catch_up=True)
+    assert playback.turn(30.0) == 0.0
+    assert [playback.turn(30.35) for _ in range(4)] == [0.0, 0.0, 0.0, pytest.approx(0.05)]
+    playback.set(True, 0.1, now=31.0, catch_up=True)
+    playback.set(False, 0.1, now=35.0, catch_up=True)
+    assert playback.turn(35.0) == 0.0 and playback.turn(35.0) == pytest.approx(0.1)
 
 
 def test_playback_counts_the_time_spent_paused():
