@@ -221,7 +221,7 @@ class RunController:
         """Run the chosen settings from ``start_frame`` of the source once the running
         run has ended (never two pipelines at once; never waits here)."""
         if paused is None:
-            paused = self.state.paused and start_frame > 1  # a seek stays paused
+            paused = False
         self._pending = _Restart(self.config, start_frame, paused)
         if self.alive:
             assert self.worker is not None
@@ -240,6 +240,12 @@ class RunController:
         if self.alive:
             assert self.worker is not None
             self.worker.stop(reason)
+
+    def close(self, reason: str = "stopped") -> None:
+        """The window closes: a restart still waiting is dropped and the run ends
+        (:meth:`poll` starts nothing after this)."""
+        self._pending = None
+        self.stop(reason)
 
     def join(self, timeout: float) -> bool:
         """Wait for the run's threads (closing only); ``True`` if they ended."""
@@ -267,13 +273,16 @@ class RunController:
         return None
 
     def open_source(self, source: str | int) -> str | None:
-        """A source (the same one again too), from its first frame, with detection on."""
-        self.set_continuous(True)
+        """A source (the same one again too), from its first frame, with detection on;
+        a source refused leaves everything as it was."""
         same = self.config.settings.source.path == source
         error = self.change({"Source.Path": source})
-        if error is None and same:
+        if error is not None:
+            return error
+        self.set_continuous(True)
+        if same:
             self.restart()
-        return error
+        return None
 
     # -- transport -------------------------------------------------------------------
     def set_paused(self, paused: bool) -> None:
@@ -298,8 +307,12 @@ class RunController:
         from the source (pausing first)."""
         reviewing = self.state.reviewing
         if reviewing is not None:
-            self.state.reviewing = self.history.after(reviewing.index)
-            return
+            following = self.history.after(reviewing.index)
+            # The newest kept frame is the newest result: reviewing ends on it.
+            last = following is None or self.history.after(following.index) is None
+            self.state.reviewing = None if last else following
+            if following is not None:
+                return
         if not self.alive:
             return
         assert self.worker is not None
@@ -338,7 +351,11 @@ class RunController:
             return f"cannot seek in a live source ({info.description})"
         if frame < 1:
             return f"frame numbers start at 1, got {frame}"
-        self.restart(start_frame=frame)
+        last = info.first_index + info.frame_count - 1 if info is not None \
+            and info.frame_count else None  # (counted from where the run began)
+        if last is not None and frame > last:
+            return f"frame {frame} is past the end of the source (its last is {last})"
+        self.restart(start_frame=frame, paused=self.state.paused)  # a seek stays paused
         return None
 
     def set_speed(self, speed: float | None) -> None:

@@ -23,8 +23,6 @@ import threading
 from bisect import bisect_right
 from collections import OrderedDict, deque
 from dataclasses import dataclass, field
-from typing import Sequence
-
 
 from objecttracker.core.types import FrameResult, TrackedObject
 
@@ -160,9 +158,9 @@ class TrackHistory:
         as of that frame: those on screen then first, by ID, then the others, most
         recently seen first; ``limit`` rows at most."""
         with self._lock:
-            frame = self._newest if frame is None else frame
-            if frame is None:
+            if self._newest is None:  # nothing recorded (or cleared by a restart)
                 return []
+            frame = self._newest if frame is None else frame
             if frame >= self._newest:  # live: on screen = seen last, at the end
                 rows = [track.row(track_id, frame) for track_id, track in
                         self._newest_first(limit, on_screen_at=frame)]

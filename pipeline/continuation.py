@@ -103,7 +103,8 @@ def continue_run(previous: Pipeline, config: Config, *,
 
 def merged_summary(segments: list[Segment]) -> RunSummary:
     """One summary for a run of several segments: the counts summed, the rates over
-    the whole run, the last segment's settings, and ``settings_changes``."""
+    the whole run, the last segment's settings, and ``settings_changes`` (a segment
+    that goes on with the same settings, after a change was refused, is none)."""
     last = segments[-1].summary
     if len(segments) == 1:
         return last
@@ -129,4 +130,4 @@ def merged_summary(segments: list[Segment]) -> RunSummary:
             if wall > paused else 0.0,
             "wall_seconds": round(wall, 3), "paused_seconds": round(paused, 3),
             "settings_changes": [{"frame": s.first_frame, "set": s.changes, "was": s.was}
-                                 for s in segments[1:]]}
+                                 for s in segments[1:] if s.changes]}

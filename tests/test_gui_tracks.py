@@ -169,6 +169,9 @@ def test_a_frame_back_starts_a_new_history_and_clear_forgets(real_run) -> None:
     history.clear()
     assert history.rows() == [] and history.trails(5) == {} and len(history) == 0
     assert history.newest_frame is None
+    # The window asks for the rows of the frame it shows, which a restart has just
+    # cleared away: none, not an error.
+    assert history.rows(12) == [] and TrackHistory().rows(3) == []
 
 
 # -- bounds (synthetic IDs) ------------------------------------------------------------------
