@@ -28,7 +28,7 @@ from PyQt5.QtCore import QSettings, Qt, QTimer, QUrl
 from PyQt5.QtGui import QDesktopServices, QFontMetrics, QGuiApplication, QKeySequence
 from PyQt5.QtWidgets import (QAction, QApplication, QCheckBox, QComboBox, QDockWidget,
                              QFileDialog, QGridLayout, QHBoxLayout, QLabel, QMainWindow,
-                             QPushButton, QSlider, QSpinBox, QVBoxLayout, QWidget)
+                             QPushButton, QSlider, QVBoxLayout, QWidget)
 
 from objecttracker.core.errors import UserError
 from objecttracker.core.types import FrameResult
@@ -42,7 +42,7 @@ from objecttracker.gui.render import (draw_caption, draw_detections, draw_tracks
 from objecttracker.gui.settings_panel import SettingsPanel
 from objecttracker.gui.timeline import TimelineRecord, TimelineWidget
 from objecttracker.gui.track_list import TrackListWidget
-from objecttracker.gui.views import FrameView, bgr_to_qimage
+from objecttracker.gui.views import FrameNumberBox, FrameView, bgr_to_qimage
 from objecttracker.gui.worker import OpenedRun, PipelineWorker, open_run
 from objecttracker.logger.folder import RECORDING, SNAPSHOTS
 from objecttracker.network.base import Detector
@@ -157,6 +157,8 @@ class MainWindow(QMainWindow):
         self._drawn_at = {"status": 0.0, "timeline": 0.0, "tracks": 0.0, "preview": 0.0}
         self._resized: dict[tuple[int, tuple[int, int]], tuple[Any, Any]] = {}
         self._preview: FramePreview | None = None
+        self._previewing: int | None = None  # the slider's frame while dragging
+        self._previewed: int | None = None  # the one the Input view shows
         self._single_view: FrameView | None = None
         self._recent = QSettings(str(options.settings_file), QSettings.IniFormat) \
             if options.settings_file else QSettings("objecttracker", "objecttracker")
@@ -224,11 +226,11 @@ class MainWindow(QMainWindow):
         self.frame_slider.sliderMoved.connect(self._slider_moved)
         self.frame_label = QLabel("frame 0")
         self.frame_label.setMinimumWidth(70)
-        self.goto_spin = QSpinBox()
+        self.goto_spin = FrameNumberBox()
         self.goto_spin.setRange(1, 10_000_000)
         self.goto_spin.setKeyboardTracking(False)
         self.goto_spin.setToolTip("type a frame number and press Enter to go there (Ctrl+G)")
-        self.goto_spin.editingFinished.connect(lambda: self.go_to(self.goto_spin.value()))
+        self.goto_spin.submitted.connect(self.go_to)
         self.speed_combo = QComboBox()
         for speed in SPEEDS:
             self.speed_combo.addItem(speed_label(speed), speed)
@@ -355,7 +357,7 @@ class MainWindow(QMainWindow):
             ("&File", "Open &camera (device index)",
              lambda: self.open_source(int(self.settings_panel.device_spin.value())), None),
             ("&File", "Open &model…", self.open_model, "Ctrl+M"),
-            ("&File", "Choose output &folder…", self.choose_output_folder, None),
+            ("&File", "Choose o&utput folder…", self.choose_output_folder, None),
             ("&File", "Open &output folder", self.open_output_folder, None),
             ("&File", "&Export annotated video…", self.export_video, "Ctrl+E"),
             ("&File", None, None, None),
@@ -368,8 +370,8 @@ class MainWindow(QMainWindow):
             ("&Run", "&Restart", self.restart_run, "Ctrl+R"),
             ("&Run", "Run &now", self.run_now, "R"),
             ("&Run", "Run &continuous", self.continuous_button.toggle, "D"),
-            ("&Run", "Re&cord the output", self.record_button.toggle, "Ctrl+Shift+R"),
-            ("&Run", "Snapshot", self.save_snapshot_now, "S"),
+            ("&Run", "R&ecord the output", self.record_button.toggle, "Ctrl+Shift+R"),
+            ("&Run", "Sn&apshot", self.save_snapshot_now, "S"),
             ("&View", "&Settings", self.docks["settings"].toggleViewAction().trigger, "Ctrl+,"),
             ("&View", "Track &list", self.docks["tracks"].toggleViewAction().trigger, "Ctrl+L"),
             ("&View", "&Timeline", lambda: self.set_timeline_visible(not self.timeline_enabled),
@@ -390,7 +392,7 @@ class MainWindow(QMainWindow):
             self.actions[text.replace("&", "")] = action
         # Esc belongs to whatever has the focus (a drop-down, a text field) first.
         self.actions["Back to all views"].setShortcutContext(Qt.WidgetShortcut)
-        for name, text, key in (("labels", "&Labels", None), ("scores", "S&cores", None),
+        for name, text, key in (("labels", "La&bels", None), ("scores", "S&cores", None),
                                 ("trails", "T&rails", None),
                                 ("follow", "F&ollow the selected track", "F")):
             action = QAction(text, self, checkable=True)
@@ -588,23 +590,33 @@ class MainWindow(QMainWindow):
         self.go_to(int(self.frame_slider.value()))
 
     def _slider_moved(self, value: int) -> None:
-        """While dragging: the source's frame there, in the Input view."""
+        """While dragging: the source's frame there, in the Input view (at most
+        :data:`PREVIEW_RATE` times a second; a move in between is shown by a tick)."""
+        self._previewing = int(value)
+        self.frame_label.setText(f"frame {value}")
+        self._show_preview()
+
+    def _show_preview(self) -> None:
+        """The frame under the slider's handle in the Input view, when it is not shown
+        yet and the preview's rate allows; the live input waits until the drag ends."""
+        value = self._previewing
         now = time.monotonic()
-        if now - self._drawn_at["preview"] < 1.0 / PREVIEW_RATE:
+        if value is None or value == self._previewed \
+                or now - self._drawn_at["preview"] < 1.0 / PREVIEW_RATE:
             return
-        self._drawn_at["preview"] = now
+        self._drawn_at["preview"], self._previewed = now, value
         if self._preview is None:
             self._preview = FramePreview(str(self.config.settings.source.path))
-        image = self._preview.frame_at(int(value))
-        self.frame_label.setText(f"frame {value}")
+        image = self._preview.frame_at(value)
         if image is None:
             return
         picture, _ = self._fitted(image, self._canvas_size())
         draw_caption(picture, f"preview: frame {value}")
-        self.input_view.show_image(bgr_to_qimage(picture), int(value))
+        self.input_view.show_image(bgr_to_qimage(picture), value)
         self.input_view.source = None  # the live input shows again after the drag
 
     def _preview_close(self) -> None:
+        self._previewing = self._previewed = None
         if self._preview is not None:
             self._preview.close()
             self._preview = None
@@ -615,8 +627,7 @@ class MainWindow(QMainWindow):
         self._single_view = None if self._single_view is view else view
         for other in self.views.values():
             other.setVisible(self._single_view in (None, other))
-        self.actions["Back to all views"].setShortcutContext(
-            Qt.WindowShortcut if self._single_view else Qt.WidgetShortcut)
+        self._esc_shown()
         self._views_resized()
 
     def leave_single_view(self) -> None:
@@ -631,6 +642,11 @@ class MainWindow(QMainWindow):
             self.showNormal()
         else:
             self.showFullScreen()
+        self._esc_shown()
+
+    def _esc_shown(self) -> None:
+        """Esc is the window's only while there is a single view or full screen to
+        leave (otherwise it is left to the focused widget: a list, a combo box)."""
         self.actions["Back to all views"].setShortcutContext(
             Qt.WindowShortcut if self.isFullScreen() or self._single_view else Qt.WidgetShortcut)
 
@@ -788,6 +804,7 @@ class MainWindow(QMainWindow):
         self._seq = snap.seq
         if self.isVisible() and (new or self._redraw or self._views_behind):
             self._show(snap)
+        self._show_preview()
         self._show_status(snap, force_status or not new
                           or snap.status.state != "running" or self.controller.stopping)
         self._feed_timeline(snap)
@@ -908,6 +925,8 @@ class MainWindow(QMainWindow):
         contents = ((self.output_view, shown), (self.input_view, snap.camera),
                     (self.tracker_view, tracker), (self.network_view, snap.network))
         for view, content in contents:
+            if view is self.input_view and self._previewing is not None:
+                continue  # the slider's preview holds it
             if content is None or not view.isVisible() \
                     or (content is view.source and not redraw):
                 continue
@@ -1026,7 +1045,7 @@ class MainWindow(QMainWindow):
                 self.save_screenshot(self.screenshot_path)
             self._timer.stop()
             self._preview_close()
-            self.controller.stop(self.stop_reason)
+            self.controller.close(self.stop_reason)
             if not self.controller.join(STOP_TIMEOUT):
                 print(f"objecttracker: the pipeline did not stop within {STOP_TIMEOUT:.0f} s",
                       file=sys.stderr)

@@ -1,4 +1,5 @@
-"""Qt widgets for the pictures: numpy → QImage, and a labelled view keeping aspect ratio."""
+"""Qt widgets for the pictures: numpy → QImage, a labelled view keeping aspect ratio,
+and the frame-number box."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import cv2
 import numpy as np
 from PyQt5.QtCore import QRect, QSize, Qt, pyqtSignal
 from PyQt5.QtGui import QColor, QImage, QPalette, QPixmap
-from PyQt5.QtWidgets import QFrame, QLabel, QSizePolicy, QVBoxLayout, QWidget
+from PyQt5.QtWidgets import QFrame, QLabel, QSizePolicy, QSpinBox, QVBoxLayout, QWidget
 
 from objecttracker.gui.render import fit
 
@@ -140,3 +141,15 @@ class FrameView(QFrame):
     def mouseDoubleClickEvent(self, event) -> None:  # noqa: N802 - Qt's name
         self.double_clicked.emit()
         event.accept()
+
+
+class FrameNumberBox(QSpinBox):
+    """A frame number that acts on Enter only (:attr:`submitted`): leaving the box
+    (Tab, a click elsewhere) does not go to the frame typed in it again."""
+
+    submitted = pyqtSignal(int)
+
+    def keyPressEvent(self, event) -> None:  # noqa: N802 - Qt's name
+        super().keyPressEvent(event)  # (Enter makes the text the value first)
+        if event.key() in (Qt.Key_Return, Qt.Key_Enter):
+            self.submitted.emit(self.value())
