@@ -76,6 +76,16 @@ class Recorder:
     def untouched(self) -> bool:
         return all(zlib.crc32(image.tobytes()) == crc for image, crc in self.frames)
 
+    def runs(self) -> list[list[int]]:
+        """The recorded frame indices, split where a run began again (an index not
+        above the one before)."""
+        runs: list[list[int]] = []
+        for index, _, _ in self.rows:
+            if not runs or index <= runs[-1][-1]:
+                runs.append([])
+            runs[-1].append(index)
+        return runs
+
 
 class Gate:
     """Holds the first detection after :meth:`arm` until the test calls :meth:`open`.

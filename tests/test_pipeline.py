@@ -484,7 +484,9 @@ def test_detection_off_keeps_every_track_its_visual_tracker_holds(
     """Issue 14: with detection off, a track lives as long as its visual tracker holds
     it (to the last frame, same ID), not MaxAge frames after the last detection; a
     track whose visual tracker fails on frame f is shown up to frame f + MaxAge - 1
-    (on its motion model) and gone from frame f + MaxAge."""
+    (on its motion model) and gone from frame f + MaxAge, or from the frame its motion
+    model carries its box wholly out of the picture (issue 28: off-screen tracks are
+    lost)."""
     results, summary, visuals = detection_off_after_frame_1(
         tud_campus, yolox_model, max_age, fail_first_on=9)
     assert_every_frame_once(results, summary, TUD_FRAMES)
@@ -507,6 +509,12 @@ def test_detection_off_keeps_every_track_its_visual_tracker_holds(
         else:
             last_shown = min(failed + max_age - 1, TUD_FRAMES)
         on = [f for f, ids in shown.items() if track in ids]
+        if failed is not None and failed <= len(on) < last_shown:  # it left the picture
+            boxes = {r.index: o.box for r in results for o in r.objects if o.id == track}
+            (x, y, w, h), (x0, y0, _, _) = boxes[len(on)], boxes[len(on) - 1]
+            x, y = 2 * x - x0, 2 * y - y0  # one more step of its last motion
+            assert x >= 640 or y >= 480 or x + w <= 0 or y + h <= 0, (track, boxes)
+            last_shown = len(on)
         assert on == list(range(1, last_shown + 1)), (track, failed)
     assert visuals[0].oks[8] is False  # the injected failure, on frame 10
     assert held and set(held) <= shown[TUD_FRAMES]  # followed to the last frame
