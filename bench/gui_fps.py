@@ -114,9 +114,9 @@ def run_headless(config) -> dict[str, Any]:
 
 
 def run_gui(config, app, kind: str = "gui",
-            record_dir: str | None = None) -> tuple[dict[str, Any], dict[str, int], float]:
+            record_dir: str | None = None) -> tuple[dict[str, Any], dict[str, int], str]:
     """One run with the main window open; returns its summary, frames drawn per view,
-    and the display rate the window used."""
+    and what the window drew on (its display rate, overlays, track list)."""
     from PyQt5.QtCore import QEventLoop, QTimer
 
     from objecttracker.gui.app import MainWindow
@@ -140,13 +140,18 @@ def run_gui(config, app, kind: str = "gui",
     poll.stop()
     app.processEvents()
     drawn = {name: view.frames_shown for name, view in window.views.items()}
+    overlays = [name for name in ("labels", "scores", "trails", "follow")
+                if getattr(window.overlay, name)]
+    drawing = f"display timer {window.display_fps:.0f} Hz; Output overlays: " \
+        f"{', '.join(overlays) or 'none'}; track list " \
+        f"{'shown' if window.docks['tracks'].isVisible() else 'hidden'}"
     summary = window.worker.summary
     error = window.worker.error
     window.close()
     app.processEvents()
     if error:
         raise BenchError(f"the GUI run failed: {error.splitlines()[0]}")
-    return summary, drawn, window.display_fps
+    return summary, drawn, drawing
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -178,6 +183,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             rows: list[tuple[str, int, dict[str, Any], float, dict[str, int] | None,
                      float | None]] = []
             started = time.monotonic()
+            drawing = "no window"
             for rep in range(1, args.repeat + 1):
                 kinds = list(args.kinds) if rep % 2 else list(reversed(args.kinds))
                 for kind in kinds:
@@ -185,7 +191,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     if kind == "headless":
                         summary, drawn = run_headless(config), None
                     else:
-                        summary, drawn, display_fps = run_gui(config, app, kind, record_dir)
+                        summary, drawn, drawing = run_gui(config, app, kind, record_dir)
                     cpu = cpu_seconds() - before
                     # The GUI's own thread (this one; the pipeline runs on others).
                     gui_cpu = None if drawn is None else time.thread_time() - gui_before
@@ -202,7 +208,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
-    print(report(args, argv, rows, elapsed, display_fps), flush=True)
+    print(report(args, argv, rows, elapsed, drawing), flush=True)
     return EXIT_OK
 
 
@@ -221,7 +227,7 @@ def qt_platform() -> str:
 
 
 def report(args: argparse.Namespace, argv: Sequence[str], rows, elapsed: float,
-           display_fps: float) -> str:
+           drawing: str) -> str:
     def med(kind: str, key: str) -> float:
         return statistics.median(r[2][key] for r in rows if r[0] == kind)
 
@@ -243,7 +249,7 @@ def report(args: argparse.Namespace, argv: Sequence[str], rows, elapsed: float,
         f"{load} (other processes count too)",
         "- versions: " + ", ".join(f"{name} {ver}" for name, ver in versions().items())
         + f", Qt {QT_VERSION_STR}, PyQt5 {PYQT_VERSION_STR}",
-        f"- Qt platform: {qt_platform()}; display timer {display_fps:.0f} Hz",
+        f"- Qt platform: {qt_platform()}; {drawing}",
         f"- source: {rows[0][2]['source']}; tracker {args.tracker.upper()}, interval "
         f"{args.interval}; output: "
         + ("per-frame YAML + results.txt" if args.write_frames else "none (Logger.Status false)"),

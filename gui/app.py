@@ -63,6 +63,12 @@ MAX_DISPLAY_FPS = 20.0
 #: redraw scales another frame (bench.gui_fps).  A view skipped for the rate is drawn
 #: on a later tick even when no new result comes (a paused run shows its last frame).
 SECONDARY_DISPLAY_FPS = 10.0
+#: While a file plays *fastest* (unpaced) its frames go by faster than anyone follows
+#: them, and each redraw is CPU the run would have used (bench.gui_fps): the Output
+#: view is then redrawn at most this many times a second, the others at half their
+#: rate; paced (a speed, --realtime, a live source, paused), every display tick may
+#: draw the Output view.
+UNPACED_OUTPUT_FPS = 10.0
 #: Scaled frames kept for the next ticks (the input runs a few frames ahead).
 RESIZED_KEPT = 8
 STOPPING_TEXT = "stopping the running pipeline (the new run starts when it has ended)"
@@ -71,8 +77,8 @@ STATUS_PERIOD = 0.25
 #: Frames the timeline follows (the user may pan back to older ones).
 TIMELINE_WINDOW = 600
 #: Timeline redraws per second: pyqtgraph draws in Python, under the GIL the pipeline's
-#: threads need (bench.gui_fps: at 20 Hz a run lost a third of its FPS).
-TIMELINE_RATE = 4.0
+#: threads need (bench.gui_fps: at 20 Hz a run lost a third of its FPS; 4 Hz cost 4 %).
+TIMELINE_RATE = 2.0
 #: Track-list refreshes per second (a table of a few dozen rows).
 TRACK_LIST_RATE = 4.0
 #: Slider previews per second while it is dragged (each decodes a frame).
@@ -915,8 +921,13 @@ class MainWindow(QMainWindow):
 
     def _show(self, snap: Snapshot) -> None:
         """Redraw the views whose content is new (all of them after a resize): Output
-        on every tick, the others at most :data:`SECONDARY_DISPLAY_FPS` times a second."""
+        on every tick, the others at most :data:`SECONDARY_DISPLAY_FPS` times a second
+        (both fewer when the run is not paced: :data:`UNPACED_OUTPUT_FPS`)."""
         now = time.monotonic()
+        worker = self.controller.worker
+        info = worker.opened_info() if worker is not None else None
+        paced = info is None or info.is_live or worker.read_period is not None \
+            or self.controller.state.paused
         canvas = self._canvas_size()
         redraw, self._redraw = self._redraw, False
         self._views_behind = False
@@ -930,8 +941,9 @@ class MainWindow(QMainWindow):
             if content is None or not view.isVisible() \
                     or (content is view.source and not redraw):
                 continue
-            if view is not self.output_view and not redraw \
-                    and now - view.shown_at < 1.0 / SECONDARY_DISPLAY_FPS:
+            rate = (None if paced else UNPACED_OUTPUT_FPS) if view is self.output_view \
+                else SECONDARY_DISPLAY_FPS if paced else SECONDARY_DISPLAY_FPS / 2
+            if rate is not None and not redraw and now - view.shown_at < 1.0 / rate:
                 self._views_behind = True  # drawn on a later tick
                 continue
             image, objects, origin = self._followed(content) if view is self.output_view \
