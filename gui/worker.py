@@ -82,6 +82,9 @@ class RecordingDetector(Detector):
                                    time.perf_counter() - started))
         return detections
 
+    def warm_up(self, frame: np.ndarray) -> None:
+        self.inner.warm_up(frame)  # (not reported: no source frame)
+
     def close(self) -> None:
         self.inner.close()
 

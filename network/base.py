@@ -39,6 +39,13 @@ class Detector(abc.ABC):
         or a detector with one size: its own)."""
         return self.detect(frame, frame_index)
 
+    def warm_up(self, frame: np.ndarray) -> None:
+        """Run once at each input side on ``frame`` (numbered 0: no source frame) and
+        forget the result: a runtime's first inferences are slow (memory arenas,
+        kernels chosen), and a live run's first frames must not pay for them."""
+        for side in self.input_sizes or (None,):
+            self.detect_at(frame, 0, side)
+
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release the backend's resources (sessions, threads)."""
 

@@ -114,6 +114,7 @@ def merged_summary(segments: list[Segment]) -> RunSummary:
                          "detection_errors")}
     wall = sum(s["wall_seconds"] for s in summaries)
     paused = sum(s.get("paused_seconds", 0.0) for s in summaries)
+    warmup = sum(s.get("warmup_seconds", 0.0) for s in summaries)
 
     def overall_rate(count: Callable[[RunSummary], int], rate_key: str) -> float:
         busy = sum(count(s) / s[rate_key] for s in summaries if s[rate_key])
@@ -129,5 +130,6 @@ def merged_summary(segments: list[Segment]) -> RunSummary:
             "fps_pipeline": round(total["frames_out"] / (wall - paused), 2)
             if wall > paused else 0.0,
             "wall_seconds": round(wall, 3), "paused_seconds": round(paused, 3),
+            "warmup_seconds": round(warmup, 3),
             "settings_changes": [{"frame": s.first_frame, "set": s.changes, "was": s.was}
                                  for s in segments[1:] if s.changes]}

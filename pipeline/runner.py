@@ -24,7 +24,7 @@ import numpy as np
 
 from objecttracker.camera.sources import FrameSource, SourceReadError, open_source
 from objecttracker.core.errors import UserError
-from objecttracker.core.types import FrameResult, RunSummary
+from objecttracker.core.types import Detection, FrameResult, RunSummary
 from objecttracker.network.base import Detector, sanitize_detections
 from objecttracker.network.common import NetworkDetector
 from objecttracker.network.ladder import AUTO_SIZE, SizeLadder, default_ladder
@@ -345,6 +345,7 @@ class Pipeline:
         self.abandoned: list[str] = []  # stages that did not stop within the grace
         self._frames_out = 0
         self._wall = 0.0
+        self.warmup_seconds = 0.0  # what :meth:`warm_up` took (a live run's, before it)
 
     @property
     def total_frames(self) -> int | None:
@@ -384,6 +385,35 @@ class Pipeline:
                 break  # aborted
         self._camera.frames = index - first + 1
         self.buffer.finish(reason)
+
+    # -- warm start ------------------------------------------------------------------
+    def warm_up(self) -> float:
+        """Do what is slow the first time before the camera reads a frame, so a live
+        run's first frames come out as soon as the later ones: every detector once at
+        each input side, and a scratch tracker of the run's kind through three frames
+        (its first visual-tracker inits and updates, its first association, which
+        imports ``scipy.optimize``: half a second).  On a textured frame of the
+        source's size (a blank one gives a visual tracker nothing to hold); returns
+        the seconds it took (:attr:`warmup_seconds`, the summary's ``warmup_seconds``)."""
+        started = time.perf_counter()
+        width, height = self.source.info.size or (640, 480)
+        frame = np.random.default_rng(0).integers(0, 256, (height, width, 3), np.uint8)
+        for worker in self._workers:
+            try:
+                worker.detector.warm_up(frame)
+            except Exception:  # noqa: BLE001 - shown again on the key frames, and counted
+                pass
+        boxes = [(width * x, height * 0.3, width * 0.1, height * 0.3) for x in (0.2, 0.6)]
+        detections = [Detection(box, 0.9, 0, "person") for box in boxes]
+        scratch = build_tracker(self.config, self.tracker_lib, self.tracker_type,
+                                self.visual_factory)
+        try:
+            for found in (detections, detections, []):
+                scratch.update(frame, found)
+        finally:
+            scratch.close()
+        self.warmup_seconds = time.perf_counter() - started
+        return self.warmup_seconds
 
     # -- input size (Network.InputSize: auto) ----------------------------------------
     def _input_sizing(self, costs: dict[int, float] | None) -> InputSizing | None:
@@ -546,6 +576,12 @@ class Pipeline:
         :attr:`abandoned`; the caller must then not rely on the interpreter's exit.
         """
         sinks = sinks or []
+        if self.live:  # (a batch run's first frames wait for nobody)
+            try:
+                self.warm_up()
+            except BaseException:
+                self.close()
+                raise
         stages = [
             _Stage("camera", self.buffer, self._camera_body),
             *(_Stage("network" if number == 1 else f"network-{number}", self.buffer,
@@ -716,6 +752,7 @@ class Pipeline:
             "fps_pipeline": round(self._frames_out / active, 2) if active > 0 else 0.0,
             "wall_seconds": round(self._wall, 3),
             "paused_seconds": round(paused, 3),
+            "warmup_seconds": round(self.warmup_seconds, 3),
             "end_reason": self.buffer.end_reason,
             "live": self.live,
             "source_fps": self.source.info.fps,

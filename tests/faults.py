@@ -79,6 +79,9 @@ class FaultyDetector(Detector):
         self.fault.strike()
         return self.inner.detect(frame, frame_index)
 
+    def warm_up(self, frame: np.ndarray) -> None:
+        self.inner.warm_up(frame)  # a live run's warm start is no detection of a frame
+
     def close(self) -> None:
         self.inner.close()
 
