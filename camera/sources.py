@@ -34,6 +34,7 @@ import logging
 import os
 import re
 import stat
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -56,6 +57,17 @@ IMAGE_EXTENSIONS: frozenset[str] = frozenset(
 VIDEO_EXTENSIONS: frozenset[str] = frozenset({".avi", ".mp4", ".mkv", ".mov"})
 #: How long opening (and each read of) a network stream may block, in milliseconds.
 STREAM_TIMEOUT_MS: int = 5000
+#: FFmpeg's options for a stream (OpenCV's ``OPENCV_FFMPEG_CAPTURE_OPTIONS``, unless the
+#: user set that): FFmpeg otherwise reads about a second of a stream to find its
+#: format, and those frames then come out in a burst, each late, faster than the
+#: pipeline takes them (an RTSP camera's first second: latency to 160 ms, drops).
+STREAM_FFMPEG_OPTIONS = "fflags;nobuffer|analyzeduration;100000|probesize;32768"
+FFMPEG_OPTIONS_VARIABLE = "OPENCV_FFMPEG_CAPTURE_OPTIONS"
+#: A live source's first read skips the frames it buffered since it was opened (while
+#: the run got ready): a grab that returns in under this fraction of the frame period
+#: was waiting in a buffer; at most :data:`BACKLOG_SECONDS` of them are skipped.
+BACKLOG_FRACTION = 0.25
+BACKLOG_SECONDS = 5.0
 #: The frame rates a source may have (``Source.Fps``, a header, ``seqinfo.ini``): a
 #: frame every 1000 s to 1000 frames a second, so timestamps and ``--realtime`` sleeps
 #: stay finite and sane. A header outside it counts as "rate unknown".
@@ -303,11 +315,15 @@ class CaptureSource(FrameSource):
         self._delivered = 0
         self._last_ms = capture.get(cv2.CAP_PROP_POS_MSEC)  # of the last frame decoded
         self._header_fps = _capture_fps(capture)  # the file's own rate, not Source.Fps
+        self._first_at = time.monotonic()  # when the first frame was read
 
     def read(self) -> np.ndarray | None:
         if self._pending is not None:
             frame, self._pending = self._pending, None
-            self._delivered += 1
+            if self.info.is_live:  # old by now, if the run took time to get ready
+                frame = self._skip_backlog(frame)
+            if frame is not None:
+                self._delivered += 1
             return frame
         if self._capture is None:
             return None
@@ -323,6 +339,24 @@ class CaptureSource(FrameSource):
         self._delivered += 1
         self._last_ms = self._capture.get(cv2.CAP_PROP_POS_MSEC)
         return _to_bgr(frame)
+
+    def _skip_backlog(self, first: np.ndarray) -> np.ndarray | None:
+        """The newest frame of a live source whose first frame was read a while ago:
+        the frames it buffered meanwhile come out at once, each late (an RTSP camera
+        fills a second of them while the detectors load), so they are skipped up to
+        the first one the source had to wait for.  ``first`` when no time passed."""
+        period = 1.0 / self.info.fps if self.info.fps else 0.0
+        if not period or time.monotonic() - self._first_at < 2 * period:
+            return first
+        assert self._capture is not None
+        for _ in range(max(1, round(BACKLOG_SECONDS / period))):
+            started = time.monotonic()
+            if not self._capture.grab():
+                return None
+            if time.monotonic() - started >= BACKLOG_FRACTION * period:
+                break  # it had to wait: the newest frame
+        ok, frame = self._capture.retrieve()
+        return _to_bgr(frame) if ok and frame is not None and frame.size else None
 
     def _ended_early(self) -> bool:
         """Whether the decoder stopped before the end of the video.
@@ -555,12 +589,27 @@ def _open_stream(url: str, fps: float | None, timeout_ms: int) -> FrameSource:
         cv2.CAP_PROP_READ_TIMEOUT_MSEC, int(timeout_ms),
     ]
     error = f"cannot open stream {url}"
+    with _ffmpeg_options(STREAM_FFMPEG_OPTIONS):
+        try:
+            return _live_source((url, cv2.CAP_FFMPEG, params), "stream", f"stream {url}",
+                                fps, error)
+        except (cv2.error, TypeError):  # no FFmpeg: any other backend, still timed out
+            return _live_source((url, cv2.CAP_ANY, params), "stream", f"stream {url}",
+                                fps, error)
+
+
+@contextlib.contextmanager
+def _ffmpeg_options(options: str) -> Iterator[None]:
+    """OpenCV's FFmpeg options for the captures opened inside (it reads them from the
+    environment as it opens one), unless the user set their own; restored after."""
+    if FFMPEG_OPTIONS_VARIABLE in os.environ:
+        yield
+        return
+    os.environ[FFMPEG_OPTIONS_VARIABLE] = options
     try:
-        return _live_source((url, cv2.CAP_FFMPEG, params), "stream", f"stream {url}", fps,
-                            error)
-    except (cv2.error, TypeError):  # no FFmpeg backend: any other, still with the timeouts
-        return _live_source((url, cv2.CAP_ANY, params), "stream", f"stream {url}", fps,
-                            error)
+        yield
+    finally:
+        os.environ.pop(FFMPEG_OPTIONS_VARIABLE, None)
 
 
 def _open_folder(folder: Path, fps: float | None) -> FrameSource:

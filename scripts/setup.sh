@@ -26,13 +26,16 @@ done
 
 # --- 1. system packages ------------------------------------------------------------------
 # Runtime libraries of the PyQt5 wheel's xcb platform plugin (checked with ldd on
-# libqxcb.so / libQt5XcbQpa.so), OpenGL/GLib for OpenCV and Qt, and Xvfb (+ xauth for
-# xvfb-run) to run the GUI headless.
+# libqxcb.so / libQt5XcbQpa.so), OpenGL/GLib for OpenCV and Qt, Xvfb (+ xauth for
+# xvfb-run) to run the GUI headless, and GStreamer's RTSP server with its Python
+# bindings and H.264 encoder for the tests' RTSP camera (tests/rtsp_server.py).
 APT_PACKAGES=(
     libgl1 libglib2.0-0 libfontconfig1 libdbus-1-3 libx11-xcb1
     libxcb-icccm4 libxcb-image0 libxcb-keysyms1 libxcb-randr0 libxcb-render-util0
     libxcb-shape0 libxcb-xfixes0 libxcb-xinerama0 libxcb-xkb1 libxkbcommon-x11-0
     xvfb xauth python3-venv
+    python3-gi gir1.2-gst-rtsp-server-1.0 gstreamer1.0-plugins-base
+    gstreamer1.0-plugins-good gstreamer1.0-plugins-bad gstreamer1.0-plugins-ugly
 )
 if command -v apt-get >/dev/null 2>&1 && command -v dpkg-query >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
     missing=()

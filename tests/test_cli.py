@@ -219,13 +219,22 @@ def test_rerun_into_same_output_replaces_results(tmp_path: Path, tud_campus: Pat
     assert max(int(r.split(",")[0]) for r in (out / "results.txt").read_text().splitlines()) <= 4
 
 
+def live_latency_bound(summary: dict) -> float:
+    """Milliseconds a live run's frame may take from the camera to its result, from the
+    run's own figures: ``Live.MaxLatency`` (the look-ahead's hold), one frame period,
+    and three detections at the detector's measured cost (the key frame's own, one in
+    flight before it, one for the machine's noise)."""
+    detection_ms = 1000.0 / summary["fps_network"]
+    period_ms = 1000.0 / summary["source_fps"]
+    return summary["config"]["Live"]["MaxLatency"] + period_ms + 3 * detection_ms
+
+
 def test_a_live_run_s_first_second_is_as_prompt_as_the_rest(tmp_path: Path,
                                                             tud_campus: Path) -> None:
     """Issue 29, warm start: TUD-Campus replayed as its own 25 fps camera by a fresh
     process (nothing imported or run yet).  Every frame of the first second comes out
-    within a bound that follows from the detector's cost measured in the same run:
-    ``Live.MaxLatency`` (the look-ahead's hold), one frame period, and three detections
-    (the key frame's own, one in flight before it, one for the machine's noise).  Cold,
+    within :func:`live_latency_bound`, which follows from the detector's cost measured
+    in the same run.  Cold,
     frames 4-18 came out 130-600 ms late (the first association imports scipy.optimize
     on the tracker thread; the first visual-tracker inits are slow)."""
     out = tmp_path / "out"
@@ -235,9 +244,7 @@ def test_a_live_run_s_first_second_is_as_prompt_as_the_rest(tmp_path: Path,
     summary = read_yaml(out / "summary.yml")
     assert summary["live"] and summary["warmup_seconds"] > 0
     assert summary["frames_out"] == 71
-    detection_ms = 1000.0 / summary["fps_network"]
-    period_ms = 1000.0 / summary["source_fps"]
-    bound = summary["config"]["Live"]["MaxLatency"] + period_ms + 3 * detection_ms
+    bound = live_latency_bound(summary)
     frames = [read_yaml(path) for path in sorted((out / "frames").glob("*.yml"))]
     first_second = {f["frame"]: f["latency_ms"] for f in frames[:round(summary["source_fps"])]
                     if f["source"] != "dropped"}

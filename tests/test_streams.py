@@ -1,0 +1,113 @@
+"""Network cameras as users have them: an RTSP camera served by a real RTSP server.
+
+GStreamer's gst-rtsp-server (Debian ``gir1.2-gst-rtsp-server-1.0``, ``python3-gi``,
+``gstreamer1.0-plugins-{base,good,ugly}``) runs ``tests/rtsp_server.py`` under the
+system ``python3`` as a subprocess: TUD-Campus's frames as H.264 over RTP at 25 fps on
+127.0.0.1, looped, as an IP camera streams.  ``objecttracker`` reads it through OpenCV's
+FFmpeg like any ``rtsp://`` source.  Skipped, with the reason, when the server cannot
+run here.
+"""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import time
+from pathlib import Path
+from typing import Iterator
+
+import pytest
+
+from tests.conftest import REPO_ROOT
+from tests.test_cli import (frame_files, live_latency_bound, model_args, read_yaml,
+                            run_cli, start_cli)
+
+SYSTEM_PYTHON = "/usr/bin/python3"
+SERVER = REPO_ROOT / "tests" / "rtsp_server.py"
+#: Seconds the server may take to listen, and a run to end (a hang, never a rate).
+DEADLINE = 60.0
+
+
+def server_unavailable() -> str | None:
+    """Why the RTSP server cannot run here, or ``None``."""
+    if not Path(SYSTEM_PYTHON).exists():
+        return f"no {SYSTEM_PYTHON} for GStreamer's Python bindings"
+    probe = subprocess.run(
+        [SYSTEM_PYTHON, "-c", "import gi; gi.require_version('GstRtspServer', '1.0'); "
+         "from gi.repository import Gst, GstRtspServer; Gst.init(None); "
+         "assert Gst.ElementFactory.find('x264enc') and Gst.ElementFactory.find('rtph264pay')"],
+        capture_output=True, text=True)
+    if probe.returncode:
+        return "gst-rtsp-server with x264enc and rtph264pay is not installed " \
+               "(scripts/setup.sh installs it as root)"
+    return None
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@pytest.fixture
+def rtsp_camera(tud_campus: Path) -> Iterator[tuple[str, subprocess.Popen]]:
+    """``(url, server process)``: TUD-Campus streamed at 25 fps; stopped after the test."""
+    reason = server_unavailable()
+    if reason:
+        pytest.skip(reason)
+    server = subprocess.Popen(
+        [SYSTEM_PYTHON, str(SERVER), str(tud_campus / "img1" / "%06d.jpg"), "25",
+         str(free_port())], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = server.stdout.readline()  # "ready URL" once it listens
+        assert line.startswith("ready "), (line, server.stderr.read() if server.poll() else "")
+        yield line.split()[1], server
+    finally:
+        server.terminate()
+        server.communicate(timeout=DEADLINE)
+
+
+def test_an_rtsp_camera_is_tracked_live_without_drops(rtsp_camera, tmp_path: Path) -> None:
+    """100 frames of the camera: a live run, no frame dropped, every frame's latency
+    within the bound that follows from the run's own detector cost (the frames FFmpeg
+    buffered while the run got ready are skipped, not delivered late in a burst)."""
+    url, _ = rtsp_camera
+    out = tmp_path / "out"
+    proc = run_cli("--no-gui", "--source", url, "--output", str(out),
+                   "--set", "Source.MaxFrames=100", *model_args(), timeout=DEADLINE)
+    assert proc.returncode == 0, proc.stderr
+    summary = read_yaml(out / "summary.yml")
+    assert summary["live"] and summary["source"] == f"stream {url}"
+    assert summary["frames_in"] == summary["frames_out"] == 100
+    assert summary["frames_dropped"] == 0
+    latencies = [read_yaml(path)["latency_ms"] for path in sorted((out / "frames").glob("*.yml"))]
+    bound = live_latency_bound(summary)
+    assert max(latencies) <= bound, (round(bound), latencies)
+
+
+def test_a_camera_that_stops_mid_stream_ends_the_run_in_one_line(rtsp_camera,
+                                                                 tmp_path: Path) -> None:
+    """The server stops after the run's 30th frame: the run ends by itself (the read
+    times out), every frame it read written, one summary line on stderr, exit 0."""
+    url, server = rtsp_camera
+    out = tmp_path / "out"
+    run = start_cli("--no-gui", "--source", url, "--output", str(out), *model_args())
+    try:
+        deadline = time.monotonic() + DEADLINE
+        while frame_files(out) < 30 and run.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert run.poll() is None and frame_files(out) >= 30, run.communicate()[1]
+        server.terminate()
+        server.communicate(timeout=DEADLINE)
+        _, stderr = run.communicate(timeout=DEADLINE)
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.communicate()
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert run.returncode == 0, stderr
+    assert len(lines) == 1 and lines[0].startswith("objecttracker: ") and \
+        "end: end_of_stream" in lines[0], stderr
+    summary = read_yaml(out / "summary.yml")
+    assert summary["frames_in"] == summary["frames_out"] == frame_files(out) >= 30
+    assert (out / "results.txt").exists()
