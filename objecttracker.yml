@@ -9,6 +9,7 @@ Source:
   Path: asset:PETS09-S2L1.avi  # the demo video (objecttracker fetch-assets)
   Fps: null            # frame rate override; null = what the source says
   MaxFrames: null      # stop after N frames; null = the whole source
+  Reconnect: 0         # seconds a stream that stops is opened again for (0: the run ends)
   BufferSize: 32       # most frames held between camera and tracker (memory, delay), 2..256
 
 Network:

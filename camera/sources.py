@@ -35,7 +35,7 @@ import os
 import re
 import stat
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from types import TracebackType
@@ -271,6 +271,8 @@ class FrameSource(abc.ABC):
     """
 
     info: SourceInfo
+    #: Times the source was opened again after it stopped (a :class:`ReconnectingSource`).
+    reconnects: int = 0
 
     @abc.abstractmethod
     def read(self) -> np.ndarray | None:
@@ -452,24 +454,24 @@ def _imread(path: Path) -> np.ndarray:
 
 
 def open_source(
-    spec: str | int | Path,
-    *,
+    spec: str | int | Path, *,
     fps: float | None = None,
     stream_timeout_ms: int = STREAM_TIMEOUT_MS,
+    reconnect: float = 0.0,
 ) -> FrameSource:
     """Open ``spec`` as a frame source, choosing the kind from its form.
 
     * an ``int`` or all-digit string: webcam device index;
     * a string with ``"://"``: network stream (rtsp, http, udp, ...), opened by OpenCV
-      with ``stream_timeout_ms`` as open/read timeout where the backend supports it;
+      with ``stream_timeout_ms`` as open/read timeout where the backend supports it,
+      and opened again for up to ``reconnect`` s when it stops (if that is not 0);
     * a directory with ``seqinfo.ini`` (or the ``seqinfo.ini`` itself): MOTChallenge
       sequence; frames from ``imDir``, or from a video beside ``seqinfo.ini`` when
       ``imDir`` is absent, at seqinfo's ``frameRate``;
     * any other directory: image folder in natural sort order;
     * a string with a printf pattern such as ``%06d``: numbered image sequence starting
       at 0 or 1 and ending at the first missing number;
-    * a single image file: a one-frame image source;
-    * any other regular file: video.
+    * a single image file: a one-frame image source; any other regular file: video.
 
     ``fps`` overrides the detected frame rate for every kind. Raises a one-line
     :class:`UserError` naming the input when it cannot deliver a first frame, and before
@@ -492,7 +494,7 @@ def open_source(
     if text.lower().startswith("file://"):
         text = text[len("file://"):]
     elif "://" in text:
-        return _open_stream(text, fps, stream_timeout_ms)
+        return _open_stream(text, fps, stream_timeout_ms, reconnect)
 
     path = Path(text).expanduser()
     status = _stat_source(path)
@@ -575,13 +577,18 @@ def _live_source(args: tuple[object, ...], kind: str, description: str,
     return CaptureSource(capture, info, first)
 
 
-def _open_stream(url: str, fps: float | None, timeout_ms: int) -> FrameSource:
-    """Open a network stream through OpenCV (FFmpeg) with bounded open/read timeouts.
+def _open_stream(url: str, fps: float | None, timeout_ms: int,
+                 reconnect: float = 0.0) -> FrameSource:
+    """Open a network stream through OpenCV (FFmpeg) with bounded open/read timeouts;
+    with ``reconnect`` > 0 s, one opened again when it stops (:class:`ReconnectingSource`).
 
     The URL is handed to OpenCV as data, never to a shell. There is deliberately no
     retry without the timeouts when FFmpeg refuses the URL: an untimed retry is what
     could hang on a silent host.
     """
+    if reconnect > 0:
+        return ReconnectingSource(_open_stream(url, fps, timeout_ms),
+                                  lambda: _open_stream(url, fps, timeout_ms), reconnect)
     if not is_utf8(url):
         raise UserError(f"cannot open stream {url}: the URL is not valid UTF-8")
     params = [
@@ -781,8 +788,71 @@ def _open_mot(seq_dir: Path, fps: float | None) -> FrameSource:
     return source
 
 
+class ReconnectingSource(FrameSource):
+    """A live stream opened again when it stops (a camera rebooting, a network cut):
+    after a failed read, :meth:`read` tries ``reopen`` (one open timeout each, a
+    second apart) for up to ``seconds``, and goes on with the first frame of the
+    stream that answers.  Its frames are numbered on from the last one (the frames
+    the camera sent meanwhile were never received); :attr:`reconnects` counts the
+    times.  Not back in time: :class:`SourceReadError`.  ``clock`` and ``sleep``
+    are the wall clock's, replaceable in tests."""
+
+    RETRY_SECONDS = 1.0
+
+    def __init__(self, inner: FrameSource, reopen: Callable[[], FrameSource],
+                 seconds: float, *, clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
+        self.inner: FrameSource | None = inner
+        self.info = inner.info
+        self.reconnects = 0
+        self._reopen, self._seconds = reopen, seconds
+        self._clock, self._sleep = clock, sleep
+
+    def read(self) -> np.ndarray | None:
+        if self.inner is None:
+            return None
+        try:
+            frame = self.inner.read()
+        except SourceReadError:
+            frame = None
+        return frame if frame is not None else self._reconnected()
+
+    def _reconnected(self) -> np.ndarray | None:
+        """The first frame of the stream opened again (see the class)."""
+        if self.inner is not None:
+            self.inner.close()
+            self.inner = None
+        deadline = self._clock() + self._seconds
+        while True:
+            try:
+                self.inner = self._reopen()
+            except UserError:
+                pass
+            else:
+                frame = self.inner.read()
+                if frame is not None:
+                    self.reconnects += 1
+                    return frame
+                self.inner.close()
+                self.inner = None
+            remaining = deadline - self._clock()
+            if remaining <= 0:
+                raise SourceReadError(f"{self.info.description} stopped and did not answer "
+                                      f"again within {self._seconds:g} s")
+            self._sleep(min(self.RETRY_SECONDS, remaining))
+
+    def close(self) -> None:
+        if self.inner is not None:
+            self.inner.close()
+            self.inner = None
+
+
 class _StartedAt(FrameSource):
     """``inner`` with its first ``skipped`` frames read and dropped (see :func:`start_at`)."""
+
+    @property
+    def reconnects(self) -> int:  # type: ignore[override]
+        return self.inner.reconnects
 
     def __init__(self, inner: FrameSource, skipped: int) -> None:
         self.inner = inner

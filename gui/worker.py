@@ -99,6 +99,10 @@ class RecordingSource(FrameSource):
         self.listener = listener
         self._count = inner.info.first_index - 1
 
+    @property
+    def reconnects(self) -> int:  # type: ignore[override]
+        return self.inner.reconnects
+
     def read(self) -> np.ndarray | None:
         frame = self.inner.read()
         if frame is not None:

@@ -107,6 +107,9 @@ SCHEMA: tuple[Key, ...] = (
     Key("Source.MaxFrames", (int,), None,
         "stop after this many frames (null: the whole source)",
         **_range(1, MAX_COUNT, integer=True), nullable=True),
+    Key("Source.Reconnect", (int, float), 0,
+        "a stream that stops is opened again for up to this many seconds, its frames "
+        "numbered on (0: the run ends)", **_range(0, 86_400)),
     Key("Source.BufferSize", (int,), 32,
         "most frames held between the camera and the tracker; the look-ahead and the "
         "result queue hold at most as many (bounds memory and delay)",

@@ -22,7 +22,8 @@ from typing import Callable
 
 import numpy as np
 
-from objecttracker.camera.sources import FrameSource, SourceReadError, open_source
+from objecttracker.camera.sources import (STREAM_TIMEOUT_MS, FrameSource, SourceReadError,
+                                         open_source)
 from objecttracker.core.errors import UserError
 from objecttracker.core.types import Detection, FrameResult, RunSummary
 from objecttracker.network.base import Detector, sanitize_detections
@@ -246,7 +247,8 @@ def open_parts(config: Config, *, realtime: bool = False, source: FrameSource | 
     settings = config.settings
     with ExitStack() as undo:
         if source is None:
-            source = open_source(settings.source.path, fps=settings.source.fps)
+            source = open_source(settings.source.path, fps=settings.source.fps,
+                                 reconnect=settings.source.reconnect)
         undo.callback(source.close)
         if wrap_source is not None:
             source = wrap_source(source)
@@ -325,8 +327,13 @@ class Pipeline:
             self.frame_period = 1.0 / info.fps if self.live and info.fps else 0.0
             sizing = self._input_sizing(parts.input_costs)
             self.input_costs = dict(sizing.calibrated_ms) if sizing is not None else None
+            # A stream opened again (Source.Reconnect) may take that long in one read,
+            # plus the read that found it gone and the open that brings it back.
+            reconnect = settings.source.reconnect + 2 * STREAM_TIMEOUT_MS / 1000.0 \
+                if info.kind == "stream" else 0.0
             self.buffer = DelayedRealTimeBuffer(settings.source.buffer_size, self.policy,
-                                                live=self.live, read_slack=self.frame_period,
+                                                live=self.live,
+                                                read_slack=self.frame_period + reconnect,
                                                 network_workers=len(self._workers),
                                                 sizing=sizing)
         except BaseException:
@@ -756,6 +763,7 @@ class Pipeline:
             "end_reason": self.buffer.end_reason,
             "live": self.live,
             "source_fps": self.source.info.fps,
+            "reconnects": self.source.reconnects,
             "policy": self.policy.name + (" (latency first)" if self.live else ""),
             "regime_enabled": self.regime_enabled,
             "source": self.source.info.description,

@@ -24,6 +24,7 @@ class SourceSection:
     path: Path_
     fps: float | None
     max_frames: int | None
+    reconnect: float
     buffer_size: int
 
 

@@ -10,7 +10,8 @@ import cv2
 import numpy as np
 import pytest
 
-from objecttracker.camera.sources import FrameSource, SourceInfo, SourceReadError, open_source
+from objecttracker.camera.sources import (FrameSource, ReconnectingSource, SourceInfo,
+                                         SourceReadError, open_source)
 from objecttracker.core.errors import UserError
 
 VIDEO_FRAMES = 10
@@ -356,3 +357,71 @@ def test_start_at_begins_at_the_requested_frame(tud_campus: Path) -> None:
     assert start_at(open_source(str(tud_campus)), 1).info.first_index == 1
     with pytest.raises(UserError, match="start at 1"):
         start_at(open_source(str(tud_campus)), 0)
+
+
+# -- Source.Reconnect ------------------------------------------------------------------------
+
+class _Frames(FrameSource):
+    """``count`` small frames numbered in their first pixel, then the end."""
+
+    def __init__(self, first: int, count: int) -> None:
+        self.info = SourceInfo("stream", "stream rtsp://camera/x", 25.0, None, (4, 4), True)
+        self._next, self._last = first, first + count - 1
+        self.closed = False
+
+    def read(self) -> np.ndarray | None:
+        if self._next > self._last:
+            return None
+        frame = np.full((4, 4, 3), self._next, np.uint8)
+        self._next += 1
+        return frame
+
+    def close(self) -> None:
+        self.closed = True
+
+
+class _FakeClock:
+    def __init__(self) -> None:
+        self.now, self.slept = 0.0, []
+
+    def sleep(self, seconds: float) -> None:
+        self.slept.append(seconds)
+        self.now += seconds
+
+
+def test_a_stream_that_stops_is_opened_again_and_goes_on_numbered_on() -> None:
+    """On a fake clock: the stream ends after 3 frames; two opens fail a second apart,
+    the third answers and its frames follow the first ones; the old one is closed."""
+    clock = _FakeClock()
+    first = _Frames(1, 3)
+    answers: list = [UserError("cannot open stream"), UserError("cannot open stream"),
+                     _Frames(4, 2)]
+
+    def reopen() -> FrameSource:
+        answer = answers.pop(0)
+        if isinstance(answer, Exception):
+            raise answer
+        return answer
+
+    source = ReconnectingSource(first, reopen, 10.0, clock=lambda: clock.now,
+                                sleep=clock.sleep)
+    assert [int(source.read()[0, 0, 0]) for _ in range(5)] == [1, 2, 3, 4, 5]
+    assert first.closed and clock.slept == [1.0, 1.0] and source.reconnects == 1
+
+
+def test_a_stream_not_back_in_time_ends_with_a_source_error() -> None:
+    """Every open fails: after ``seconds`` of tries (the last sleep cut to what is left)
+    a one-line SourceReadError naming the stream and the time."""
+    clock = _FakeClock()
+
+    def reopen() -> FrameSource:
+        raise UserError("cannot open stream")
+
+    source = ReconnectingSource(_Frames(1, 1), reopen, 2.5, clock=lambda: clock.now,
+                                sleep=clock.sleep)
+    assert source.read() is not None
+    with pytest.raises(SourceReadError) as exc:
+        source.read()
+    assert clock.slept == [1.0, 1.0, 0.5] and source.reconnects == 0
+    assert str(exc.value) == "stream rtsp://camera/x stopped and did not answer again " \
+                             "within 2.5 s"

@@ -49,29 +49,70 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
+class RtspCamera:
+    """``tests/rtsp_server.py`` streaming ``frames`` at 25 fps on one port; started
+    again on the same port after :meth:`stop` (a camera rebooting)."""
+
+    def __init__(self, frames: Path) -> None:
+        self.frames, self.port = frames, free_port()
+        self.url = f"rtsp://127.0.0.1:{self.port}/stream"
+        self.server: subprocess.Popen | None = None
+
+    def start(self) -> None:
+        self.server = subprocess.Popen(
+            [SYSTEM_PYTHON, str(SERVER), str(self.frames / "%06d.jpg"), "25", str(self.port)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        line = self.server.stdout.readline()  # "ready URL" once it listens
+        assert line.split() == ["ready", self.url], \
+            (line, self.server.stderr.read() if self.server.poll() is not None else "")
+
+    def stop(self) -> None:
+        if self.server is not None:
+            self.server.terminate()
+            self.server.communicate(timeout=DEADLINE)
+            self.server = None
+
+
 @pytest.fixture
-def rtsp_camera(tud_campus: Path) -> Iterator[tuple[str, subprocess.Popen]]:
-    """``(url, server process)``: TUD-Campus streamed at 25 fps; stopped after the test."""
+def rtsp_camera(tud_campus: Path) -> Iterator[RtspCamera]:
+    """TUD-Campus streamed at 25 fps; stopped after the test."""
     reason = server_unavailable()
     if reason:
         pytest.skip(reason)
-    server = subprocess.Popen(
-        [SYSTEM_PYTHON, str(SERVER), str(tud_campus / "img1" / "%06d.jpg"), "25",
-         str(free_port())], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    camera = RtspCamera(tud_campus / "img1")
     try:
-        line = server.stdout.readline()  # "ready URL" once it listens
-        assert line.startswith("ready "), (line, server.stderr.read() if server.poll() else "")
-        yield line.split()[1], server
+        camera.start()
+        yield camera
     finally:
-        server.terminate()
-        server.communicate(timeout=DEADLINE)
+        camera.stop()
+
+
+def run_until(camera: RtspCamera, out: Path, frames: int, *args: str,
+              then=lambda: None) -> tuple[int, str]:
+    """A headless run of the camera into ``out``; once it has written ``frames`` frame
+    files the server stops and ``then()`` runs.  Its exit status and stderr."""
+    run = start_cli("--no-gui", "--source", camera.url, "--output", str(out),
+                    *model_args(), *args)
+    try:
+        deadline = time.monotonic() + DEADLINE
+        while frame_files(out) < frames and run.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert run.poll() is None and frame_files(out) >= frames, run.communicate()[1]
+        camera.stop()
+        then()
+        _, stderr = run.communicate(timeout=DEADLINE)
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.communicate()
+    return run.returncode, stderr
 
 
 def test_an_rtsp_camera_is_tracked_live_without_drops(rtsp_camera, tmp_path: Path) -> None:
     """100 frames of the camera: a live run, no frame dropped, every frame's latency
     within the bound that follows from the run's own detector cost (the frames FFmpeg
     buffered while the run got ready are skipped, not delivered late in a burst)."""
-    url, _ = rtsp_camera
+    url = rtsp_camera.url
     out = tmp_path / "out"
     proc = run_cli("--no-gui", "--source", url, "--output", str(out),
                    "--set", "Source.MaxFrames=100", *model_args(), timeout=DEADLINE)
@@ -89,25 +130,31 @@ def test_a_camera_that_stops_mid_stream_ends_the_run_in_one_line(rtsp_camera,
                                                                  tmp_path: Path) -> None:
     """The server stops after the run's 30th frame: the run ends by itself (the read
     times out), every frame it read written, one summary line on stderr, exit 0."""
-    url, server = rtsp_camera
     out = tmp_path / "out"
-    run = start_cli("--no-gui", "--source", url, "--output", str(out), *model_args())
-    try:
-        deadline = time.monotonic() + DEADLINE
-        while frame_files(out) < 30 and run.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.02)
-        assert run.poll() is None and frame_files(out) >= 30, run.communicate()[1]
-        server.terminate()
-        server.communicate(timeout=DEADLINE)
-        _, stderr = run.communicate(timeout=DEADLINE)
-    finally:
-        if run.poll() is None:
-            run.kill()
-            run.communicate()
+    status, stderr = run_until(rtsp_camera, out, 30)
     lines = [line for line in stderr.splitlines() if line.strip()]
-    assert run.returncode == 0, stderr
+    assert status == 0, stderr
     assert len(lines) == 1 and lines[0].startswith("objecttracker: ") and \
         "end: end_of_stream" in lines[0], stderr
     summary = read_yaml(out / "summary.yml")
     assert summary["frames_in"] == summary["frames_out"] == frame_files(out) >= 30
-    assert (out / "results.txt").exists()
+    assert summary["reconnects"] == 0 and (out / "results.txt").exists()
+
+
+def test_a_camera_that_comes_back_is_reconnected_numbered_on(rtsp_camera,
+                                                            tmp_path: Path) -> None:
+    """``Source.Reconnect``: the server stops after the 30th frame and starts again on
+    the same port; the run opens the stream again and goes on to 80 frames, numbered
+    1-80 with no hole, one reconnect in the summary, the frames after it later than
+    the outage (received from the new server, not buffered from the old)."""
+    out = tmp_path / "out"
+    status, stderr = run_until(rtsp_camera, out, 30, "--set", "Source.Reconnect=30",
+                               "--set", "Source.MaxFrames=80", then=rtsp_camera.start)
+    assert status == 0, stderr
+    summary = read_yaml(out / "summary.yml")
+    assert summary["reconnects"] == 1
+    assert summary["frames_in"] == summary["frames_out"] == 80
+    frames = [read_yaml(path) for path in sorted((out / "frames").glob("*.yml"))]
+    assert [f["frame"] for f in frames] == list(range(1, 81))
+    gaps = [b["timestamp"] - a["timestamp"] for a, b in zip(frames, frames[1:])]
+    assert max(gaps) > 3 * (1 / 25), gaps  # the outage shows in the timestamps
