@@ -1,17 +1,21 @@
-"""Network cameras as users have them: an RTSP camera served by a real RTSP server.
+"""Network cameras as users have them, each a server in a subprocess of its own,
+streaming TUD-Campus's frames looped at 25 fps on 127.0.0.1:
 
-GStreamer's gst-rtsp-server (Debian ``gir1.2-gst-rtsp-server-1.0``, ``python3-gi``,
-``gstreamer1.0-plugins-{base,good,ugly}``) runs ``tests/rtsp_server.py`` under the
-system ``python3`` as a subprocess: TUD-Campus's frames as H.264 over RTP at 25 fps on
-127.0.0.1, looped, as an IP camera streams.  ``objecttracker`` reads it through OpenCV's
-FFmpeg like any ``rtsp://`` source.  Skipped, with the reason, when the server cannot
-run here.
+* ``rtsp``: GStreamer's gst-rtsp-server (Debian ``gir1.2-gst-rtsp-server-1.0``,
+  ``python3-gi``, ``gstreamer1.0-plugins-{base,good,bad,ugly}``) running
+  ``tests/rtsp_server.py`` under the system ``python3``: H.264 over RTP, as an IP camera
+  streams; skipped, with the reason, when it cannot run here;
+* ``mjpeg``: ``tests/mjpeg_server.py`` (the standard library), JPEG frames as
+  ``multipart/x-mixed-replace`` over HTTP.
+
+``objecttracker`` reads both through OpenCV's FFmpeg like any ``scheme://`` source.
 """
 
 from __future__ import annotations
 
 import socket
 import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Iterator
@@ -23,7 +27,8 @@ from tests.test_cli import (frame_files, live_latency_bound, model_args, read_ya
                             run_cli, start_cli)
 
 SYSTEM_PYTHON = "/usr/bin/python3"
-SERVER = REPO_ROOT / "tests" / "rtsp_server.py"
+RTSP_SERVER = REPO_ROOT / "tests" / "rtsp_server.py"
+MJPEG_SERVER = REPO_ROOT / "tests" / "mjpeg_server.py"
 #: Seconds the server may take to listen, and a run to end (a hang, never a rate).
 DEADLINE = 60.0
 
@@ -49,19 +54,22 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
-class RtspCamera:
-    """``tests/rtsp_server.py`` streaming ``frames`` at 25 fps on one port; started
-    again on the same port after :meth:`stop` (a camera rebooting)."""
+class Camera:
+    """A camera server (``kind``: ``rtsp`` or ``mjpeg``) streaming ``frames`` at 25 fps
+    on one port; started again on the same port after :meth:`stop` (a reboot)."""
 
-    def __init__(self, frames: Path) -> None:
-        self.frames, self.port = frames, free_port()
-        self.url = f"rtsp://127.0.0.1:{self.port}/stream"
+    def __init__(self, kind: str, frames: Path) -> None:
+        self.kind, self.frames, self.port = kind, frames, free_port()
+        self.url = f"rtsp://127.0.0.1:{self.port}/stream" if kind == "rtsp" \
+            else f"http://127.0.0.1:{self.port}/video.mjpg"
         self.server: subprocess.Popen | None = None
 
     def start(self) -> None:
-        self.server = subprocess.Popen(
-            [SYSTEM_PYTHON, str(SERVER), str(self.frames / "%06d.jpg"), "25", str(self.port)],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        command = [SYSTEM_PYTHON, str(RTSP_SERVER), str(self.frames / "%06d.jpg")] \
+            if self.kind == "rtsp" else [sys.executable, str(MJPEG_SERVER), str(self.frames)]
+        self.server = subprocess.Popen([*command, "25", str(self.port)],
+                                       stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                       text=True)
         line = self.server.stdout.readline()  # "ready URL" once it listens
         assert line.split() == ["ready", self.url], \
             (line, self.server.stderr.read() if self.server.poll() is not None else "")
@@ -73,13 +81,13 @@ class RtspCamera:
             self.server = None
 
 
-@pytest.fixture
-def rtsp_camera(tud_campus: Path) -> Iterator[RtspCamera]:
-    """TUD-Campus streamed at 25 fps; stopped after the test."""
-    reason = server_unavailable()
+@pytest.fixture(params=["rtsp", "mjpeg"])
+def camera(request, tud_campus: Path) -> Iterator[Camera]:
+    """TUD-Campus streamed at 25 fps by each kind of camera; stopped after the test."""
+    reason = server_unavailable() if request.param == "rtsp" else None
     if reason:
         pytest.skip(reason)
-    camera = RtspCamera(tud_campus / "img1")
+    camera = Camera(request.param, tud_campus / "img1")
     try:
         camera.start()
         yield camera
@@ -87,7 +95,7 @@ def rtsp_camera(tud_campus: Path) -> Iterator[RtspCamera]:
         camera.stop()
 
 
-def run_until(camera: RtspCamera, out: Path, frames: int, *args: str,
+def run_until(camera: Camera, out: Path, frames: int, *args: str,
               then=lambda: None) -> tuple[int, str]:
     """A headless run of the camera into ``out``; once it has written ``frames`` frame
     files the server stops and ``then()`` runs.  Its exit status and stderr."""
@@ -108,11 +116,11 @@ def run_until(camera: RtspCamera, out: Path, frames: int, *args: str,
     return run.returncode, stderr
 
 
-def test_an_rtsp_camera_is_tracked_live_without_drops(rtsp_camera, tmp_path: Path) -> None:
+def test_an_camera_is_tracked_live_without_drops(camera, tmp_path: Path) -> None:
     """100 frames of the camera: a live run, no frame dropped, every frame's latency
     within the bound that follows from the run's own detector cost (the frames FFmpeg
     buffered while the run got ready are skipped, not delivered late in a burst)."""
-    url = rtsp_camera.url
+    url = camera.url
     out = tmp_path / "out"
     proc = run_cli("--no-gui", "--source", url, "--output", str(out),
                    "--set", "Source.MaxFrames=100", *model_args(), timeout=DEADLINE)
@@ -126,12 +134,13 @@ def test_an_rtsp_camera_is_tracked_live_without_drops(rtsp_camera, tmp_path: Pat
     assert max(latencies) <= bound, (round(bound), latencies)
 
 
-def test_a_camera_that_stops_mid_stream_ends_the_run_in_one_line(rtsp_camera,
+def test_a_camera_that_stops_mid_stream_ends_the_run_in_one_line(camera,
                                                                  tmp_path: Path) -> None:
-    """The server stops after the run's 30th frame: the run ends by itself (the read
-    times out), every frame it read written, one summary line on stderr, exit 0."""
+    """The server stops after the run's 30th frame: the run ends by itself (the
+    connection closes, or the read times out), every frame it read written, one
+    summary line on stderr, exit 0."""
     out = tmp_path / "out"
-    status, stderr = run_until(rtsp_camera, out, 30)
+    status, stderr = run_until(camera, out, 30)
     lines = [line for line in stderr.splitlines() if line.strip()]
     assert status == 0, stderr
     assert len(lines) == 1 and lines[0].startswith("objecttracker: ") and \
@@ -141,15 +150,15 @@ def test_a_camera_that_stops_mid_stream_ends_the_run_in_one_line(rtsp_camera,
     assert summary["reconnects"] == 0 and (out / "results.txt").exists()
 
 
-def test_a_camera_that_comes_back_is_reconnected_numbered_on(rtsp_camera,
+def test_a_camera_that_comes_back_is_reconnected_numbered_on(camera,
                                                             tmp_path: Path) -> None:
     """``Source.Reconnect``: the server stops after the 30th frame and starts again on
     the same port; the run opens the stream again and goes on to 80 frames, numbered
     1-80 with no hole, one reconnect in the summary, the frames after it later than
     the outage (received from the new server, not buffered from the old)."""
     out = tmp_path / "out"
-    status, stderr = run_until(rtsp_camera, out, 30, "--set", "Source.Reconnect=30",
-                               "--set", "Source.MaxFrames=80", then=rtsp_camera.start)
+    status, stderr = run_until(camera, out, 30, "--set", "Source.Reconnect=30",
+                               "--set", "Source.MaxFrames=80", then=camera.start)
     assert status == 0, stderr
     summary = read_yaml(out / "summary.yml")
     assert summary["reconnects"] == 1
