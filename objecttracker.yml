@@ -78,8 +78,10 @@ Tracker:
   Regime:
     Enabled: auto      # auto: on for live sources and --realtime; true | false
     FpsBuffer: 3       # FPS samples averaged (thesis: 3)
-    SlowFps: 10        # average below this -> slow regime: drop frames while newer ones wait
-    FastFps: 25        # average above this -> fast regime: spare capacity, more detections (live)
+    SlowFps: auto      # capacity below this -> slow: drop frames while newer ones wait;
+                       # auto = the source's rate (batch: TargetFps; neither: 10)
+    FastFps: auto      # above this -> fast: spare capacity, more detections (live);
+                       # auto = 1.25 x that rate (neither: 25)
     SlowCount: 3       # consecutive slow samples before slowing down
     SamplePeriod: 0.5  # seconds per FPS sample
 

@@ -58,6 +58,10 @@ class FrameResult:
     error: str | None = None
     schedule: str = ""  # the scheduler's reason to detect on this frame, or not to
     decisions: list[dict[str, Any]] = field(default_factory=list)  # policy inputs + outputs
+    # How the look-ahead let it go (tracker.lookahead): {left: detection | due | full |
+    # flushed, age_ms: ms since capture then, corrected: a later detection reached it};
+    # None: never held.
+    lookahead: dict[str, Any] | None = None
     image: Any = field(default=None, repr=False)  # the frame, for display sinks; not logged
     captured_at: float = field(default=0.0, repr=False)  # monotonic capture time; not logged
 
@@ -86,6 +90,8 @@ class FrameResult:
                 self.error), "reason": self.schedule}
             if self.decisions:
                 record["schedule"]["decisions"] = self.decisions
+        if self.lookahead is not None:
+            record["lookahead"] = {k: v for k, v in self.lookahead.items() if v is not None}
         if self.drop_reason:
             record["drop_reason"] = self.drop_reason
         if self.error:
@@ -119,6 +125,7 @@ class RunSummary(TypedDict, total=False):
     source_identity: dict[str, Any] | None  # what the source's files were (batch resume)
     policy: str
     regime_enabled: bool
+    regime_fps: list[float]  # the (slow, fast) thresholds the controller used
     source: str
     config: dict[str, Any]
     abandoned_stages: list[str]

@@ -30,6 +30,7 @@ from objecttracker.network.backends import (BACKENDS, OPENCV_BACKENDS, OPENCV_TA
 from objecttracker.network.profiles import AUTO, resolved_thresholds
 from objecttracker.network.registry import DetectorSettings
 from objecttracker.pipeline.policies import PlanLimits
+from objecttracker.pipeline.regime import regime_thresholds
 from objecttracker.pipeline.schedulers import scheduler_help, scheduler_names, scheduler_spec
 from objecttracker.pipeline.settings import Settings, from_values
 from objecttracker.tracker.multi import (MAX_GAP, MAX_THREADS, MOTION_ONLY, TrackerSettings,
@@ -94,6 +95,13 @@ def _tracker_range(name: str, *, auto: bool = False) -> dict[str, Any]:
         return {"check": lambda v: v == AUTO or (not isinstance(v, str) and bound.holds(v)),
                 "expect": f"{bound.expect}, or {AUTO}"}
     return {"check": bound.holds, "expect": bound.expect}
+
+
+def _rate_or_auto() -> dict[str, Any]:
+    """``check`` and ``expect`` of a regime threshold: an FPS or ``auto``."""
+    rate = _range(0, MAX_RATE, open_low=True)
+    return {"check": lambda v: v == AUTO or (not isinstance(v, str) and rate["check"](v)),
+            "expect": f"{rate['expect']}, or {AUTO}"}
 
 
 SCHEMA: tuple[Key, ...] = (
@@ -258,10 +266,12 @@ SCHEMA: tuple[Key, ...] = (
         lambda v: v in (True, False, "auto"), "true, false or auto"),
     Key("Tracker.Regime.FpsBuffer", (int,), 3, "FPS samples averaged by the regime controller",
         **_range(1, 1000, integer=True)),
-    Key("Tracker.Regime.SlowFps", (int, float), 10, "below this average FPS: slow regime",
-        **_range(0, MAX_RATE, open_low=True)),
-    Key("Tracker.Regime.FastFps", (int, float), 25, "above this average FPS: fast regime",
-        **_range(0, MAX_RATE, open_low=True)),
+    Key("Tracker.Regime.SlowFps", (int, float, str), AUTO,
+        "below this average FPS (capacity): slow regime; auto: below the source's rate "
+        "(live; batch: Tracker.TargetFps; neither: 10)", **_rate_or_auto()),
+    Key("Tracker.Regime.FastFps", (int, float, str), AUTO,
+        "above this average FPS (capacity): fast regime; auto: above 1.25 times the "
+        "source's rate (live; batch: Tracker.TargetFps; neither: 25)", **_rate_or_auto()),
     Key("Tracker.Regime.SlowCount", (int,), 3,
         "consecutive slow samples before the slow regime starts",
         **_range(1, 1000, integer=True)),
@@ -270,8 +280,8 @@ SCHEMA: tuple[Key, ...] = (
     Key("Live.MaxLatency", (int, float), 50,
         "live runs (camera, stream, --realtime): milliseconds from capture to result that "
         "waiting may add up to; spare capacity goes to more detections, and the "
-        "look-ahead holds a frame only while it stays within this",
-        **_range(0, 60_000, open_low=True)),
+        "look-ahead holds a frame only while it stays within this (0: it holds none)",
+        **_range(0, 60_000)),
     Key("Logger.Status", (bool,), True, "write the output files"),
     Key("Logger.Path", (str,), "out", "output folder", path=True),
     Key("Logger.FrameFiles", (bool,), True, "write one YAML file per frame (frames/000001.yml)"),
@@ -609,9 +619,11 @@ def check_run_settings(config: Config) -> None:
     ``--set`` the other, so they are made on the whole configuration)."""
     settings = config.settings
     regime = settings.tracker.regime
-    if regime.slow_fps >= regime.fast_fps:
-        raise ConfigError(f"{config.source}: 'Tracker.Regime.SlowFps' must be below "
-                          f"'Tracker.Regime.FastFps'")
+    if AUTO not in (regime.slow_fps, regime.fast_fps):  # else: once the rate is known
+        try:
+            regime_thresholds(regime.slow_fps, regime.fast_fps, None)
+        except ValueError as exc:
+            raise ConfigError(f"{config.source}: {exc}") from None
     # A visual tracker places a track on frames without detections, so MaxAge may be
     # shorter than the gap (a track it holds lives on; one it loses ends MaxAge frames
     # later, as asked).  The motion model alone places nothing: every track would end

@@ -9,7 +9,12 @@ As in Algorithm 1:
 * once the sample buffer is full and its average is below ``slow_fps`` for
   ``slow_count`` consecutive samples → **slow** (the tracker drops frames);
 * average between the thresholds → **normal**;
-* average above ``fast_fps`` → **fast** (the output is paced to the input rate).
+* average above ``fast_fps`` → **fast** (spare capacity: live runs detect more).
+
+The thresholds are relative by default (:func:`regime_thresholds`): slow means the
+pipeline cannot hold the source's frame rate, fast that it could run
+:data:`FAST_MARGIN` times faster, so a 30 FPS camera on a 20 FPS pipeline is slow and
+a 7 FPS one on it fast.
 
 Measuring capacity rather than output rate keeps a 7 FPS camera from looking "slow"
 to a pipeline that could run at 80 FPS.  The class holds no lock: only the tracker
@@ -21,11 +26,35 @@ from __future__ import annotations
 from collections import deque
 from enum import Enum
 
+#: ``auto`` thresholds: fast above this multiple of the reference rate (slow below 1x).
+FAST_MARGIN = 1.25
+#: ``auto`` without a reference rate (a batch run without ``Tracker.TargetFps``): the
+#: thesis's absolute thresholds.
+THESIS_FPS = (10.0, 25.0)
+
 
 class Regime(str, Enum):
     SLOW = "slow"
     NORMAL = "normal"
     FAST = "fast"
+
+
+def regime_thresholds(slow_fps: float | str, fast_fps: float | str,
+                      reference_fps: float | None) -> tuple[float, float]:
+    """``(slow, fast)`` FPS thresholds of ``Tracker.Regime.SlowFps`` / ``FastFps``.
+
+    A number is an absolute rate; ``auto`` is relative to ``reference_fps`` (a live
+    source's frame rate, else ``Tracker.TargetFps``): slow below 1x it (the pipeline
+    cannot hold it), fast above :data:`FAST_MARGIN` x it, or the thesis's 10 and 25
+    without one.  Raises ``ValueError`` when the two do not leave a normal band.
+    """
+    relative = (reference_fps, FAST_MARGIN * reference_fps) if reference_fps else THESIS_FPS
+    slow = relative[0] if slow_fps == "auto" else float(slow_fps)
+    fast = relative[1] if fast_fps == "auto" else float(fast_fps)
+    if slow >= fast:
+        raise ValueError("'Tracker.Regime.SlowFps' must be below 'Tracker.Regime.FastFps' "
+                         f"({slow:g} >= {fast:g} FPS)")
+    return round(slow, 3), round(fast, 3)
 
 
 class RegimeController:

@@ -24,7 +24,7 @@ import numpy as np
 
 from objecttracker.camera.sources import (STREAM_TIMEOUT_MS, FrameSource, SourceReadError,
                                          open_source)
-from objecttracker.core.errors import UserError
+from objecttracker.core.errors import ConfigError, UserError
 from objecttracker.core.types import Detection, FrameResult, RunSummary
 from objecttracker.network.base import Detector, sanitize_detections
 from objecttracker.network.common import NetworkDetector
@@ -36,7 +36,7 @@ from objecttracker.pipeline.config import (Config, check_run_settings, detector_
                                            tracker_settings)
 from objecttracker.pipeline.policies import TRACK_LOST, TRACK_WEAK, thumbnail
 from objecttracker.pipeline.scheduler import InputSizing
-from objecttracker.pipeline.regime import Regime, RegimeController
+from objecttracker.pipeline.regime import Regime, RegimeController, regime_thresholds
 from objecttracker.pipeline.schedulers import make_policy, scheduler_spec
 from objecttracker.pipeline.signals import SIGNAL_POLL, Interrupted, StopSignals
 from objecttracker.pipeline.slots import FrameSlot
@@ -321,6 +321,7 @@ class Pipeline:
             self.pace_source = realtime and not info.is_live
             enabled = settings.tracker.regime.enabled
             self.regime_enabled = self.live if enabled == "auto" else bool(enabled)
+            self.regime_fps = self._regime_thresholds(info.fps)
             self.policy = make_policy(settings, live=self.live, source_fps=info.fps)
             # Seconds between a live source's frames (0 when unknown): a read may take that
             # long on top of the watchdog, and the look-ahead releases a frame one period on.
@@ -422,6 +423,17 @@ class Pipeline:
         self.warmup_seconds = time.perf_counter() - started
         return self.warmup_seconds
 
+    def _regime_thresholds(self, source_fps: float | None) -> tuple[float, float]:
+        """The regime's (slow, fast) FPS: ``auto`` is relative to a live source's rate,
+        else to ``Tracker.TargetFps`` (:func:`regime_thresholds`)."""
+        regime, target = self.settings.tracker.regime, self.settings.tracker.target_fps
+        reference = source_fps if self.live and source_fps else target
+        try:
+            return regime_thresholds(regime.slow_fps, regime.fast_fps, reference)
+        except ValueError as exc:
+            rate = f"{reference:g} FPS" if reference else "no reference rate"
+            raise ConfigError(f"{self.config.source}: {exc} (auto, at {rate})") from None
+
     # -- input size (Network.InputSize: auto) ----------------------------------------
     def _input_sizing(self, costs: dict[int, float] | None) -> InputSizing | None:
         """The detector's input sides, the budget's frame period (a live source's, else
@@ -481,7 +493,7 @@ class Pipeline:
     def _track_frames(self, mot: MultiObjectTracker) -> None:
         regime_settings = self.settings.tracker.regime
         controller = RegimeController(
-            regime_settings.fps_buffer, regime_settings.slow_fps, regime_settings.fast_fps,
+            regime_settings.fps_buffer, *self.regime_fps,
             regime_settings.slow_count, regime_settings.sample_period) \
             if self.regime_enabled else None
         bridge = self._lookahead_bridge()
@@ -766,6 +778,7 @@ class Pipeline:
             "reconnects": self.source.reconnects,
             "policy": self.policy.name + (" (latency first)" if self.live else ""),
             "regime_enabled": self.regime_enabled,
+            "regime_fps": list(self.regime_fps),
             "source": self.source.info.description,
             "config": self.config.as_dict(),
         } | ({"abandoned_stages": list(self.abandoned)} if self.abandoned else {})

@@ -63,8 +63,8 @@ class AdaptiveSection:
 class RegimeSection:
     enabled: bool | str
     fps_buffer: int
-    slow_fps: float
-    fast_fps: float
+    slow_fps: float | str  # a rate, or auto (pipeline.regime.regime_thresholds)
+    fast_fps: float | str
     slow_count: int
     sample_period: float
 

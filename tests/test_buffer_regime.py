@@ -14,7 +14,7 @@ from objecttracker.pipeline.buffer import DelayedRealTimeBuffer
 from objecttracker.pipeline.slots import FrameSlot
 from objecttracker.pipeline.watchdog import StageStalled, Watchdog
 from objecttracker.pipeline.policies import IntervalPolicy, NetworkFreePolicy
-from objecttracker.pipeline.regime import Regime, RegimeController
+from objecttracker.pipeline.regime import Regime, RegimeController, regime_thresholds
 
 FRAME = np.zeros((4, 4, 3), np.uint8)
 
@@ -301,6 +301,36 @@ def test_capacity_not_output_rate_decides():
 def test_thresholds_must_be_ordered():
     with pytest.raises(ValueError):
         RegimeController(slow_fps=30, fast_fps=25)
+
+
+@pytest.mark.parametrize("slow, fast, reference, expected", [
+    ("auto", "auto", 30.0, (30.0, 37.5)),  # relative: below the source's rate is slow
+    ("auto", "auto", 7.0, (7.0, 8.75)),
+    ("auto", "auto", None, (10.0, 25.0)),  # no rate to be relative to: the thesis's
+    (12, "auto", 25.0, (12.0, 31.25)),  # a number is absolute
+    (5, 50, 25.0, (5.0, 50.0)),
+])
+def test_auto_thresholds_follow_the_source_rate(slow, fast, reference, expected):
+    assert regime_thresholds(slow, fast, reference) == expected
+
+
+def test_auto_threshold_against_a_number_must_leave_a_normal_band():
+    with pytest.raises(ValueError, match=r"\(30 >= 25 FPS\)"):
+        regime_thresholds(30, "auto", None)
+    assert regime_thresholds(30, "auto", 30.0) == (30.0, 37.5)
+
+
+def test_a_20_fps_pipeline_is_slow_for_a_30_fps_camera_and_fast_for_a_7_fps_one():
+    """The issue's case: the same capacity (20 FPS of busy time) under the relative
+    thresholds of two cameras; the absolute thesis thresholds call both normal."""
+    for reference, regime in ((30.0, Regime.SLOW), (7.0, Regime.FAST), (None, Regime.NORMAL)):
+        controller = RegimeController(3, *regime_thresholds("auto", "auto", reference),
+                                      slow_count=1, sample_period=1.0)
+        now = 0.0
+        for _ in range(100):  # frames keep arriving; each takes 50 ms of work
+            now += 0.05
+            controller.record(now, 0.05)
+        assert controller.regime is regime, reference
 
 
 def test_paused_camera_waits_for_a_step_and_an_abort_releases_it() -> None:

@@ -111,7 +111,7 @@ def test_unknown_tracker_type(tmp_path: Path, tud_campus: Path) -> None:
 
 @pytest.mark.parametrize("setting", ["Tracker.Interval=abc", "Network.Confidence=true",
                                      "Source.BufferSize=1", "Source.BufferSize=100000",
-                                     "Live.MaxLatency=0", "Tracker.Scheduler=sometimes"])
+                                     "Live.MaxLatency=-1", "Tracker.Scheduler=sometimes"])
 def test_bad_value(tmp_path: Path, tud_campus: Path, setting: str) -> None:
     out = tmp_path / "out"
     proc = run_cli("--no-gui", "--source", str(tud_campus), "--output", str(out),

@@ -273,8 +273,9 @@ def test_fast_regime_spends_spare_capacity_on_detections(tud_campus, yolox_model
 
     No clock decides the outcome: the live source delivers each frame only once the
     previous result is out (the network is free at every arrival), and the budgets
-    are too wide to miss: ``FastFps`` 0.01 (a frame busy for less than 100 s), a
-    10 s frame period and ``Live.MaxLatency`` 60 s.  The regime is fast after the
+    are too wide to miss: the thresholds are ``auto``, relative to the source's
+    0.1 FPS (fast above 0.125 FPS: a frame busy for less than 8 s), a 10 s frame
+    period and ``Live.MaxLatency`` 60 s.  The regime is fast after the
     first sample (frame 2; sample period 1 us), so frame 1 is the first detection,
     frame 2 is tracked and frames 3 to 30 are all detected.  Catches a fast regime
     that does not detect frames the network is free for, or detects outside it."""
@@ -282,12 +283,12 @@ def test_fast_regime_spends_spare_capacity_on_detections(tud_campus, yolox_model
     config = make_config(tud_campus, yolox_model, **{
         "Tracker.Type": "MOSSE", "Tracker.Interval": 8, "Tracker.Lookahead": False,
         "Tracker.Regime.SamplePeriod": 1e-6, "Tracker.Regime.FpsBuffer": 1,
-        "Tracker.Regime.SlowFps": 0.005, "Tracker.Regime.FastFps": 0.01,
         "Live.MaxLatency": 60_000})
     source = OrderedSource(tud_campus, frames, fps=0.1, live=True, lockstep=True)
     pipeline = Pipeline(config, source=source)
     assert pipeline.live and pipeline.regime_enabled
     summary = pipeline.run([source.result])
+    assert summary["regime_fps"] == [0.1, 0.125]
     results = source.results
     assert not source.timed_out
     assert_every_frame_once(results, summary, frames)
