@@ -8,7 +8,9 @@ rebuilds the policy from the run's ``summary.yml`` (its configuration, whether i
 live, the source's frame rate; one policy per stretch of a GUI run whose settings
 changed mid-run, ``settings_changes``), feeds it every recorded observation — no frames, no
 threads, no clock — and reports the decisions that come out differently; with
-``Network.InputSize: auto`` the recorded input-side decisions are among them.  With no
+``Network.InputSize: auto`` the recorded input-side decisions are among them.  Each
+look-ahead release (``lookahead`` of a frame file) is checked too: ``due`` exactly when
+its recorded age has reached ``Live.MaxLatency`` less one frame period.  With no
 ``--set`` that must be none (exit 0); with ``--set`` it shows how another policy or
 setting would have decided on the same observations.  A damaged folder (a frame file
 missing or beyond the run's ``frames_out``, a summary or frame file that is not the
@@ -21,7 +23,7 @@ import argparse
 import math
 import re
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -34,6 +36,8 @@ from objecttracker.pipeline.continuation import segment_configs
 from objecttracker.pipeline.policies import (INPUT_SIZE, Decision, Observation, SchedulingPolicy,
                                              replay)
 from objecttracker.pipeline.schedulers import make_policy
+from objecttracker.pipeline.settings import Settings
+from objecttracker.tracker.lookahead import DUE, FLUSHED, released_due
 
 PROG = "objecttracker.pipeline.replay"
 FRAME_NAME = re.compile(r"[0-9]{6,}\.yml")  # RunWriter's f"{index:06d}.yml"
@@ -46,12 +50,13 @@ class ReplayReport:
     decisions: int
     mismatches: list[tuple[int, Decision, Decision]]  # (frame, recorded, replayed)
     sizes: int = 0  # of the decisions, input sides chosen (Network.InputSize: auto)
+    releases: int = 0  # look-ahead releases checked against Live.MaxLatency
+    release_mismatches: list[tuple[int, str, str]] = field(default_factory=list)
 
 
-def policy_for_run(summary: RunSummary, overrides: Mapping[str, Any] | None = None, *,
-                   origin: str = SUMMARY, settings: Mapping[str, Any] | None = None
-                   ) -> SchedulingPolicy:
-    """The policy a run used, from its summary (``overrides`` change settings first;
+def run_settings(summary: RunSummary, overrides: Mapping[str, Any] | None = None, *,
+                 origin: str = SUMMARY, settings: Mapping[str, Any] | None = None) -> Settings:
+    """The settings a run used, from its summary (``overrides`` change settings first;
     ``origin``: the summary's path, for errors in its configuration; ``settings``: a
     segment's dotted settings instead of the summary's ``config``)."""
     if settings is None:
@@ -59,8 +64,36 @@ def policy_for_run(summary: RunSummary, overrides: Mapping[str, Any] | None = No
     config = load_config(None).with_overrides(dict(settings), origin=origin)
     if overrides:
         config = config.with_overrides(overrides)
-    return make_policy(config.settings, live=bool(summary["live"]),
-                       source_fps=summary.get("source_fps"))
+    return config.settings
+
+
+def policy_for_run(summary: RunSummary, overrides: Mapping[str, Any] | None = None, *,
+                   origin: str = SUMMARY, settings: Mapping[str, Any] | None = None
+                   ) -> SchedulingPolicy:
+    """The policy a run used, from its summary (arguments as :func:`run_settings`)."""
+    return make_policy(run_settings(summary, overrides, origin=origin, settings=settings),
+                       live=bool(summary["live"]), source_fps=summary.get("source_fps"))
+
+
+def replay_releases(frames: Sequence[Mapping[str, Any]], max_latency_ms: float | None,
+                    source_fps: float | None) -> tuple[int, list[tuple[int, str, str]]]:
+    """Check every recorded look-ahead release (``lookahead`` of a frame file) against
+    the rule that makes one ``due`` (:func:`released_due`: its age at release, a live
+    run's ``Live.MaxLatency`` — ``None`` for a batch run — and frame period).
+
+    Returns how many releases were checked and ``(frame, recorded, replayed)`` for
+    each where due-ness differs (``replayed``: ``due`` or ``not due``)."""
+    period = 1.0 / source_fps if max_latency_ms is not None and source_fps else 0.0
+    checked, mismatches = 0, []
+    for frame in frames:
+        record = frame.get("lookahead") or {}
+        if record.get("left") in (None, FLUSHED):
+            continue
+        checked += 1
+        due = released_due(record.get("age_ms"), max_latency_ms, period)
+        if due != (record["left"] == DUE):
+            mismatches.append((frame["frame"], record["left"], DUE if due else "not due"))
+    return checked, mismatches
 
 
 def read_record(path: Path) -> dict[str, Any]:
@@ -165,16 +198,22 @@ def replay_run(folder: str | Path, overrides: Mapping[str, Any] | None = None) -
         raise UserError(f"{folder}: no frame files (run with Logger.FrameFiles: true)")
     _check_complete(folder, numbers, frames_out)
     frames = load_frames(folder)
-    mismatches = []
+    mismatches, releases, release_mismatches = [], 0, []
     segments = segment_configs(summary)  # a GUI run's settings changed mid-run
     for number, (first, settings) in enumerate(segments):
         last = segments[number + 1][0] if number + 1 < len(segments) else math.inf
-        policy = policy_for_run(summary, overrides, origin=str(summary_path),
-                                settings=settings)
-        mismatches += replay(policy, [f for f in frames if first <= f["frame"] < last])
+        run = run_settings(summary, overrides, origin=str(summary_path), settings=settings)
+        part = [f for f in frames if first <= f["frame"] < last]
+        policy = make_policy(run, live=bool(summary["live"]),
+                             source_fps=summary.get("source_fps"))
+        mismatches += replay(policy, part)
+        checked, differ = replay_releases(
+            part, run.live.max_latency if summary["live"] else None, summary.get("source_fps"))
+        releases += checked
+        release_mismatches += differ
     records = [d for f in frames for d in (f.get("schedule") or {}).get("decisions", ())]
     sizes = sum(1 for d in records if d.get("event") == INPUT_SIZE)
-    return ReplayReport(len(records), mismatches, sizes)
+    return ReplayReport(len(records), mismatches, sizes, releases, release_mismatches)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -192,9 +231,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     for frame, recorded, replayed in report.mismatches[:20]:
         print(f"frame {frame}: recorded {_said(recorded)}, replayed {_said(replayed)}")
+    for frame, left, replayed in report.release_mismatches[:20]:
+        print(f"frame {frame}: the look-ahead released it {left}, replayed {replayed}")
     of_sizes = f" ({report.sizes} of them input sides)" if report.sizes else ""
-    print(f"{report.decisions} decisions replayed{of_sizes}, {len(report.mismatches)} differ")
-    return 0 if not report.mismatches or args.set else 1
+    print(f"{report.decisions} decisions replayed{of_sizes}, {len(report.mismatches)} differ; "
+          f"{report.releases} look-ahead releases, {len(report.release_mismatches)} differ")
+    differ = report.mismatches or report.release_mismatches
+    return 0 if not differ or args.set else 1
 
 
 def _said(decision: Decision) -> str:

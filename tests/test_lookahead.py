@@ -21,6 +21,7 @@ class Result:
     source: str = "tracker"
     objects: list[TrackedObject] = field(default_factory=list)
     captured_at: float = 0.0
+    lookahead: dict | None = None
 
 
 def obj(track_id: int, box: tuple[float, float, float, float], score: float = 0.9) -> TrackedObject:
@@ -57,16 +58,40 @@ def test_live_hold_ends_when_one_more_frame_would_pass_the_latency_budget() -> N
     bridge = LookaheadBridge(max_age=30, max_held=32, max_wait=0.100, frame_period=0.040)
     first = Result(1, "network", [obj(1, (0, 0, 10, 10))], captured_at=0.0)
     assert bridge.push(first, first.objects, now=0.010) == [first]
-    left = {}
+    left, released = {}, {}
     for index in range(2, 8):
         captured = (index - 1) * 0.040
         for out in bridge.push(Result(index, captured_at=captured), now=captured + 0.010):
-            left[out.index] = index
+            left[out.index], released[out.index] = index, out
     # Frame 2 (captured at 40 ms) can wait until 140 ms: still held when frame 3 is
     # processed at 90 ms (90 + 40 <= 140), released with frame 4 (130 + 40 > 140).
     assert left == {2: 4, 3: 5, 4: 6, 5: 7}
+    assert released[2].lookahead == {"left": "due", "age_ms": 90.0, "corrected": False}
     assert LookaheadBridge(30, 32, max_wait=0.030, frame_period=0.040).push(
         Result(2, captured_at=0.0), now=0.001) == [Result(2, captured_at=0.0)]  # no anchor
+
+
+def test_each_held_result_leaves_with_why_and_whether_a_detection_reached_it() -> None:
+    """Batch (no clock), no recovery frames, at most 2 held: frame 1 leaves with its
+    own detection; frame 2 when two frames wait behind it (``full``); frames 3 and 4
+    with detection frame 5, which corrected them, and 5 itself; 6-8 full; 9 and 10 at
+    the end of the stream."""
+    bridge = LookaheadBridge(max_age=30, max_held=2)
+    results = [Result(i, "network" if i in (1, 5) else "tracker", [obj(1, (i, 0, 10, 10))])
+               for i in range(1, 11)]
+    out = {}
+    for result in results:
+        detected = result.objects if result.source == "network" else None
+        for r in bridge.push(result, detected):
+            out[r.index] = r.lookahead
+    for r in bridge.flush():
+        out[r.index] = r.lookahead
+    assert {i: (x["left"], x["corrected"]) for i, x in out.items()} == {
+        1: ("detection", False), 2: ("full", False), 3: ("detection", True),
+        4: ("detection", True), 5: ("detection", False),
+        6: ("full", False), 7: ("full", False), 8: ("full", False),
+        9: ("flushed", False), 10: ("flushed", False)}
+    assert all(x["age_ms"] is None for x in out.values())  # no clock given
 
 
 def test_track_confirmed_by_its_second_detection_is_filled_in() -> None:

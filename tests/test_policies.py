@@ -137,6 +137,39 @@ def test_replay_tells_a_different_policy_apart(tmp_path, tud_campus, yolox_model
     assert [frame for frame, _, _ in changed] == [4, 8, 12, 16, 20]  # since_key 3
 
 
+@pytest.mark.parametrize("max_latency, other", [(0, 320), (320, 5000)])
+def test_the_dial_s_look_ahead_releases_are_recorded_and_replay(tmp_path, tud_campus,
+                                                                yolox_model, max_latency,
+                                                                other):
+    """``Live.MaxLatency`` is the dial: every frame the look-ahead held says in its frame
+    file why it left and how old it was then, and the replay derives each release's
+    due-ness again from that age, the setting and the frame period.
+
+    At 0 ms every held frame leaves ``due`` before any later detection reaches it; at
+    320 ms (8 frame periods at 25 FPS: a 4-frame interval and its detection fit) frames
+    wait for the detection that corrects them (and then for the recovery frames, until
+    due).  The same record replayed under another setting (320 ms: the early releases
+    of 0 would not have been due; 5 s: those at 280 ms neither) disagrees, so the
+    replay can fail."""
+    config = make_config(tud_campus, yolox_model, **{"Live.MaxLatency": max_latency})
+    writer = RunWriter(tmp_path)
+    summary = Pipeline(config, realtime=True).run([writer.write_frame])
+    writer.close(summary)
+    frames = load_frames(tmp_path)
+    left = [f["lookahead"]["left"] for f in frames if "lookahead" in f]
+    assert len(left) >= TUD_FRAMES - 1  # all but the frames before the first detection
+    assert all(f["lookahead"]["age_ms"] >= 0 for f in frames if "age_ms" in f.get("lookahead", {}))
+    corrected = [f["lookahead"]["corrected"] for f in frames if "lookahead" in f]
+    if max_latency == 0:
+        assert set(left) <= {"due", "flushed"} and not any(corrected[:-1])
+    else:
+        assert sum(corrected) > len(corrected) / 2
+    report = replay_run(tmp_path)
+    assert report.releases == sum(1 for x in left if x != "flushed") > 0
+    assert report.release_mismatches == []
+    assert replay_run(tmp_path, {"Live.MaxLatency": other}).release_mismatches
+
+
 def test_replay_refuses_a_run_that_did_not_finish(tmp_path, tud_campus, yolox_model):
     """A writer abandoned mid-run leaves the incomplete marker: nothing to replay."""
     config = make_config(tud_campus, yolox_model, **{"Source.MaxFrames": 5})
