@@ -405,7 +405,10 @@ class LatencyFirstPolicy(SchedulingPolicy):
       latency budget is detected (``spare_capacity``) — when the network is free and
       one detection plus one tracked frame take at most ``max_latency_ms`` and the
       detection at most one frame period.  With a detector that keeps up, that is every
-      frame, and nothing waits for a later key frame.
+      frame, and nothing waits for a later key frame.  Not when the budget holds the
+      whole look-ahead (``lookahead_frames`` and one more frame period, plus a
+      detection): the delay then goes to the look-ahead, and the run detects, and
+      tracks, as the same configuration does offline.
     * **A busy network**: a detection the configured policy wants while the network is
       still working on the previous one is deferred to the first frame that finds it
       free (``network_busy``), so detections never queue behind each other and the
@@ -415,10 +418,11 @@ class LatencyFirstPolicy(SchedulingPolicy):
     """
 
     def __init__(self, base: SchedulingPolicy, max_latency_ms: float,
-                 frame_period_ms: float | None) -> None:
+                 frame_period_ms: float | None, lookahead_frames: int = 0) -> None:
         self.base = base
         self.max_latency_ms = max_latency_ms
         self.frame_period_ms = frame_period_ms
+        self.lookahead_frames = lookahead_frames  # results the look-ahead would hold
         self.name = base.name
         self.events = base.events
         self.needs_change = base.needs_change
@@ -437,9 +441,18 @@ class LatencyFirstPolicy(SchedulingPolicy):
     def _fits(self, obs: Observation) -> bool:
         if obs.detect_ms is None:
             return False
-        if self.frame_period_ms is not None and obs.detect_ms > self.frame_period_ms:
+        if self.frame_period_ms is not None and (
+                obs.detect_ms > self.frame_period_ms or self._holds_lookahead(obs)):
             return False
         return obs.detect_ms + (obs.track_ms or 0.0) <= self.max_latency_ms
+
+    def _holds_lookahead(self, obs: Observation) -> bool:
+        """The budget holds the whole look-ahead: its frames, the period after them
+        that the release rule keeps free, and the detection that ends them."""
+        if not self.lookahead_frames or self.frame_period_ms is None:
+            return False
+        wanted = (self.lookahead_frames + 1) * self.frame_period_ms + (obs.detect_ms or 0.0)
+        return self.max_latency_ms >= wanted
 
     def measure_change(self, thumb: np.ndarray, key_thumb: np.ndarray) -> float:
         return self.base.measure_change(thumb, key_thumb)

@@ -37,7 +37,7 @@ from objecttracker.pipeline.config import (Config, check_run_settings, detector_
 from objecttracker.pipeline.policies import TRACK_LOST, TRACK_WEAK, thumbnail
 from objecttracker.pipeline.scheduler import InputSizing
 from objecttracker.pipeline.regime import Regime, RegimeController, regime_thresholds
-from objecttracker.pipeline.schedulers import make_policy, scheduler_spec
+from objecttracker.pipeline.schedulers import lookahead_frames, make_policy, scheduler_spec
 from objecttracker.pipeline.signals import SIGNAL_POLL, Interrupted, StopSignals
 from objecttracker.pipeline.slots import FrameSlot
 from objecttracker.tracker.lookahead import LookaheadBridge
@@ -56,12 +56,8 @@ STOP_GRACE, HURRIED_GRACE, STUCK_STAGE_GRACE = 10.0, 1.0, 2.0
 
 
 def lookahead_horizon(config: Config) -> int:
-    """Most results the look-ahead holds: the scheduler's longest gap and
-    ``Tracker.RecoveryFrames``, capped at ``Source.BufferSize`` so that the frames it
-    holds stay within the documented memory bound."""
-    settings = config.settings
-    return min(scheduler_spec(settings).longest_gap(settings)
-               + settings.tracker.recovery_frames, settings.source.buffer_size)
+    """Most results the look-ahead holds (:func:`lookahead_frames`)."""
+    return lookahead_frames(config.settings)
 
 
 def usable_cores() -> int:

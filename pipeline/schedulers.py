@@ -87,15 +87,25 @@ def scheduler_help() -> str:
     return "; ".join(f"{spec.name} ({spec.help})" for spec in _REGISTRY.values())
 
 
+def lookahead_frames(settings: Settings) -> int:
+    """Most results the look-ahead holds: the scheduler's longest gap and
+    ``Tracker.RecoveryFrames``, capped at ``Source.BufferSize`` so that the frames it
+    holds stay within the documented memory bound."""
+    return min(scheduler_spec(settings).longest_gap(settings)
+               + settings.tracker.recovery_frames, settings.source.buffer_size)
+
+
 def make_policy(settings: Settings, *, live: bool,
                 source_fps: float | None) -> SchedulingPolicy:
     """The policy ``Tracker.Scheduler`` names; wrapped in :class:`LatencyFirstPolicy`
-    for a live run (``Live.MaxLatency``, ``source_fps`` gives the frame period)."""
+    for a live run (``Live.MaxLatency``, ``source_fps`` gives the frame period, the
+    look-ahead's frames what it would hold)."""
     policy = scheduler_spec(settings).build(settings)
     if not live:
         return policy
     period = 1000.0 / source_fps if source_fps else None
-    return LatencyFirstPolicy(policy, settings.live.max_latency, period)
+    held = lookahead_frames(settings) if settings.tracker.lookahead else 0
+    return LatencyFirstPolicy(policy, settings.live.max_latency, period, held)
 
 
 def _adaptive(settings: Settings) -> SchedulingPolicy:

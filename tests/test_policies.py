@@ -8,6 +8,8 @@ in the replay — which must reproduce every decision.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 import yaml
 
@@ -63,6 +65,21 @@ def test_latency_first_spends_spare_capacity_on_detections():
     assert LatencyFirstPolicy(IntervalPolicy(4), 500, 40).decide(
         observation(regime="fast", detect_ms=45.0)).detect is False
     assert policy.decide(observation(regime="fast", detect_ms=None)).detect is False
+
+
+def test_a_budget_that_holds_the_whole_look_ahead_is_spent_on_it_not_on_detections():
+    """12 held frames at 40 ms: the look-ahead wants 13 periods and a detection (520 +
+    30 ms).  Below that the spare capacity buys detections; from it on the live run
+    detects as the configuration does offline (every 4th frame), and without a
+    look-ahead (0 frames) or a known frame period there is nothing to hold."""
+    fast = observation(regime="fast", detect_ms=30.0, track_ms=5.0)
+    for budget, frames, period, detect in [(549, 12, 40, True), (550, 12, 40, False),
+                                           (5000, 12, 40, False), (5000, 0, 40, True),
+                                           (5000, 12, None, True)]:
+        policy = LatencyFirstPolicy(IntervalPolicy(4), budget, period, frames)
+        assert policy.decide(fast).detect is detect, (budget, frames, period)
+    assert LatencyFirstPolicy(IntervalPolicy(4), 550, 40, 12).decide(
+        replace(fast, since_key=4)) == Decision(True, "interval")
 
 
 def test_latency_first_defers_a_due_detection_while_the_network_is_busy():
