@@ -1,6 +1,7 @@
 """Live mode: latency, drops, accuracy and memory of live runs with the default config.
 
-    python -m bench.live [--cases pets7,tud25,pets25,heavy960,mem1080|grid] [--frames N]
+    python -m bench.live [--cases pets7,tud25,pets25,heavy960,mem1080|grid|dial] [--dial]
+                         [--frames N] [--plot PNG]
 
 Each case runs the real pipeline (default configuration, YOLOX-nano, MEDIANFLOW,
 interval 4, look-ahead on, ``Live.MaxLatency`` 50 ms) in a process of its own, so its
@@ -11,6 +12,9 @@ peak RSS is its own:
 * ``pets25``: PETS09-S2L1 replayed as a 25 fps camera;
 * ``heavy960``: the first 600 frames of PETS09-S2L1 as a 30 fps camera with
   ``Network.InputSize`` 960 (a detector slower than the frame period);
+* ``tud25_rtsp``: TUD-Campus's frames streamed at 25 fps as H.264 over RTSP by a local
+  gst-rtsp-server (``tests/cameras.py``), as many frames as ``tud25`` (latency and
+  drops only: the stream starts wherever its loop is);
 * ``mem1080``: a batch run over a folder of 1080p frames (PETS09-S2L1 upscaled, made in
   a temporary folder) with ``Tracker.Interval`` and ``Tracker.MaxAge`` 100000, the
   look-ahead's worst case.
@@ -20,8 +24,13 @@ The offline default runs (``pets_offline``, ``tud_offline``) are scored beside t
 ``Tracker.Interval``) pair of 320/416/640 × 1/2/4/8, ``Network.InputSize: auto``
 (``tud25_auto``) and auto with the adaptive scheduler (``tud25_auto_adaptive``); the
 ``sides`` column counts the detections per input side.
+``--dial`` (``--cases dial``): ``Live.MaxLatency`` at each of :data:`DIAL_MS` on PETS09-S2L1 as its
+7 fps camera and TUD-Campus as its 25 fps one (``dial_pets7_MS``, ``dial_tud25_MS``),
+beside the offline runs; ``--plot PNG`` draws each sequence's latency p95 against MOTA
+and IDF1 (offline dashed), one point per setting.
 Printed: capture→result latency p50/p95/max over the processed frames, drops by
-reason, detections, the detector's own mean latency, MOTA/IDF1 (devkit GT convention,
+reason, the share of processed frames a later detection corrected before they left the
+look-ahead (``corrected %``), detections, the detector's own mean latency, MOTA/IDF1 (devkit GT convention,
 ``evaluation.mot``), peak RSS and RSS at the first and last quarter of the run, and the
 documented memory bound (``docs/architecture.md#memory-bound``) where it applies.
 Needs ``../shared`` (MOT15 ground truth) and the set-up assets.
@@ -30,6 +39,7 @@ Needs ``../shared`` (MOT15 ground truth) and the set-up assets.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import resource
@@ -38,7 +48,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
@@ -71,8 +81,21 @@ CASES["tud25_auto"] = ("TUD-Campus", True, {"Network.InputSize": "auto"})
 CASES["tud25_auto_adaptive"] = ("TUD-Campus", True, {"Network.InputSize": "auto",
                                                      "Tracker.Scheduler": "adaptive"})
 GRID_CASES = tuple(c for c in CASES if c.startswith("tud25_"))
-DEFAULT_CASES = ("pets_offline", "pets7", "tud_offline", "tud25", "pets25", "heavy960",
-                 "mem1080")
+#: ``Live.MaxLatency`` settings of the latency-accuracy dial (ms).
+DIAL_MS = (0, 40, 80, 160, 320, 2000)  # 2000: the default look-ahead fits at 7 fps
+for _ms in DIAL_MS:
+    CASES[f"dial_pets7_{_ms}"] = ("PETS09-S2L1", True, {"Source.Fps": 7.0,
+                                                       "Live.MaxLatency": _ms})
+    CASES[f"dial_tud25_{_ms}"] = ("TUD-Campus", True, {"Live.MaxLatency": _ms})
+DIAL_CASES = ("pets_offline", "tud_offline",
+              *(f"dial_{seq}_{ms}" for seq in ("pets7", "tud25") for ms in DIAL_MS))
+#: Cases read from a local camera server (``tests/cameras.py``) streaming the sequence's
+#: frames looped at its rate: case -> (sequence, server kind).  The stream's first
+#: frame is wherever the loop was, so only latency and drops are scored.
+STREAM_CASES = {"tud25_rtsp": ("TUD-Campus", "rtsp")}
+CASES.update({name: (sequence, True, {}) for name, (sequence, _) in STREAM_CASES.items()})
+DEFAULT_CASES = ("pets_offline", "pets7", "tud_offline", "tud25", "tud25_rtsp", "pets25",
+                 "heavy960", "mem1080")
 FRAMES_1080P = 300
 
 
@@ -104,9 +127,12 @@ def run_case(name: str, frames: int | None) -> dict[str, Any]:
     values: dict[str, Any] = {"Network.Model": str(DEFAULT_MODEL), "Logger.Status": False,
                               "GUI.Enabled": False, **overrides}
     seq = None
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
         if sequence == "1080p":
             values["Source.Path"] = str(make_1080p_folder(Path(tmp), frames or FRAMES_1080P))
+        elif name in STREAM_CASES:
+            stack.enter_context(_stream(name, values, frames))
+            realtime = False  # a stream is live by itself
         else:
             seq = load_sequence(MOT15 / sequence, video_dir=DEFAULT_SOURCE.parent)
             values["Source.Path"] = str(seq.require_source())
@@ -116,6 +142,7 @@ def run_case(name: str, frames: int | None) -> dict[str, Any]:
         config = load_config(None).with_overrides(values, origin=PROG)
         pipeline = Pipeline(config, realtime=realtime)
         latencies: list[float] = []
+        corrected: list[bool] = []  # a later detection reached the frame before it left
         drops: dict[str, int] = {}
         hyp: dict[int, np.ndarray] = {}
         rss: list[float] = []
@@ -130,6 +157,7 @@ def run_case(name: str, frames: int | None) -> dict[str, Any]:
                 drops[result.drop_reason] = drops.get(result.drop_reason, 0) + 1
             else:
                 latencies.append(result.latency_ms)
+                corrected.append(bool(result.lookahead and result.lookahead["corrected"]))
             if result.index % RSS_EVERY == 0:
                 rss.append(rss_mib())
 
@@ -142,6 +170,7 @@ def run_case(name: str, frames: int | None) -> dict[str, Any]:
         "detections": summary["detections_run"], "drops": drops,
         "latency_ms": [round(float(v), 1) for v in np.percentile(latencies, [50, 95, 100])]
         if latencies else None,
+        "corrected_pct": round(100.0 * sum(corrected) / len(corrected)) if corrected else None,
         "detector_ms": round(1000.0 / summary["fps_network"], 1) if summary["fps_network"] else None,
         "frame_period_ms": round(1000.0 / values["Source.Fps"], 1)
         if realtime and values.get("Source.Fps") else None,
@@ -159,9 +188,31 @@ def run_case(name: str, frames: int | None) -> dict[str, Any]:
     return figures
 
 
+@contextlib.contextmanager
+def _stream(name: str, values: dict[str, Any], frames: int | None) -> Iterator[None]:
+    """Serve a stream case's sequence from a local camera server while the case runs;
+    ``values`` get its URL and as many frames as the sequence has (or ``frames``)."""
+    from objecttracker.evaluation.datasets import load_sequence
+    from tests.cameras import Camera, server_unavailable
+
+    sequence, kind = STREAM_CASES[name]
+    reason = server_unavailable() if kind == "rtsp" else None
+    if reason:
+        raise BenchError(f"{name}: {reason}")
+    seq = load_sequence(MOT15 / sequence)
+    camera = Camera(kind, seq.folder / "img1", fps=round(seq.fps))  # img1/%06d.jpg
+    camera.start()
+    try:
+        values["Source.Path"] = camera.url
+        values["Source.MaxFrames"] = frames or seq.length
+        yield
+    finally:
+        camera.stop()
+
+
 def table(rows: list[dict[str, Any]]) -> str:
     header = ["case", "frames", "detections", "sides", "drops", "latency p50/p95/max ms",
-              "detector ms", "frame period ms", "MOTA", "IDF1", "peak RSS MiB",
+              "corrected %", "detector ms", "frame period ms", "MOTA", "IDF1", "peak RSS MiB",
               "RSS 1st quarter → end MiB"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in rows:
@@ -172,6 +223,7 @@ def table(rows: list[dict[str, Any]]) -> str:
         lines.append("| " + " | ".join(str(v) for v in [
             row["case"], row["frames"], row["detections"],
             ", ".join(f"{k}×{n}" for k, n in row.get("sides", {}).items()) or "-", drops, latency,
+            "-" if row.get("corrected_pct") is None else row["corrected_pct"],
             row["detector_ms"] or "-", row["frame_period_ms"] or "-", row.get("mota", "-"),
             row.get("idf1", "-"), row["peak_rss_mib"], quarters]) + " |")
     return "\n".join(lines)
@@ -180,8 +232,12 @@ def table(rows: list[dict[str, Any]]) -> str:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=f"python -m {PROG}", description=__doc__.split("\n")[0])
     parser.add_argument("--cases", default=",".join(DEFAULT_CASES),
-                        help=f"comma-separated, from {', '.join(CASES)}; 'grid': the "
-                        "25 fps operating-point grid (tud25_SIDE_iINTERVAL and tud25_auto)")
+                        help="comma-separated case names (see the module docstring); "
+                        "'grid': the 25 fps operating-point grid (tud25_SIDE_iINTERVAL and "
+                        "tud25_auto); 'dial': Live.MaxLatency on both sequences")
+    parser.add_argument("--dial", action="store_true", help="the same as --cases dial")
+    parser.add_argument("--plot", type=Path, default=None,
+                        help="with the dial: write its latency-accuracy plot (PNG) here")
     parser.add_argument("--frames", type=positive_int, default=None,
                         help="stop every case after N frames (default: whole sequences)")
     parser.add_argument("--one", help=argparse.SUPPRESS)  # a child process: one case, JSON out
@@ -194,8 +250,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.one:
             print(json.dumps(run_case(args.one, args.frames)))
             return EXIT_OK
-        cases = [c.strip() for c in args.cases.split(",") if c.strip()]
-        cases = [g for c in cases for g in (GRID_CASES if c == "grid" else (c,))]
+        cases = [c.strip() for c in ("dial" if args.dial else args.cases).split(",")
+                 if c.strip()]
+        groups = {"grid": GRID_CASES, "dial": DIAL_CASES}
+        cases = [g for c in cases for g in groups.get(c, (c,))]
         unknown = [c for c in cases if c not in CASES]
         if unknown:
             raise BenchError(f"unknown case {unknown[0]!r} (one of {', '.join(CASES)})")
@@ -220,7 +278,44 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"`{' '.join(['python -m', PROG, *(argv or sys.argv[1:])])}`, "
           f"{time.strftime('%Y-%m-%d')}, {os.cpu_count()} cores\n")
     print(table(rows))
+    if args.plot is not None:
+        plot_dial(rows, args.plot)
+        print(f"\nplot: `{args.plot}`")
     return EXIT_OK
+
+
+def plot_dial(rows: list[dict[str, Any]], path: Path) -> None:
+    """Latency p95 against MOTA and IDF1 for each sequence's dial cases (a point per
+    ``Live.MaxLatency``, labelled), the offline run's scores dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    by_case = {row["case"]: row for row in rows}
+    figure, axes = plt.subplots(1, 2, figsize=(10, 4), sharex=True)
+    for axis, metric in zip(axes, ("mota", "idf1")):
+        for seq, offline, colour in (("pets7", "pets_offline", "tab:blue"),
+                                     ("tud25", "tud_offline", "tab:orange")):
+            points = [(by_case[c]["latency_ms"][1], by_case[c][metric], ms) for ms in DIAL_MS
+                      if (c := f"dial_{seq}_{ms}") in by_case]
+            if not points:
+                continue
+            axis.plot([p[0] for p in points], [p[1] for p in points], "o-", color=colour,
+                      label=seq)
+            for x, y, ms in points:
+                axis.annotate(f"{ms}", (x, y), textcoords="offset points", xytext=(3, 4),
+                              fontsize=8)
+            if offline in by_case:
+                axis.axhline(by_case[offline][metric], color=colour, linestyle="--",
+                             label=f"{seq} offline")
+        axis.set_xlabel("latency p95 (ms); labels: Live.MaxLatency (ms)")
+        axis.set_ylabel(metric.upper() + " (%)")
+        axis.grid(alpha=0.3)
+        axis.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=100)
+    plt.close(figure)
 
 
 if __name__ == "__main__":

@@ -13,72 +13,15 @@ streaming TUD-Campus's frames looped at 25 fps on 127.0.0.1:
 
 from __future__ import annotations
 
-import socket
-import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Iterator
 
 import pytest
 
-from tests.conftest import REPO_ROOT
+from tests.cameras import DEADLINE, Camera, server_unavailable
 from tests.test_cli import (frame_files, live_latency_bound, model_args, read_yaml,
                             run_cli, start_cli)
-
-SYSTEM_PYTHON = "/usr/bin/python3"
-RTSP_SERVER = REPO_ROOT / "tests" / "rtsp_server.py"
-MJPEG_SERVER = REPO_ROOT / "tests" / "mjpeg_server.py"
-#: Seconds the server may take to listen, and a run to end (a hang, never a rate).
-DEADLINE = 60.0
-
-
-def server_unavailable() -> str | None:
-    """Why the RTSP server cannot run here, or ``None``."""
-    if not Path(SYSTEM_PYTHON).exists():
-        return f"no {SYSTEM_PYTHON} for GStreamer's Python bindings"
-    probe = subprocess.run(
-        [SYSTEM_PYTHON, "-c", "import gi; gi.require_version('GstRtspServer', '1.0'); "
-         "from gi.repository import Gst, GstRtspServer; Gst.init(None); "
-         "assert Gst.ElementFactory.find('x264enc') and Gst.ElementFactory.find('rtph264pay')"],
-        capture_output=True, text=True)
-    if probe.returncode:
-        return "gst-rtsp-server with x264enc and rtph264pay is not installed " \
-               "(scripts/setup.sh installs it as root)"
-    return None
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
-class Camera:
-    """A camera server (``kind``: ``rtsp`` or ``mjpeg``) streaming ``frames`` at 25 fps
-    on one port; started again on the same port after :meth:`stop` (a reboot)."""
-
-    def __init__(self, kind: str, frames: Path) -> None:
-        self.kind, self.frames, self.port = kind, frames, free_port()
-        self.url = f"rtsp://127.0.0.1:{self.port}/stream" if kind == "rtsp" \
-            else f"http://127.0.0.1:{self.port}/video.mjpg"
-        self.server: subprocess.Popen | None = None
-
-    def start(self) -> None:
-        command = [SYSTEM_PYTHON, str(RTSP_SERVER), str(self.frames / "%06d.jpg")] \
-            if self.kind == "rtsp" else [sys.executable, str(MJPEG_SERVER), str(self.frames)]
-        self.server = subprocess.Popen([*command, "25", str(self.port)],
-                                       stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                       text=True)
-        line = self.server.stdout.readline()  # "ready URL" once it listens
-        assert line.split() == ["ready", self.url], \
-            (line, self.server.stderr.read() if self.server.poll() is not None else "")
-
-    def stop(self) -> None:
-        if self.server is not None:
-            self.server.terminate()
-            self.server.communicate(timeout=DEADLINE)
-            self.server = None
 
 
 @pytest.fixture(params=["rtsp", "mjpeg"])
