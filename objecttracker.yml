@@ -78,9 +78,9 @@ Tracker:
   Regime:
     Enabled: auto      # auto: on for live sources and --realtime; true | false
     FpsBuffer: 3       # FPS samples averaged (thesis: 3)
-    SlowFps: auto      # capacity below this -> slow: drop frames while newer ones wait;
+    SlowFps: 10        # capacity below this -> slow: drop frames while newer ones wait;
                        # auto = the source's rate (batch: TargetFps; neither: 10)
-    FastFps: auto      # above this -> fast: spare capacity, more detections (live);
+    FastFps: 25        # above this -> fast: spare capacity, more detections (live);
                        # auto = 1.25 x that rate (neither: 25)
     SlowCount: 3       # consecutive slow samples before slowing down
     SamplePeriod: 0.5  # seconds per FPS sample

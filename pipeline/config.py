@@ -266,10 +266,10 @@ SCHEMA: tuple[Key, ...] = (
         lambda v: v in (True, False, "auto"), "true, false or auto"),
     Key("Tracker.Regime.FpsBuffer", (int,), 3, "FPS samples averaged by the regime controller",
         **_range(1, 1000, integer=True)),
-    Key("Tracker.Regime.SlowFps", (int, float, str), AUTO,
+    Key("Tracker.Regime.SlowFps", (int, float, str), 10,
         "below this average FPS (capacity): slow regime; auto: below the source's rate "
         "(live; batch: Tracker.TargetFps; neither: 10)", **_rate_or_auto()),
-    Key("Tracker.Regime.FastFps", (int, float, str), AUTO,
+    Key("Tracker.Regime.FastFps", (int, float, str), 25,
         "above this average FPS (capacity): fast regime; auto: above 1.25 times the "
         "source's rate (live; batch: Tracker.TargetFps; neither: 25)", **_rate_or_auto()),
     Key("Tracker.Regime.SlowCount", (int,), 3,

@@ -11,10 +11,11 @@ As in Algorithm 1:
 * average between the thresholds → **normal**;
 * average above ``fast_fps`` → **fast** (spare capacity: live runs detect more).
 
-The thresholds are relative by default (:func:`regime_thresholds`): slow means the
-pipeline cannot hold the source's frame rate, fast that it could run
-:data:`FAST_MARGIN` times faster, so a 30 FPS camera on a 20 FPS pipeline is slow and
-a 7 FPS one on it fast.
+``auto`` thresholds are relative (:func:`regime_thresholds`): slow means the pipeline
+cannot hold the source's frame rate, fast that it could run :data:`FAST_MARGIN` times
+faster, so a 30 FPS camera on a 20 FPS pipeline is slow and a 7 FPS one on it fast.
+They are not the default: capacity counts a key frame's wait for its detection, so a
+pipeline that holds the rate on average can read below it, and drop frames.
 
 Measuring capacity rather than output rate keeps a 7 FPS camera from looking "slow"
 to a pipeline that could run at 80 FPS.  The class holds no lock: only the tracker

@@ -283,6 +283,7 @@ def test_fast_regime_spends_spare_capacity_on_detections(tud_campus, yolox_model
     config = make_config(tud_campus, yolox_model, **{
         "Tracker.Type": "MOSSE", "Tracker.Interval": 8, "Tracker.Lookahead": False,
         "Tracker.Regime.SamplePeriod": 1e-6, "Tracker.Regime.FpsBuffer": 1,
+        "Tracker.Regime.SlowFps": "auto", "Tracker.Regime.FastFps": "auto",
         "Live.MaxLatency": 60_000})
     source = OrderedSource(tud_campus, frames, fps=0.1, live=True, lockstep=True)
     pipeline = Pipeline(config, source=source)
