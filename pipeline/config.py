@@ -73,8 +73,11 @@ def _fraction(value: float) -> bool:
     return 0.0 < value <= 1.0
 
 
-def _fraction_or_auto(value: float | str) -> bool:
-    return value == "auto" or (not isinstance(value, str) and _fraction(value))
+def _or_auto(check: Callable[[Any], bool], expect: str) -> dict[str, Any]:
+    """``check`` and ``expect`` of a key that takes a value ``check`` accepts, or the
+    string ``auto``."""
+    return {"check": lambda v: v == AUTO or (not isinstance(v, str) and check(v)),
+            "expect": f"{expect}, or {AUTO}"}
 
 
 def _range(low: float, high: float, *, open_low: bool = False,
@@ -92,16 +95,14 @@ def _tracker_range(name: str, *, auto: bool = False) -> dict[str, Any]:
     there, once); ``auto``: the string ``auto`` is accepted too."""
     bound = tracker_bound(name)
     if auto:
-        return {"check": lambda v: v == AUTO or (not isinstance(v, str) and bound.holds(v)),
-                "expect": f"{bound.expect}, or {AUTO}"}
+        return _or_auto(bound.holds, bound.expect)
     return {"check": bound.holds, "expect": bound.expect}
 
 
 def _rate_or_auto() -> dict[str, Any]:
     """``check`` and ``expect`` of a regime threshold: an FPS or ``auto``."""
     rate = _range(0, MAX_RATE, open_low=True)
-    return {"check": lambda v: v == AUTO or (not isinstance(v, str) and rate["check"](v)),
-            "expect": f"{rate['expect']}, or {AUTO}"}
+    return _or_auto(rate["check"], rate["expect"])
 
 
 SCHEMA: tuple[Key, ...] = (
@@ -160,7 +161,7 @@ SCHEMA: tuple[Key, ...] = (
         lambda v: all(isinstance(x, str) for x in v), "a list of class names"),
     Key("Network.Confidence", (int, float, str), "auto",
         "minimum detection score; auto: the model's calibrated value "
-        "(network/profiles.yml, else 0.3)", _fraction_or_auto, "a number in (0, 1], or auto"),
+        "(network/profiles.yml, else 0.3)", **_or_auto(_fraction, "a number in (0, 1]")),
     Key("Network.Nms", (int, float), 0.45, "IoU threshold of non-maximum suppression",
         _fraction, "a number in (0, 1]"),
     Key("Network.InputSize", (int, str), None,

@@ -71,8 +71,13 @@ def policy_for_run(summary: RunSummary, overrides: Mapping[str, Any] | None = No
                    origin: str = SUMMARY, settings: Mapping[str, Any] | None = None
                    ) -> SchedulingPolicy:
     """The policy a run used, from its summary (arguments as :func:`run_settings`)."""
-    return make_policy(run_settings(summary, overrides, origin=origin, settings=settings),
-                       live=bool(summary["live"]), source_fps=summary.get("source_fps"))
+    return _policy(summary, run_settings(summary, overrides, origin=origin, settings=settings))
+
+
+def _policy(summary: RunSummary, settings: Settings) -> SchedulingPolicy:
+    """The policy of a run with ``settings``, live or not and at the source's rate as
+    its summary says."""
+    return make_policy(settings, live=bool(summary["live"]), source_fps=summary.get("source_fps"))
 
 
 def replay_releases(frames: Sequence[Mapping[str, Any]], max_latency_ms: float | None,
@@ -204,9 +209,7 @@ def replay_run(folder: str | Path, overrides: Mapping[str, Any] | None = None) -
         last = segments[number + 1][0] if number + 1 < len(segments) else math.inf
         run = run_settings(summary, overrides, origin=str(summary_path), settings=settings)
         part = [f for f in frames if first <= f["frame"] < last]
-        policy = make_policy(run, live=bool(summary["live"]),
-                             source_fps=summary.get("source_fps"))
-        mismatches += replay(policy, part)
+        mismatches += replay(_policy(summary, run), part)
         checked, differ = replay_releases(
             part, run.live.max_latency if summary["live"] else None, summary.get("source_fps"))
         releases += checked
