@@ -450,14 +450,22 @@ def test_clicking_a_track_row_highlights_its_box(qtbot, open_active, tud) -> Non
     window, _ = open_active(tud(), paused=True)
     top = hold_at_least(qtbot, window, 10)
     table = window.track_list
-    qtbot.waitUntil(lambda: table.rowCount() > 0, timeout=WAIT)
+    result = window.output_view.source
+
+    def listed() -> dict[int, tuple[int, str, int, float]]:
+        return {int(table.item(r, 0).text()): (r, table.item(r, 1).text(),
+                                               int(table.item(r, 2).text()),
+                                               float(table.item(r, 3).text()))
+                for r in range(table.rowCount())}
+
+    # The list is redrawn at TRACK_LIST_RATE: it may show the frame before the Output
+    # view's for one redraw period, then the shown frame's objects.
+    qtbot.waitUntil(lambda: {o.id for o in result.objects} <= set(listed()) and all(
+        abs(listed()[o.id][3] - float(o.score)) <= 0.006 for o in result.objects),
+        timeout=WAIT)
     assert [table.horizontalHeaderItem(c).text() for c in range(4)] == \
         ["ID", "class", "age", "score"]
-    rows = {int(table.item(r, 0).text()): (r, table.item(r, 1).text(),
-                                           int(table.item(r, 2).text()),
-                                           float(table.item(r, 3).text()))
-            for r in range(table.rowCount())}
-    result = window.output_view.source
+    rows = listed()
     assert result.index == top and result.objects
     for obj in result.objects:  # every object shown is listed, as of this frame
         _, label, age, score = rows[obj.id]
