@@ -190,19 +190,21 @@ def test_cli_reports_a_stall_in_one_line(tmp_path, tud_campus, yolox_model):
 def test_a_stopped_and_continued_process_is_not_a_stall(tmp_path, tud_campus, yolox_model):
     """``kill -STOP`` past the watchdog's limit, then ``-CONT`` (a paused VM): the run
     goes on to the end of the source instead of reporting a stalled stage.  CSRT keeps
-    the tracker working on nearly every frame, so the stop lands while a stage works."""
+    the tracker working on nearly every frame, so the stop lands while a stage works.
+    The limit is 3 s, not less: one CSRT frame with its first updates takes 0.6 s here
+    and over 1 s on a loaded CI machine, and that is work, not a stall."""
     from tests.test_cli import frame_files, model_args, read_yaml, start_cli
 
     out = tmp_path / "out"
     proc = start_cli("--no-gui", "--output", str(out), *model_args(), "--source",
-                     str(tud_campus), "--realtime", "--set", "Watchdog.Seconds=1",
+                     str(tud_campus), "--realtime", "--set", "Watchdog.Seconds=3",
                      "--set", "Tracker.Type=CSRT")
     try:
         while proc.poll() is None and frame_files(out) < 10:
             time.sleep(0.02)
         assert proc.poll() is None, proc.communicate()[1]
         proc.send_signal(signal.SIGSTOP)
-        time.sleep(3)  # three times the watchdog's limit, stopped
+        time.sleep(6)  # twice the watchdog's limit, stopped
         proc.send_signal(signal.SIGCONT)
         _, err = proc.communicate(timeout=120)
     finally:
