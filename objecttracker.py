@@ -238,7 +238,7 @@ def run_command(args: argparse.Namespace, signals: StopSignals | None = None) ->
         elif display_available():
             from objecttracker.gui.app import run_gui  # the only place Qt gets imported
 
-            return run_gui(config, args)
+            return run_gui(config, args, signals)
         if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
             print("objecttracker: cannot connect to the display; running headless",
                   file=sys.stderr)

@@ -48,7 +48,7 @@ from objecttracker.logger.folder import RECORDING, SNAPSHOTS
 from objecttracker.network.base import Detector
 from objecttracker.pipeline.config import Config
 from objecttracker.pipeline.exits import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
-from objecttracker.pipeline.signals import STOP_SIGNALS
+from objecttracker.pipeline.signals import STOP_SIGNALS, StopSignals
 
 __all__ = ["MainWindow", "WindowOptions", "format_status", "run_gui", "summary_line"]
 
@@ -1087,9 +1087,13 @@ def _hbox(*widgets: QWidget) -> QHBoxLayout:
     return row
 
 
-def run_gui(config: Config, args: Any) -> int:
+def run_gui(config: Config, args: Any, signals: StopSignals | None = None) -> int:
     """The command line's GUI mode: build the first run (bad input raises ``UserError``
-    before any window opens), show the window, and return the exit status."""
+    before any window opens), show the window, and return the exit status.
+
+    ``signals`` are the command's handlers, which only record: a stop signal that came
+    while the run and the window were built (the pipeline may have written frames by
+    then) closes the window on its first tick, as one that comes later does."""
     opened = open_run(config, realtime=bool(getattr(args, "realtime", False)))
     if not os.environ.get("DISPLAY") and os.environ.get("WAYLAND_DISPLAY"):
         os.environ.setdefault("QT_QPA_PLATFORM", "wayland")  # Qt 5 would try X (xcb)
@@ -1115,6 +1119,8 @@ def run_gui(config: Config, args: Any) -> int:
         QTimer.singleShot(0, window.close)
 
     previous = {sig: signal.signal(sig, on_signal) for sig in STOP_SIGNALS}
+    if signals is not None and signals.first is not None:
+        window.pending_signal = signals.first
     previous_hook, sys.excepthook = sys.excepthook, on_exception
     try:
         window.show()

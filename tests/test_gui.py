@@ -553,6 +553,40 @@ def test_real_window_under_xvfb(yolox_model, tmp_path) -> None:
     assert summary["end_reason"] == "terminated"
 
 
+SIGNAL_DURING_BUILD = textwrap.dedent("""
+    import os, signal, sys
+    sys.path.insert(0, sys.argv[1])
+    import objecttracker
+    from objecttracker.gui import app
+    build = app.MainWindow.__init__
+    def build_then_signal(self, *args, **kwargs):
+        build(self, *args, **kwargs)
+        os.kill(os.getpid(), signal.SIGTERM)  # the window's own handler is not in yet
+    app.MainWindow.__init__ = build_then_signal
+    sys.exit(objecttracker.main(sys.argv[2:]))
+""")
+
+
+@pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="xvfb-run not installed "
+                    "(Debian package xvfb; scripts/setup.sh installs it as root)")
+def test_a_signal_while_the_window_is_built_closes_it(tmp_path, tud_campus, yolox_model):
+    """SIGTERM after the run started but before the window's handler was installed (a
+    loaded machine builds the window slowly): the command's handler recorded it, and the
+    window closes on its first tick with the logs written and status 143 instead of
+    running on unstopped."""
+    out = tmp_path / "out"
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM")}
+    proc = subprocess.run(
+        ["xvfb-run", "-a", sys.executable, "-c", SIGNAL_DURING_BUILD, str(REPO_ROOT),
+         "--source", str(tud_campus), "--output", str(out),
+         "--set", f"Network.Model={yolox_model}"],
+        cwd=REPO_ROOT, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 143, proc.stderr
+    summary = yaml.safe_load((out / "summary.yml").read_text())
+    assert summary["end_reason"] == "terminated"
+
+
 # -- the controls of issue 14 ---------------------------------------------------------
 
 def newest(window: MainWindow) -> tuple[int, int]:
