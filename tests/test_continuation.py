@@ -69,18 +69,23 @@ def mot_rows(out: Path) -> np.ndarray:
 def test_changing_the_tracker_at_frame_400_keeps_the_ids_and_writes_each_frame_once(
         tmp_path, yolox_model) -> None:
     """PETS09-S2L1 (795 frames), as the GUI runs it (no look-ahead): MEDIANFLOW, then
-    CSRT from frame ~400.  Frames 1-795 are written once each; every person the
+    KCF from frame ~400.  Frames 1-795 are written once each; every person the
     unchanged run carries from the last frame before the change to the first frame
-    after it keeps its ID, at the same place."""
+    after it keeps its ID, at the same place.  (KCF, not CSRT, for the suite's time:
+    CSRT on the 395 frames after the change took 70 s of the test's 105.)  The
+    unchanged run is compared only up to 10 frames after the change, so it stops
+    there."""
     video = demo_video()
     config = load_config(None).with_overrides(
         {"Source.Path": str(video), "Network.Model": str(yolox_model),
          "Logger.Path": str(tmp_path / "changed"), "Tracker.Lookahead": False},
         origin="test")
     changed, summary = run_with_changes(config, tmp_path / "changed",
-                                        {400: {"Tracker.Type": "CSRT"}})
+                                        {400: {"Tracker.Type": "KCF"}})
+    ahead = 2 * config.settings.source.buffer_size
     reference, _ = run_with_changes(
-        config.with_overrides({"Logger.Path": str(tmp_path / "ref")}, origin="test"),
+        config.with_overrides({"Logger.Path": str(tmp_path / "ref"),
+                               "Source.MaxFrames": 401 + ahead + 10}, origin="test"),
         tmp_path / "ref", {})
     assert [r.index for r in changed] == list(range(1, 796))
     frames = sorted(int(p.stem) for p in (tmp_path / "changed" / "frames").glob("*.yml"))
@@ -92,9 +97,8 @@ def test_changing_the_tracker_at_frame_400_keeps_the_ids_and_writes_each_frame_o
     boundary = change["frame"]  # the first frame tracked with CSRT
     # It applies from the next frame the camera reads: the frames already read (at most
     # a buffer of them, and a buffer of results not yet written) are tracked as before.
-    ahead = 2 * config.settings.source.buffer_size
-    assert change["set"] == {"Tracker.Type": "CSRT"} and 400 < boundary <= 401 + ahead
-    assert summary["config"]["Tracker"]["Type"] == "CSRT"
+    assert change["set"] == {"Tracker.Type": "KCF"} and 400 < boundary <= 401 + ahead
+    assert summary["config"]["Tracker"]["Type"] == "KCF"
     # Before the change both runs are the same run.
     by_frame = {r.index: r for r in changed}
     ref_frame = {r.index: r for r in reference}

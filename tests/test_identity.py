@@ -9,6 +9,7 @@ that low.
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import pytest
@@ -38,10 +39,17 @@ def every_frame(name: str, **overrides: object) -> dict[str, float]:
     return evaluate(str(source), str(gt), "MEDIANFLOW", 1, values)
 
 
+@functools.cache
+def every_frame_default(name: str) -> dict[str, float]:
+    """:func:`every_frame` with the defaults, run once per sequence for both tests (a
+    batch every-frame run gives the same figures each time)."""
+    return every_frame(name)
+
+
 @pytest.mark.parametrize("name", sorted(MEASURED))
 def test_every_frame_id_switches_stay_at_the_measured_count(name: str) -> None:
     switches, idf1 = MEASURED[name]["default"]
-    metrics = every_frame(name)
+    metrics = every_frame_default(name)
     assert metrics["num_switches"] <= switches + SWITCH_MARGIN, metrics
     assert metrics["idf1"] >= idf1 - IDF1_MARGIN, metrics
 
@@ -49,7 +57,7 @@ def test_every_frame_id_switches_stay_at_the_measured_count(name: str) -> None:
 @pytest.mark.parametrize("name", sorted(MEASURED))
 def test_without_the_appearance_cue_identity_is_weaker(name: str) -> None:
     """The same run with Tracker.Appearance 0 loses identities the cue keeps."""
-    with_cue = every_frame(name)
+    with_cue = every_frame_default(name)
     without = every_frame(name, **{"Tracker.Appearance": 0.0})
     switches, idf1 = MEASURED[name]["no_cue"]
     assert abs(without["num_switches"] - switches) <= SWITCH_MARGIN, without
