@@ -1,6 +1,6 @@
 """Live mode: latency, drops, accuracy and memory of live runs with the default config.
 
-    python -m bench.live [--cases pets7,tud25,pets25,heavy960,mem1080|grid|dial] [--dial]
+    python -m bench.live [--cases pets7,tud25,pets25,heavy960,mem1080|grid|dial|rtsp] [--dial]
                          [--frames N] [--plot PNG]
 
 Each case runs the real pipeline (default configuration, YOLOX-nano, MEDIANFLOW,
@@ -24,6 +24,7 @@ The offline default runs (``pets_offline``, ``tud_offline``) are scored beside t
 ``Tracker.Interval``) pair of 320/416/640 × 1/2/4/8, ``Network.InputSize: auto``
 (``tud25_auto``) and auto with the adaptive scheduler (``tud25_auto_adaptive``); the
 ``sides`` column counts the detections per input side.
+``--cases rtsp``: ``tud25`` and ``tud25_rtsp`` in turn, :data:`RTSP_PAIRS` times.
 ``--dial`` (``--cases dial``): ``Live.MaxLatency`` at each of :data:`DIAL_MS` on PETS09-S2L1 as its
 7 fps camera and TUD-Campus as its 25 fps one (``dial_pets7_MS``, ``dial_tud25_MS``),
 beside the offline runs; ``--plot PNG`` draws each sequence's latency p95 against MOTA
@@ -96,6 +97,10 @@ STREAM_CASES = {"tud25_rtsp": ("TUD-Campus", "rtsp")}
 CASES.update({name: (sequence, True, {}) for name, (sequence, _) in STREAM_CASES.items()})
 DEFAULT_CASES = ("pets_offline", "pets7", "tud_offline", "tud25", "tud25_rtsp", "pets25",
                  "heavy960", "mem1080")
+#: RTSP against the same frames replayed from disk, interleaved pairs: what a real
+#: stream adds to latency, beside the machine's run-to-run noise.
+RTSP_PAIRS = 3
+RTSP_CASES = ("tud25", "tud25_rtsp") * RTSP_PAIRS
 FRAMES_1080P = 300
 
 
@@ -234,7 +239,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--cases", default=",".join(DEFAULT_CASES),
                         help="comma-separated case names (see the module docstring); "
                         "'grid': the 25 fps operating-point grid (tud25_SIDE_iINTERVAL and "
-                        "tud25_auto); 'dial': Live.MaxLatency on both sequences")
+                        "tud25_auto); 'dial': Live.MaxLatency on both sequences; 'rtsp': "
+                        "tud25 and tud25_rtsp, interleaved, three times")
     parser.add_argument("--dial", action="store_true", help="the same as --cases dial")
     parser.add_argument("--plot", type=Path, default=None,
                         help="with the dial: write its latency-accuracy plot (PNG) here")
@@ -252,7 +258,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_OK
         cases = [c.strip() for c in ("dial" if args.dial else args.cases).split(",")
                  if c.strip()]
-        groups = {"grid": GRID_CASES, "dial": DIAL_CASES}
+        groups = {"grid": GRID_CASES, "dial": DIAL_CASES, "rtsp": RTSP_CASES}
         cases = [g for c in cases for g in groups.get(c, (c,))]
         unknown = [c for c in cases if c not in CASES]
         if unknown:
