@@ -94,7 +94,7 @@ def test_changing_the_tracker_at_frame_400_keeps_the_ids_and_writes_each_frame_o
     assert set(rows[:, 0].astype(int)) <= set(range(1, 796))
     assert summary["frames_out"] == 795 and summary["end_reason"] == "end_of_stream"
     [change] = summary["settings_changes"]
-    boundary = change["frame"]  # the first frame tracked with CSRT
+    boundary = change["frame"]  # the first frame tracked with KCF
     # It applies from the next frame the camera reads: the frames already read (at most
     # a buffer of them, and a buffer of results not yet written) are tracked as before.
     assert change["set"] == {"Tracker.Type": "KCF"} and 400 < boundary <= 401 + ahead

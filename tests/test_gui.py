@@ -51,6 +51,20 @@ STATUS_RE = re.compile(
     r"(?P<total>\d+|\?) \| (?P<state>.+)")
 
 
+#: A test that opens a real X window on a virtual screen.
+needs_xvfb = pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="xvfb-run not "
+                                "installed (Debian package xvfb; scripts/setup.sh installs "
+                                "it as root)")
+
+
+def without_display() -> dict[str, str]:
+    """This process's environment with no display and no Qt platform chosen: what a
+    child process sees on a machine without a screen (or, under ``xvfb-run``, the
+    virtual one)."""
+    return {k: v for k, v in os.environ.items()
+            if k not in ("DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM")}
+
+
 def make_config(source: Path, model: Path, out: Path, **overrides):
     values = {"Source.Path": str(source), "Network.Model": str(model),
               "Logger.Path": str(out), "Tracker.Regime.Enabled": False}
@@ -448,8 +462,7 @@ HEADLESS_SCRIPT = textwrap.dedent("""
 
 
 def test_headless_runs_import_nothing_from_qt(tud_campus, yolox_model, tmp_path) -> None:
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM")}
+    env = without_display()
     proc = subprocess.run(
         [sys.executable, "-c", HEADLESS_SCRIPT, str(REPO_ROOT), str(tud_campus),
          str(yolox_model), str(tmp_path)],
@@ -512,12 +525,10 @@ XVFB_DRIVER = textwrap.dedent("""
 """)
 
 
-@pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="xvfb-run not installed "
-                    "(Debian package xvfb; scripts/setup.sh installs it as root)")
+@needs_xvfb
 def test_real_window_under_xvfb(yolox_model, tmp_path) -> None:
     video = demo_video()
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM")}
+    env = without_display()
     proc = subprocess.run(
         ["xvfb-run", "-a", "-s", "-screen 0 1400x1000x24", sys.executable, "-c", XVFB_DRIVER,
          str(REPO_ROOT / "objecttracker.py"), str(tmp_path), str(yolox_model), str(video)],
@@ -567,16 +578,14 @@ SIGNAL_DURING_BUILD = textwrap.dedent("""
 """)
 
 
-@pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="xvfb-run not installed "
-                    "(Debian package xvfb; scripts/setup.sh installs it as root)")
+@needs_xvfb
 def test_a_signal_while_the_window_is_built_closes_it(tmp_path, tud_campus, yolox_model):
     """SIGTERM after the run started but before the window's handler was installed (a
     loaded machine builds the window slowly): the command's handler recorded it, and the
     window closes on its first tick with the logs written and status 143 instead of
     running on unstopped."""
     out = tmp_path / "out"
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM")}
+    env = without_display()
     proc = subprocess.run(
         ["xvfb-run", "-a", sys.executable, "-c", SIGNAL_DURING_BUILD, str(REPO_ROOT),
          "--source", str(tud_campus), "--output", str(out),

@@ -460,9 +460,12 @@ def test_clicking_a_track_row_highlights_its_box(qtbot, open_active, tud) -> Non
 
     # The list is redrawn at TRACK_LIST_RATE: it may show the frame before the Output
     # view's for one redraw period, then the shown frame's objects.
-    qtbot.waitUntil(lambda: {o.id for o in result.objects} <= set(listed()) and all(
-        abs(listed()[o.id][3] - float(o.score)) <= 0.006 for o in result.objects),
-        timeout=WAIT)
+    def shows_the_frame() -> bool:
+        rows = listed()
+        return all(o.id in rows and abs(rows[o.id][3] - float(o.score)) <= 0.006
+                   for o in result.objects)
+
+    qtbot.waitUntil(shows_the_frame, timeout=WAIT)
     assert [table.horizontalHeaderItem(c).text() for c in range(4)] == \
         ["ID", "class", "age", "score"]
     rows = listed()
