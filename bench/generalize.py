@@ -2,7 +2,7 @@
 the variants a new camera would give, against the strongest peer on each.
 
     python -m bench.generalize [--data ../shared/data/mot15] [--seqs PETS09-S2L1 TUD-Campus]
-        [--variants native half-rate half-size first-half second-half]
+        [--variants native half-rate half-size first-half second-half shift-1 shift-2 shift-3]
         [--config LABEL=K=V[,K=V...] ...] [--no-defaults] [--no-peers]
         [--results LABEL=DIR ...] [--cache out/generalize] [--jobs N]
         [--report PATH] [--json PATH]
@@ -16,7 +16,11 @@ in ``CACHE/SEQ_VARIANT/`` (``img1/`` JPEG frames, ``gt/gt.txt`` renumbered and s
 * ``half-size``: every frame downscaled 0.5× (smaller people, the same motion in
   box widths);
 * ``first-half``, ``second-half``: each half of the sequence on its own (other people,
-  other crossings, a fresh start).
+  other crossings, a fresh start);
+* ``shift-1``, ``shift-2``, ``shift-3``: the sequence from its 2nd, 3rd, 4th frame: the
+  same video with a schedule's key frames on other frames (with ``native``, every phase
+  of interval 4). A camera does not choose which of its frames are detected, and on
+  PETS09-S2L1 that choice alone moves the default's IDF1 by over ten points.
 
 The configured detector (``Network.Model`` of the config, YOLOX-nano by default) runs
 once over each variant at a low confidence (cached in ``CACHE/SEQ_VARIANT/det/``);
@@ -79,10 +83,11 @@ class Variant:
     step: int = 1  # keep every step-th frame
     scale: float = 1.0  # resize factor of frames and boxes
     part: int | None = None  # 0: the first half of the frames, 1: the second, None: all
+    skip: int = 0  # frames left out at the start
 
     def frames(self, length: int) -> list[int]:
         """The source frame numbers (1-based) this variant keeps, in order."""
-        frames = list(range(1, length + 1))
+        frames = list(range(1 + self.skip, length + 1))
         if self.part is not None:
             middle = length // 2
             frames = frames[:middle] if self.part == 0 else frames[middle:]
@@ -91,7 +96,8 @@ class Variant:
 
 VARIANTS = {v.name: v for v in (
     Variant("native"), Variant("half-rate", step=2), Variant("half-size", scale=0.5),
-    Variant("first-half", part=0), Variant("second-half", part=1))}
+    Variant("first-half", part=0), Variant("second-half", part=1),
+    *(Variant(f"shift-{k}", skip=k) for k in (1, 2, 3)))}
 
 
 # ------------------------------------------------------------------------ materialising

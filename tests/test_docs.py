@@ -13,6 +13,7 @@ from tests.conftest import REPO_ROOT
 DOCS = REPO_ROOT / "docs"
 PAGES = [REPO_ROOT / "README.md", *sorted(DOCS.glob("*.md"))]
 RESULTS = sorted((DOCS / "results").glob("*.md"))
+PROTOCOL_REPORT = DOCS / "results" / "generalize.md"
 LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)\)")
 
 
@@ -55,17 +56,28 @@ def table_rows(text: str) -> list[str]:
 def test_the_protocol_tables_in_accuracy_md_are_the_generated_report_s() -> None:
     """accuracy.md repeats bench.generalize's tables (the issue asks for them there);
     they must be the report's rows, not a retyped or older copy."""
-    report = table_rows((DOCS / "results" / "generalize.md").read_text(encoding="utf-8"))
+    report = table_rows(PROTOCOL_REPORT.read_text(encoding="utf-8"))
     page = table_rows((DOCS / "accuracy.md").read_text(encoding="utf-8"))
     start = page.index(report[0])
     assert page[start:start + len(report)] == report
 
 
-#: The reference pages (README and docs/*.md; generated result files excluded) are read
-#: whole by a new user: a budget keeps them a reference rather than a logbook.
-PAGES_BUDGET_BYTES = 80_000
+#: The reference pages (README and docs/*.md) are read whole by a new user: a budget
+#: keeps them a reference rather than a logbook.  Generated figures are outside it,
+#: in the result files and where accuracy.md copies the protocol report's tables (a
+#: copy the test above checks), so a benchmark that reports more does not cost prose.
+PAGES_BUDGET_BYTES = 76_400
+
+
+def prose_bytes(page: Path) -> int:
+    """A page's bytes, less the rows it copies from the protocol report."""
+    size = len(page.read_bytes())
+    if page.name == "accuracy.md":
+        size -= sum(len(row.encode("utf-8")) + 1
+                    for row in table_rows(PROTOCOL_REPORT.read_text(encoding="utf-8")))
+    return size
 
 
 def test_the_reference_pages_fit_their_budget() -> None:
-    sizes = {page.name: len(page.read_bytes()) for page in PAGES}
+    sizes = {page.name: prose_bytes(page) for page in PAGES}
     assert sum(sizes.values()) <= PAGES_BUDGET_BYTES, sorted(sizes.items(), key=lambda i: -i[1])

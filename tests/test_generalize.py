@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -99,6 +100,15 @@ def test_variants_keep_the_frames_and_scale_the_ground_truth(tud_half_rate: Path
     small = variant(tmp_path_factory, "TUD-Campus", "half-size")
     scaled = np.loadtxt(small / "gt" / "gt.txt", delimiter=",")
     assert np.allclose(scaled[:, 2:6], source[:, 2:6] / 2, atol=0.01)
+    shifted = variant(tmp_path_factory, "TUD-Campus", "shift-2")  # from frame 3 on
+    assert len(list((shifted / "img1").glob("*.jpg"))) == 69
+    assert "frameRate=25" in (shifted / "seqinfo.ini").read_text()
+    moved = np.loadtxt(shifted / "gt" / "gt.txt", delimiter=",")
+    assert np.array_equal(moved[moved[:, 0] == 1, 1:6], source[source[:, 0] == 3, 1:6])
+    assert moved[:, 0].max() == 69
+    first = cv2.imread(str(shifted / "img1" / "000001.jpg")).astype(float)
+    originals = [cv2.imread(str(native / "img1" / f"{n:06d}.jpg")).astype(float) for n in (1, 3)]
+    assert np.abs(first - originals[1]).mean() < np.abs(first - originals[0]).mean()
 
 
 def test_calibrate_reports_held_out_figures_on_real_frames(
