@@ -818,7 +818,7 @@ class MainWindow(QMainWindow):
         self._follow_slider(snap)
         self._show_export()
         if poll.ended:
-            self._run_ended(snap)
+            self._run_ended(snap, next_run=poll.next_run)
         self._transport_shown()
 
     def _started(self) -> None:
@@ -992,23 +992,24 @@ class MainWindow(QMainWindow):
         return f"frame {content.index}  {len(content.detections)} detections  " \
                f"{content.seconds * 1000:.0f} ms"
 
-    def _run_ended(self, snap: Snapshot) -> None:
+    def _run_ended(self, snap: Snapshot, *, next_run: bool) -> None:
+        """The run of ``snap`` ended: its summary line and error, from the snapshot (its
+        worker thread may still be on its way out; a next run's worker is another)."""
         if self.controller.recording.recording:
             self._finish_recording()
-        worker = self.controller.worker
-        if worker is None or worker.alive:
-            return  # a loop's next run has begun
+        if next_run:
+            return  # Loop's next run, or a restart, has begun
         for widget in (self.run_now_button, self.continuous_button, self.step_button,
                        self.stop_button):
             widget.setEnabled(False)
         output = self.config.settings.logger.path if self.config.settings.logger.status \
             else None
-        if worker.summary is not None and self.verbose:
-            print(summary_line(worker.summary, output), file=sys.stderr)
-        if worker.error:
-            self._show_error(worker.error)
+        if snap.summary is not None and self.verbose:
+            print(summary_line(snap.summary, output), file=sys.stderr)
+        if snap.status.error:
+            self._show_error(snap.status.error)
             if self.verbose:
-                print(f"objecttracker: error: {worker.error}", file=sys.stderr)
+                print(f"objecttracker: error: {snap.status.error}", file=sys.stderr)
 
     def _show_error(self, message: str | None) -> None:
         if message:

@@ -143,6 +143,9 @@ class Poll:
     snapshot: Snapshot | None
     new: bool  # the snapshot has news (or the window must redraw anyway)
     ended: bool = False  # the run ended now (reported once)
+    # the next run has begun or waits for the ended one's threads (Loop, a restart):
+    # the end is not the window's to report
+    next_run: bool = False
     refused: str | None = None  # a settings change the pipeline could not apply
     started: bool = False  # a new run began (views, slider and timeline start over)
     settings_changed: bool = False  # the settings shown must be read again
@@ -390,7 +393,7 @@ class RunController:
         if self._pending is not None and not worker.alive:
             ended = self._report_end()
             self._start_pending()
-            return Poll(worker.mailbox.snapshot(), True, ended=ended)
+            return Poll(worker.mailbox.snapshot(), True, ended=ended, next_run=True)
         snapshot = worker.mailbox.snapshot()
         poll = Poll(snapshot, True, started=worker is not self._announced)
         self._announced = worker
@@ -405,6 +408,7 @@ class RunController:
             poll.ended = self._report_end()
             if poll.ended and self.state.loop and snapshot.status.end_reason == "end_of_stream":
                 self.restart(paused=False)  # (a live source never ends that way)
+                poll.next_run = True
         return poll
 
     def _report_end(self) -> bool:

@@ -780,6 +780,38 @@ def test_a_failure_on_the_finish_path_shows_failed(qtbot, open_window, tud_campu
     assert window.status_label.text().endswith("| failed")
 
 
+def test_the_end_is_shown_while_the_worker_thread_is_still_leaving(
+        qtbot, open_window, tud_campus, yolox_model, tmp_path, monkeypatch) -> None:
+    """The window learns of the end from the mailbox, which the worker thread fills just
+    before it returns: a thread still on its way out (a loaded machine) must not hide
+    the error, nor leave the controls on."""
+    from objecttracker.gui.worker import PipelineWorker
+    from objecttracker.logger.writers import RunWriter
+
+    def broken_close(self, summary):
+        raise ValueError("summary cannot be written")
+
+    leave = threading.Event()
+    run = PipelineWorker._run
+
+    def run_then_linger(self) -> None:
+        run(self)
+        leave.wait(60)  # the mailbox says failed; the thread is still alive
+
+    monkeypatch.setattr(RunWriter, "close", broken_close)
+    monkeypatch.setattr(PipelineWorker, "_run", run_then_linger)
+    config = make_config(tud_campus, yolox_model, tmp_path / "out", Source_MaxFrames=5)
+    window, _ = open_window(config)
+    try:
+        qtbot.waitUntil(lambda: window.error_label.isVisible(), timeout=60_000)
+        assert window.worker.alive
+        assert "summary cannot be written" in window.error_label.text()
+        assert not window.stop_button.isEnabled() and not window.run_now_button.isEnabled()
+    finally:
+        leave.set()
+    qtbot.waitUntil(lambda: not window.worker.alive, timeout=10_000)
+
+
 def test_a_new_source_starts_with_detection_on(qtbot, open_window, tud_campus, yolox_model,
                                                tmp_path) -> None:
     config = make_config(tud_campus, yolox_model, tmp_path / "out", Source_MaxFrames=5)
