@@ -761,6 +761,29 @@ def test_a_restart_while_stopping_never_runs_two_pipelines(qtbot, open_window, t
     assert [t.name for t in threading.enumerate()].count("gui-pipeline") == 1
 
 
+def test_a_restart_with_settings_a_run_would_refuse_changes_nothing(
+        qtbot, open_window, tud_campus, yolox_model, tmp_path) -> None:
+    """A restart checks its settings as a change does (a tracker of the other library,
+    a motion-only tracker dropping tracks between detections): refused with the reason,
+    the running run and its settings untouched."""
+    config = make_config(tud_campus, yolox_model, tmp_path / "out")
+    gate = Gate()
+    gate.arm()
+    window, _ = open_window(config, detector_factory=gate.factory)
+    qtbot.waitUntil(gate.entered.is_set, timeout=30_000)
+    first = window.worker
+    try:
+        for overrides, reason in (({"Tracker.Lib": "dlib", "Tracker.Type": "KCF"}, "KCF"),
+                                  ({"Tracker.Type": "NONE", "Tracker.MaxAge": 1}, "MaxAge")):
+            assert not window.restart(overrides)
+            assert window.error_label.isVisible() and reason in window.error_label.text()
+            assert window.config["Tracker.Type"] == config["Tracker.Type"]
+            assert not window.controller.stopping and window.worker is first
+    finally:
+        gate.open()
+    assert window.runs_started == 1 and first.alive
+
+
 def test_a_failure_on_the_finish_path_shows_failed(qtbot, open_window, tud_campus, yolox_model,
                                                   tmp_path, monkeypatch) -> None:
     """Any exception while the worker finishes the run (not only OSError) ends in a
