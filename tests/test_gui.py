@@ -20,6 +20,7 @@ import textwrap
 import threading
 import zlib
 from pathlib import Path
+from typing import Any
 
 os.environ["QT_QPA_PLATFORM"] = "offscreen"  # before any QApplication exists
 
@@ -40,7 +41,7 @@ from objecttracker.gui.render import draw_tracks, scaled  # noqa: E402
 from objecttracker.gui.views import bgr_to_qimage  # noqa: E402
 from objecttracker.gui.worker import Status  # noqa: E402
 from objecttracker.network.base import Detector  # noqa: E402
-from objecttracker.pipeline.config import load_config  # noqa: E402
+from objecttracker.pipeline.config import Config, load_config  # noqa: E402
 from objecttracker.pipeline.runner import build_detector  # noqa: E402
 
 PIPELINE_THREADS = ("camera", "network", "tracker", "gui-pipeline")
@@ -735,16 +736,22 @@ def test_settings_take_effect_from_the_next_frame(qtbot, open_window, tud_campus
     assert snap.network is not None and all(d.score >= 0.5 for d in snap.network.detections)
 
 
+def held_in_a_detection(qtbot, open_window, config: Config) -> tuple[Any, Gate]:
+    """A window whose run is stuck in its first detection (held at the returned gate)."""
+    gate = Gate()
+    gate.arm()
+    window, _ = open_window(config, detector_factory=gate.factory)
+    qtbot.waitUntil(gate.entered.is_set, timeout=30_000)
+    return window, gate
+
+
 def test_a_restart_while_stopping_never_runs_two_pipelines(qtbot, open_window, tud_campus,
                                                            yolox_model, tmp_path) -> None:
     """The old run is stuck in a detection (held at a gate): restarts asked for meanwhile
     wait for it (one worker thread at any time, the GUI thread never blocked), then the
     last one starts."""
     config = make_config(tud_campus, yolox_model, tmp_path / "out")
-    gate = Gate()
-    gate.arm()
-    window, recorder = open_window(config, detector_factory=gate.factory)
-    qtbot.waitUntil(gate.entered.is_set, timeout=30_000)
+    window, gate = held_in_a_detection(qtbot, open_window, config)
     first = window.worker
     try:
         assert window.restart({"Tracker.Type": "KCF"})  # returns at once
@@ -767,10 +774,7 @@ def test_a_restart_with_settings_a_run_would_refuse_changes_nothing(
     a motion-only tracker dropping tracks between detections): refused with the reason,
     the running run and its settings untouched."""
     config = make_config(tud_campus, yolox_model, tmp_path / "out")
-    gate = Gate()
-    gate.arm()
-    window, _ = open_window(config, detector_factory=gate.factory)
-    qtbot.waitUntil(gate.entered.is_set, timeout=30_000)
+    window, gate = held_in_a_detection(qtbot, open_window, config)
     first = window.worker
     try:
         for overrides, reason in (({"Tracker.Lib": "dlib", "Tracker.Type": "KCF"}, "KCF"),
