@@ -406,9 +406,11 @@ class RunController:
             poll.settings_changed = True
         if snapshot.status.state in ("finished", "failed"):
             poll.ended = self._report_end()
-            if poll.ended and self.state.loop and snapshot.status.end_reason == "end_of_stream":
-                self.restart(paused=False)  # (a live source never ends that way)
-                poll.next_run = True
+            looping = poll.ended and self.state.loop \
+                and snapshot.status.end_reason == "end_of_stream"  # (never a live source)
+            if looping:
+                self.restart(paused=False)
+            poll.next_run = looping or self._pending is not None  # a restart waits
         return poll
 
     def _report_end(self) -> bool:
