@@ -807,26 +807,34 @@ def test_a_failure_on_the_finish_path_shows_failed(qtbot, open_window, tud_campu
     assert window.status_label.text().endswith("| failed")
 
 
-def test_the_end_is_shown_while_the_worker_thread_is_still_leaving(
-        qtbot, open_window, tud_campus, yolox_model, tmp_path, monkeypatch) -> None:
-    """The window learns of the end from the mailbox, which the worker thread fills just
-    before it returns: a thread still on its way out (a loaded machine) must not hide
-    the error, nor leave the controls on."""
+def lingering_worker_threads(monkeypatch: pytest.MonkeyPatch) -> threading.Event:
+    """Make every GUI worker thread stay alive after its run has posted its end to the
+    mailbox (a loaded machine, stretched), until the returned event is set."""
     from objecttracker.gui.worker import PipelineWorker
-    from objecttracker.logger.writers import RunWriter
-
-    def broken_close(self, summary):
-        raise ValueError("summary cannot be written")
 
     leave = threading.Event()
     run = PipelineWorker._run
 
     def run_then_linger(self) -> None:
         run(self)
-        leave.wait(60)  # the mailbox says failed; the thread is still alive
+        leave.wait(60)
+
+    monkeypatch.setattr(PipelineWorker, "_run", run_then_linger)
+    return leave
+
+
+def test_the_end_is_shown_while_the_worker_thread_is_still_leaving(
+        qtbot, open_window, tud_campus, yolox_model, tmp_path, monkeypatch) -> None:
+    """The window learns of the end from the mailbox, which the worker thread fills just
+    before it returns: a thread still on its way out (a loaded machine) must not hide
+    the error, nor leave the controls on."""
+    from objecttracker.logger.writers import RunWriter
+
+    def broken_close(self, summary):
+        raise ValueError("summary cannot be written")
 
     monkeypatch.setattr(RunWriter, "close", broken_close)
-    monkeypatch.setattr(PipelineWorker, "_run", run_then_linger)
+    leave = lingering_worker_threads(monkeypatch)
     config = make_config(tud_campus, yolox_model, tmp_path / "out", Source_MaxFrames=5)
     window, _ = open_window(config)
     try:

@@ -23,7 +23,8 @@ pytest.importorskip("PyQt5.QtCore")  # gui.tracks imports PyQt5 (no QApplication
 
 from objecttracker.gui.controller import (ControllerOptions, Poll,  # noqa: E402
                                           RunController)
-from tests.test_gui import PIPELINE_THREADS, Recorder, make_config  # noqa: E402
+from tests.test_gui import (PIPELINE_THREADS, Recorder,  # noqa: E402
+                            lingering_worker_threads, make_config)
 
 #: Seconds any condition may take on a loaded 2-core machine (never a measured bound).
 DEADLINE = 60.0
@@ -380,3 +381,25 @@ def test_a_realtime_replay_is_paced_by_the_speed_and_resumes_at_its_rate(
     assert batch.worker.read_period is None
     batch.set_speed(2.0)
     assert batch.worker.read_period == pytest.approx(1 / 30)
+
+
+def test_an_end_is_not_reported_while_a_restart_waits_for_its_threads(
+        make_controller, tud, monkeypatch) -> None:
+    """A restart asked for as the run ends, while its worker thread is still on its way
+    out: the end is the next run's business (``next_run``), which starts once the thread
+    has gone."""
+    leave = lingering_worker_threads(monkeypatch)
+    controller, _ = make_controller(tud(Source_MaxFrames=5))
+    first = controller.worker
+    try:
+        deadline = time.monotonic() + 60
+        while first.mailbox.snapshot().status.state != "finished":
+            assert time.monotonic() < deadline, "the run did not finish"
+            time.sleep(0.01)
+        controller.restart()
+        poll = controller.poll()
+        assert first.alive and poll.ended and poll.next_run
+    finally:
+        leave.set()
+    until(controller, lambda poll: poll.started and controller.worker is not first)
+    assert controller.runs_started == 2
