@@ -33,7 +33,7 @@ from PyQt5.QtWidgets import (QAction, QApplication, QCheckBox, QComboBox, QDockW
 from objecttracker.core.errors import UserError
 from objecttracker.core.types import FrameResult
 from objecttracker.gui.controller import (SPEEDS, ControllerOptions, RunController, Snapshot,
-                                          check_settings, format_status, summary_line)
+                                          format_status, summary_line)
 from objecttracker.gui.export import export_annotated
 from objecttracker.gui.preview import FramePreview
 from objecttracker.gui.recorder import annotate, save_snapshot
@@ -435,8 +435,7 @@ class MainWindow(QMainWindow):
         error = self.controller.change({}) if not overrides else None
         if overrides:
             try:
-                config = self.config.with_overrides(dict(overrides), origin="GUI")
-                check_settings(config)
+                config = self.controller.checked(overrides)
             except UserError as exc:
                 error = str(exc)
             else:

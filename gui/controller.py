@@ -255,13 +255,19 @@ class RunController:
         return self.worker.join(timeout) if self.worker is not None else True
 
     # -- settings --------------------------------------------------------------------
+    def checked(self, overrides: Mapping[str, Any]) -> Config:
+        """The settings with ``overrides``, checked as a run checks them before it loads a
+        model (:func:`check_settings`); a value that cannot be used is a ``UserError``."""
+        config = self.config.with_overrides(dict(overrides), origin="GUI")
+        check_settings(config)
+        return config
+
     def change(self, overrides: Mapping[str, Any]) -> str | None:
         """Apply setting changes: refused with the reason (nothing changes) when they
         cannot be used; another source or output restarts; anything else continues
         the running run from its next frame (a finished run keeps them for the next)."""
         try:
-            config = self.config.with_overrides(dict(overrides), origin="GUI")
-            check_settings(config)
+            config = self.checked(overrides)
         except UserError as exc:
             return str(exc)
         restart = needs_restart(self.config, config)

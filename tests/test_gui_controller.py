@@ -392,7 +392,7 @@ def test_an_end_is_not_reported_while_a_restart_waits_for_its_threads(
     controller, _ = make_controller(tud(Source_MaxFrames=5))
     first = controller.worker
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + DEADLINE
         while first.mailbox.snapshot().status.state != "finished":
             assert time.monotonic() < deadline, "the run did not finish"
             time.sleep(0.01)
